@@ -49,6 +49,22 @@ def test_compensation_and_correction_recover_a_step():
     assert broken < 5 and c.result.bits > 8.5
 
 
+def test_a_ring_without_heat_to_give_back_is_mirrored_onto_the_other_branch():
+    """Seed 3's ring (1, 0) holds 6.2 mA^2 but needs ~8 less after +2.5 degC: its way back needs P < 0."""
+    errors = {}
+    for allow in (False, True):
+        prep, chip, target = _programmed(seed=3)
+        ref = reference_dips(chip)
+        chip.ambient = StepTemperature(after_K=2.5, at_s=chip.time_s)
+        out = compensate_drift(chip, prep.model, ref, allow_mirror=allow)
+        errors[allow] = np.abs(chip.true_weights() - target)
+        assert out["mirrored"][1, 0] == allow and np.sum(out["mirrored"]) == int(allow)
+    laser = chip.channel_wavelengths_nm
+    assert out["goal_nm"][1, 0] == pytest.approx(2 * laser[0] - ref[1, 0])
+    assert out["branch_sign"][1, 0] == 1.0 and np.all(np.delete(out["branch_sign"].ravel(), 4) == -1.0)
+    assert errors[False][1, 0] > 0.1 and errors[True][1, 0] < 0.02  # the same weight, on the right branch
+
+
 def test_track_keeps_precision_under_a_slow_ramp_and_reports_overhead():
     prep, chip, target = _programmed(seed=2)
     chip.ambient = RampTemperature(rate_K_per_s=1 / 60, start_s=chip.time_s)

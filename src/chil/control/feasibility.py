@@ -91,25 +91,35 @@ def _past_laser_nm(w0: float, fwhm_nm: float) -> float:
 
 def diagnose(result: ProgramResult, model: OneRingModel, limits: ChipLimits, *,
              weight_tolerance: float = 0.01) -> FeasibilityReport:
-    """Find the rings whose final error exceeds ``weight_tolerance`` while held at a limit, and say why."""
+    """Find the rings whose error exceeds ``weight_tolerance`` while held at a limit, and say why.
+
+    A ring is judged where the run ended, or, if it ended away from every limit, at the
+    history sample where its measured error was smallest: a controller that keeps trying
+    the other branch of a ring whose target is out of reach ends away from the limit, but
+    came closest at it.
+    """
     if weight_tolerance <= 0:
         raise ValueError(f"weight_tolerance must be > 0, got {weight_tolerance}")
     p = result.history.p_mA2  # (K+1, …, rows, cols)
     w = result.history.weights
     target = np.broadcast_to(result.target, p.shape[1:])
-    p_end, w_end = p[-1], w[-1]
-    err = w_end - target
-    in_error = np.abs(err) > weight_tolerance
-    p_max = np.broadcast_to(limits.p_max_mA2, p_end.shape)
-    at_max = p_end >= p_max * (1 - 1e-6)
+    p_max = np.broadcast_to(limits.p_max_mA2, p.shape)
+    budget = np.asarray(limits.total_power(p) >= limits.total_power_mW * (1 - 1e-6))  # (K+1, …)
+    budget = np.broadcast_to(budget[..., None, None], p.shape)
+    at_limit = (p >= p_max * (1 - 1e-6)) | (p <= 1e-9) | budget
+    k_best = np.argmin(np.where(np.isfinite(w), np.abs(w - target), np.inf), axis=0)
+    k_judge = np.where(at_limit[-1], len(p) - 1, k_best)[None]
+    p_end, w_end = np.take_along_axis(p, k_judge, 0)[0], np.take_along_axis(w, k_judge, 0)[0]
+    in_error = np.abs(w_end - target) > weight_tolerance
+    at_max = p_end >= p_max[0] * (1 - 1e-6)
     at_zero = p_end <= 1e-9
-    budget = limits.total_power(p_end) >= limits.total_power_mW * (1 - 1e-6)
-    budget = np.broadcast_to(np.asarray(budget)[..., None, None], p_end.shape)
+    budget = np.take_along_axis(budget, k_judge, 0)[0]
     fwhm = line_width_nm(model)
     rings = []
     for idx in map(tuple, np.argwhere(in_error & (at_max | at_zero | budget))):
-        rings.append(_one_ring(idx, p[(slice(None),) + idx], w[(slice(None),) + idx], float(target[idx]),
-                               at_max[idx], at_zero[idx], budget[idx], fwhm, weight_tolerance))
+        hist = (slice(None),) + idx
+        rings.append(_one_ring(idx, p[hist], w[hist], float(target[idx]), int(k_judge[(0,) + idx]), at_max[idx],
+                               at_zero[idx], budget[idx], fwhm, weight_tolerance))
     feasible = np.ones(p_end.shape[:-2], bool)
     for d in rings:
         if d.reason is not Reason.NOT_CONVERGED:
@@ -117,16 +127,16 @@ def diagnose(result: ProgramResult, model: OneRingModel, limits: ChipLimits, *,
     return FeasibilityReport(feasible=feasible, rings=tuple(rings))
 
 
-def _one_ring(idx, p_hist, w_hist, target, at_max, at_zero, budget, fwhm, tol) -> RingDiagnosis:
+def _one_ring(idx, p_hist, w_hist, target, k_judge, at_max, at_zero, budget, fwhm, tol) -> RingDiagnosis:
     ring = tuple(int(i) for i in idx)
-    w_end, p_end = float(w_hist[-1]), float(p_hist[-1])
-    # evidence: a weight on the target's side of the end weight, measured away from the limit
+    w_end, p_end = float(w_hist[k_judge]), float(p_hist[k_judge])
+    # evidence: a weight on the target's side of the judged weight, measured away from the limit
     away = np.abs(p_hist - p_end) > 1e-6
     better = (w_hist < w_end - tol) if w_end > target else (w_hist > w_end + tol)
     if np.any(away & better):
         k = int(np.argmin(np.abs(np.where(away & better, w_hist, np.inf) - target)))
         return RingDiagnosis(ring, Reason.NOT_CONVERGED, target, float(w_hist[k]), p_end,
-                             f"ended at P = {p_end:.2f} mA^2 with weight {w_end:.4f}, but measured {w_hist[k]:.4f} "
+                             f"held at P = {p_end:.2f} mA^2 with weight {w_end:.4f}, but measured {w_hist[k]:.4f} "
                              f"at P = {p_hist[k]:.2f} mA^2 (target {target:.4f})")
     if w_end < target:
         best = float(np.max(w_hist))

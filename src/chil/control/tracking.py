@@ -109,54 +109,88 @@ def common_shift_nm(dips, reference_nm, *, max_shift_nm: float, tolerance_nm: fl
 
 
 def compensate_drift(chip: Chip, model: OneRingModel, reference_nm, *, rounds: int = 2, max_shift_nm: float = 0.6,
-                     ring_tolerance_nm: float = 0.05) -> dict:
-    """Move every ring back to its reference resonance: P -= shift / gamma, ``rounds`` times.
+                     ring_tolerance_nm: float = 0.05, allow_mirror: bool = True) -> dict:
+    """Move every ring back to its reference weight: P -= shift / gamma, ``rounds`` times.
 
     Each round costs one spectrum per row and one heater update. A second round removes
     most of what the first leaves because of thermal crosstalk (moving every heater also
     changes the heat each ring receives from its neighbours; the model knows nothing of
-    crosstalk). Returns the last round's controls and the shifts (nm) of every round.
+    crosstalk).
+
+    A ring whose way back needs P < 0 (a warm chip and a ring that had little heat) or more
+    than its limit is sent instead to the mirror image of its reference resonance about its
+    laser, 2 lambda_laser - lambda_ref: the same detuning on the other branch of the tuning
+    curve, so the same weight (``allow_mirror``; Supplementary 7's right-branch switch,
+    done in one move instead of by ChiL). Where neither is within the limits the ring is
+    clipped and ChiL's feasibility check reports it.
+
+    Returns the last round's controls ``p_mA2``, the shifts (nm) of every round, the goal
+    resonances ``goal_nm`` (…, rows, cols) and ``branch_sign`` (…, rows, cols): -1 where the
+    goal is blue of the laser (left branch, dW/dP < 0), +1 where it is red; pass it to
+    :func:`model_gradient` to warm-start ChiL on the right branch.
     """
     if rounds < 1:
         raise ValueError(f"rounds must be >= 1, got {rounds}")
-    out = [_compensate_once(chip, model, reference_nm, max_shift_nm=max_shift_nm if k == 0 else ring_tolerance_nm * 2,
-                            ring_tolerance_nm=ring_tolerance_nm) for k in range(int(rounds))]
+    goal = np.broadcast_to(np.asarray(reference_nm, dtype=float), chip.control_shape)
+    out = []
+    for k in range(int(rounds)):
+        out.append(_compensate_once(chip, model, goal, max_shift_nm=max_shift_nm if k == 0 else ring_tolerance_nm * 2,
+                                    ring_tolerance_nm=ring_tolerance_nm, allow_mirror=allow_mirror and k == 0))
+        goal = out[-1]["goal_nm"]
+    laser = np.broadcast_to(chip.channel_wavelengths_nm, chip.control_shape)
     return {"p_mA2": out[-1]["p_mA2"], "shift_nm": np.stack([o["shift_nm"] for o in out]),
-            "common_shift_nm": np.stack([o["common_shift_nm"] for o in out])}
+            "common_shift_nm": np.stack([o["common_shift_nm"] for o in out]), "goal_nm": goal,
+            "branch_sign": np.where(goal > laser, 1.0, -1.0), "mirrored": out[0]["mirrored"]}
 
 
-def _compensate_once(chip: Chip, model: OneRingModel, reference_nm, *, max_shift_nm: float,
-                     ring_tolerance_nm: float) -> dict:
-    """One round of :func:`compensate_drift`.
+def _measured_shift_nm(chip: Chip, reference_nm, *, max_shift_nm: float, ring_tolerance_nm: float):
+    """Shift (nm) of every ring's resonance since ``reference_nm`` and the common shift of each trial.
 
     One spectrum per row. The common shift of each trial comes from :func:`common_shift_nm`;
     each ring then takes the dip nearest its shifted reference (within ``ring_tolerance_nm``),
-    or the common shift where there is none. ``reference_nm`` (…, rows, cols): resonances at
-    the reference state, e.g. :func:`reference_dips` after programming, or the lasers for
-    rings aligned by the initialisation. Returns the new controls and the shifts (nm).
+    or the common shift where there is none.
     """
-    ref = np.broadcast_to(np.asarray(reference_nm, dtype=float), chip.control_shape)
     grid = _grid(chip, max_shift_nm + 0.3)
     rows = _row_dips(chip, grid)
-    flat_ref = ref.reshape((-1, chip.rows, chip.cols))
+    flat_ref = reference_nm.reshape((-1, chip.rows, chip.cols))
     shift = np.zeros(flat_ref.shape)
     common = np.zeros(len(flat_ref))
     for b in range(len(flat_ref)):
         dips_b = [rows[i][b] for i in range(chip.rows)]
-        all_dips = np.concatenate(dips_b) if dips_b else np.zeros(0)
-        common[b] = common_shift_nm(all_dips, flat_ref[b], max_shift_nm=max_shift_nm)
+        common[b] = common_shift_nm(np.concatenate(dips_b), flat_ref[b], max_shift_nm=max_shift_nm)
         for i, d in enumerate(dips_b):
-            want = flat_ref[b, i] + common[b]
-            if len(d) == 0:
-                shift[b, i] = common[b]
-                continue
-            k = np.argmin(np.abs(d[None, :] - want[:, None]), axis=1)
-            close = np.abs(d[k] - want) <= ring_tolerance_nm
-            shift[b, i] = np.where(close & np.isfinite(want), d[k] - flat_ref[b, i], common[b])
-    shift = shift.reshape(chip.control_shape)
-    p = chip.limits.clip(chip.controls() - shift / model.gamma_nm_per_mA2)
+            shifted = nearest_dips(d, flat_ref[b, i] + common[b], window_nm=ring_tolerance_nm)
+            shift[b, i] = np.where(np.isfinite(shifted), shifted - flat_ref[b, i], common[b])
+    return shift.reshape(chip.control_shape), common.reshape(chip.batch_shape)
+
+
+def _compensate_once(chip: Chip, model: OneRingModel, reference_nm, *, max_shift_nm: float,
+                     ring_tolerance_nm: float, allow_mirror: bool) -> dict:
+    """One round of :func:`compensate_drift`: measure the shifts, move every ring to its goal.
+
+    ``reference_nm`` (…, rows, cols): resonances at the reference state, e.g.
+    :func:`reference_dips` after programming, or the lasers for rings aligned by the
+    initialisation. Returns the new controls, the shifts (nm), the goals and which rings
+    were mirrored.
+    """
+    shift, common = _measured_shift_nm(chip, reference_nm, max_shift_nm=max_shift_nm,
+                                       ring_tolerance_nm=ring_tolerance_nm)
+    p_now = chip.controls()
+    p_back = p_now - shift / model.gamma_nm_per_mA2
+    goal = np.array(reference_nm, dtype=float)
+    mirrored = np.zeros(chip.control_shape, dtype=bool)
+    if allow_mirror:
+        laser = np.broadcast_to(chip.channel_wavelengths_nm, chip.control_shape)
+        mirror = 2.0 * laser - reference_nm
+        p_mirror = p_back + (mirror - reference_nm) / model.gamma_nm_per_mA2
+        p_max = np.broadcast_to(chip.limits.p_max_mA2, chip.control_shape)
+        outside = (p_back < 0.0) | (p_back > p_max)
+        mirrored = outside & (p_mirror >= 0.0) & (p_mirror <= p_max)
+        p_back = np.where(mirrored, p_mirror, p_back)
+        goal = np.where(mirrored, mirror, goal)
+    p = chip.limits.clip(p_back)
     chip.set_controls(p)
-    return {"p_mA2": p, "shift_nm": shift, "common_shift_nm": common.reshape(chip.batch_shape)}
+    return {"p_mA2": p, "shift_nm": shift, "common_shift_nm": common, "goal_nm": goal, "mirrored": mirrored}
 
 
 @dataclass(frozen=True)

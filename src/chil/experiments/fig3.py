@@ -138,13 +138,17 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
     Seeds first_seed, first_seed + 1, ... until ``n_seeds`` chips were prepared (a seed whose
     one-ring model or initialisation fails is listed in ``skipped_seeds`` with the reason).
     Recovery = drift compensation (``rounds`` spectra rounds) + ChiL warm-started with the
-    model's slope at the target. ``updates_to_9bit`` counts every heater update after the
-    step, compensation included (-1: never reached within ``max_steps``).
+    model's slope at the target, on the branch the compensation chose for each ring (a ring
+    that cannot go back on its own branch is mirrored onto the other). ``updates_to_9bit``
+    counts every heater update after the step, compensation included (-1: never reached
+    within ``max_steps``); the median counts those as never. ``infeasible_rings`` lists, per
+    seed, the rings the feasibility check found out of reach after the step, with the reason
+    (``infeasible_seeds``: the seeds with at least one).
     """
     params = paper_4x4() if params is None else params
     out = {"step_C": float(step_C), "seeds": [], "updates_to_9bit": [], "chil_iterations_to_9bit": [],
            "bench_time_to_9bit_s": [], "bits_before_step": [], "bits_after_step": [], "bits_final": [],
-           "histories": [], "skipped_seeds": {}}
+           "histories": [], "mirrored_rings": [], "infeasible_rings": [], "skipped_seeds": {}}
     s = first_seed - 1
     while len(out["seeds"]) < n_seeds and s < first_seed + 3 * n_seeds:
         s += 1
@@ -163,10 +167,11 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
         chip.advance(2e-3)
         w_after = chip.true_weights()
         start = chip.counters.snapshot()
-        compensate_drift(chip, prep.model, ref, rounds=rounds)
-        c = correct(chip, target[None], prep.model, grad=model_gradient(prep.model, target[None]), max_steps=max_steps,
-                    stop_bits=None, eta=eta, patience=max_steps)
-        r = c.result
+        comp = compensate_drift(chip, prep.model, ref, rounds=rounds)
+        grad = model_gradient(prep.model, target[None], sign=comp["branch_sign"])
+        c = correct(chip, target[None], prep.model, grad=grad, max_steps=max_steps, stop_bits=None, eta=eta,
+                    patience=max_steps)
+        r, report = check_result(c.result, prep.model, chip.limits)
         it = int(r.iterations_to(9.0)[0])
         # bench time to 9 bit: compensation + the ChiL iterations up to the first 9-bit reading
         per_iter = r.counters.bench_time_s / max(len(r.history), 1)  # mean cost of one ChiL iteration
@@ -179,11 +184,15 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
         out["bits_after_step"].append(float(bit_precision(w_after, target[None], axis=None)))
         out["bits_final"].append(r.bits)
         out["histories"].append(r.history.bits[:, 0].tolist())
+        out["mirrored_rings"].append(int(np.sum(comp["mirrored"])))
+        out["infeasible_rings"].append([d.as_dict() for d in report.rings])
     ok = [u for u in out["updates_to_9bit"] if u >= 0]
     never = np.where(np.asarray(out["updates_to_9bit"]) < 0, np.inf, out["updates_to_9bit"])  # never reached: +inf
     med = float(np.median(never)) if len(never) else np.inf
     out["median_updates_to_9bit"] = med if np.isfinite(med) else None
     out["reached_fraction"] = len(ok) / len(out["seeds"])
+    out["infeasible_seeds"] = [s for s, rings in zip(out["seeds"], out["infeasible_rings"])
+                               if any(d["reason"] != "NOT_CONVERGED" for d in rings)]
     times = [t for t in out["bench_time_to_9bit_s"] if t is not None]
     out["median_bench_time_to_9bit_s"] = float(np.median(times)) if times else None
     return out
@@ -220,7 +229,8 @@ def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
     rec = [recovery(step_C=s, n_seeds=cfg.recovery_seeds, first_seed=cfg.seed) for s in cfg.recovery_steps_C]
     for r in rec:
         log(f"recovery from {r['step_C']:+.1f} degC: median {r['median_updates_to_9bit']} heater updates to 9 bit "
-            f"({r['reached_fraction']:.2f} of seeds reached 9 bit; skipped seeds: {sorted(r['skipped_seeds'])})")
+            f"({r['reached_fraction']:.2f} of seeds reached 9 bit; target out of reach after the step: seeds "
+            f"{r['infeasible_seeds']}; skipped seeds: {sorted(r['skipped_seeds'])})")
     curves = tuning_curves(prep, seed=cfg.seed)
     return {"config": {**cfg.__dict__, "chil_options": dict(cfg.chil_options)}, "records": records, "recovery": rec, "feasible_range": feasible_range(records),
             "tuning_curves": curves, "model": prep.model.to_json()}
