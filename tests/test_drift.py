@@ -71,11 +71,31 @@ def test_chil_with_22C_model_stays_precise_while_the_lut_fails(paper_prepared):
     assert at2 < 3.0 < at0
 
 
+def test_a_branch_switch_is_not_mistaken_for_a_common_mode_change(paper_prepared):
+    """+1.5 degC after realignment: rings whose resonance cannot go blue enough jump to the right branch.
+
+    The jump's crosstalk moves the neighbours' weights; the common-mode check used to take that for a
+    coupling change and undo the switch, leaving the ring held at P = 0 (7.5 bit instead of 9.5)."""
+    targets = random_targets(np.random.default_rng(1), (60, 4, 4))
+    rec = chil_at_offset(paper_prepared, targets, delta_T_C=1.5, method="chil+realign", seed=0)
+    assert rec["bits"] > 9.2 and rec["infeasible_rings"]["NOT_CONVERGED"] == 0
+
+
 def test_recovery_from_a_step_reaches_9_bits():
     rec = recovery(step_C=-2.0, n_seeds=2)
     assert rec["reached_fraction"] == 1.0
     assert all(a < 6 for a in rec["bits_after_step"])  # the step really broke the programming
     assert all(u >= 2 for u in rec["updates_to_9bit"])  # compensation rounds are counted
+
+
+def test_recovery_from_a_warm_step_mirrors_rings_and_names_the_unreachable_ones():
+    rec = recovery(step_C=2.0, n_seeds=2, first_seed=4)  # seed 4: all reachable; seed 5: rings (1, 0), (3, 0) not
+    assert rec["seeds"] == [4, 5]
+    assert 0 < rec["updates_to_9bit"][0] <= 6
+    assert rec["updates_to_9bit"][1] == -1 and rec["infeasible_seeds"] == [5]
+    rings = rec["infeasible_rings"][1]
+    assert [r["index"] for r in rings] == [[0, 1, 0], [0, 3, 0]]
+    assert all(r["reason"] == "PAST_LASER" and r["weight"] > r["target"] for r in rings)
 
 
 def test_right_branch_switch_three_phases():

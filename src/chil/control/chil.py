@@ -294,7 +294,10 @@ class ChilOptimizer:
         eligible = (s.fault == health.HEALTHY) & usable & (w_pred > 0.1) & (s.invalid == 0) & small
         n_min = max(2, int(np.ceil(0.5 * w.shape[-2])))
         m, _ = health.common_mode_factor(w, w_pred, eligible, threshold=self.common_mode_threshold, min_rows=n_min)
-        return np.any(m != 1.0, axis=-1) & s.active & ~s.cm_verify & (s.cm_quiet == 0)
+        # a branch switch is a deliberate jump of one heater: its crosstalk breaks the neighbours' linear
+        # predictions, and going back would undo the switch, so a trial that just switched is not suspected
+        switched = np.any(s.just_switched, axis=(-2, -1))
+        return np.any(m != 1.0, axis=-1) & s.active & ~s.cm_verify & (s.cm_quiet == 0) & ~switched
 
     def _confirm_common_mode(self, s: ChilState, w, usable):
         """Re-measurement at the controls of the last reading before the suspected change: exact factors.
