@@ -46,6 +46,21 @@ def test_power_iteration_batched_trials_stop_independently(rng):
     assert s.iterations[0] < s.iterations[1]
 
 
+def test_before_rayleigh_runs_once_between_the_iterations_and_the_last_product(rng):
+    a = random_symmetric(rng, (3, 3), low=0.0, high=1.0)
+    calls = []
+    op = _Digital(a)
+
+    def matvec(v):
+        calls.append("product")
+        return op.matvec(v)
+
+    res = power_iterate(matvec, rng.standard_normal(3), tolerance=1e-12, max_iterations=50,
+                        before_rayleigh=lambda: calls.append("hook"))
+    assert calls.count("hook") == 1 and calls[-2:] == ["hook", "product"]
+    assert len(calls) == res.iterations + 2
+
+
 def test_start_vector_validation():
     with pytest.raises(ValueError, match="non-zero"):
         PowerIteration(lambda v: v).init(np.zeros(3))

@@ -171,3 +171,23 @@ def test_matrix_reapplies_its_controls_after_another_was_programmed(paper_range)
     x = rng.uniform(-1, 1, (1, 4))
     np.testing.assert_allclose(pm.matvec(x), pm.digital(x), atol=0.05)
     np.testing.assert_array_equal(chip.controls(), pm.tiles[0].p_mA2)
+
+
+def test_correct_takes_out_a_temperature_step(paper_range):
+    """A few model-started ChiL steps restore a bank that a 0.01 K step moved, and cost readings."""
+    from chil.control.weights import read_weights
+    from chil.metrics import bit_precision
+    from chil.twin.ambient import StepTemperature
+
+    prep, tr = paper_range
+    a = np.random.default_rng(6).uniform(-1, 1, (4, 4, 4))
+    chip = trial_chip(prep, 4, seed=14)
+    pm = PhotonicMatrix.program(chip, a, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=tr)
+    chip.ambient = StepTemperature(after_K=0.01, at_s=chip.time_s)
+    target = pm.tiles[0].target
+    before = bit_precision(chip.true_weights(), target, axis=None)
+    cost = pm.correct(model=prep.model, max_steps=3)
+    after = bit_precision(chip.true_weights(), target, axis=None)
+    assert before < 8.0 and after > 9.0
+    assert cost.readings == 4 * chip.cols  # three steps + the first reading, identity inputs
+    np.testing.assert_array_equal(chip.controls(), pm.tiles[0].p_mA2)

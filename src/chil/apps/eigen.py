@@ -109,12 +109,18 @@ def rayleigh_quotient(v, av) -> np.ndarray:
     return np.sum(v * np.asarray(av, dtype=float), axis=-1) / np.sum(v * v, axis=-1)
 
 
-def power_iterate(matvec, v0, **options) -> PowerResult:
-    """Run :class:`PowerIteration` to the end; the eigenvalue is the Rayleigh quotient (one more product)."""
+def power_iterate(matvec, v0, *, before_rayleigh: Callable[[], None] | None = None, **options) -> PowerResult:
+    """Run :class:`PowerIteration` to the end; the eigenvalue is the Rayleigh quotient (one more product).
+
+    ``before_rayleigh()`` is called between the last iteration and that product, e.g. to
+    correct a drifting bank (:meth:`chil.apps.mvm.PhotonicMatrix.correct`).
+    """
     it = PowerIteration(matvec, **options)
     s = it.init(v0)
     while not it.done(s):
         s = it.step(s)
+    if before_rayleigh is not None:
+        before_rayleigh()
     return it.result(s, value=rayleigh_quotient(s.v, matvec(s.v)))
 
 
@@ -134,7 +140,8 @@ class Decomposition:
 
 
 def eigen_decompose(make_operator: Callable[[np.ndarray], object], matrix, *, rng: np.random.Generator,
-                    n_pairs: int | None = None, rayleigh: str = "chip", **options) -> Decomposition:
+                    n_pairs: int | None = None, rayleigh: str = "chip",
+                    before_rayleigh: Callable[[object], None] | None = None, **options) -> Decomposition:
     """All eigenpairs by power iteration and deflation A <- A - lambda v v^T.
 
     ``make_operator(A)`` returns an object with ``matvec`` (e.g. programs A on the chip and
@@ -142,6 +149,9 @@ def eigen_decompose(make_operator: Callable[[np.ndarray], object], matrix, *, rn
     deflated matrix. Start vectors are standard-normal draws from ``rng``.
     ``rayleigh``: "chip" computes A v of eq. 5 with the operator (every product on the chip);
     "exact" uses the known (deflated) matrix digitally for that one product.
+    ``before_rayleigh(op)`` is called with each pair's operator before its Rayleigh product
+    (e.g. ``lambda op: op.correct(model=model)``: a few ChiL steps against the drift that
+    the power iterations' bench time let accumulate).
     """
     if rayleigh not in ("chip", "exact"):
         raise ValueError(f"rayleigh must be 'chip' or 'exact', got {rayleigh!r}")
@@ -156,7 +166,8 @@ def eigen_decompose(make_operator: Callable[[np.ndarray], object], matrix, *, rn
     current = a.copy()
     for _ in range(n_pairs):
         op = make_operator(current)
-        res = power_iterate(op.matvec, rng.standard_normal(a.shape[:-1]), **options)
+        hook = None if before_rayleigh is None else (lambda op=op: before_rayleigh(op))
+        res = power_iterate(op.matvec, rng.standard_normal(a.shape[:-1]), before_rayleigh=hook, **options)
         if rayleigh == "exact":
             res = dataclasses.replace(res, value=rayleigh_quotient(res.vector, np.einsum("...ij,...j->...i", current, res.vector)))
         values.append(res.value)

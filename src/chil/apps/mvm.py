@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from chil.chip import Chip, Counters
-from chil.control import program_chil
+from chil.control import program_chil, tracking
 from chil.control.model import OneRingModel
 from chil.control.result import ProgramResult
 from chil.control.weights import read_weights
@@ -233,6 +233,24 @@ class PhotonicMatrix:
                 self.chip.set_controls(tile.p_mA2)
                 corrected.append(i)
         return {"bits": bits, "corrected": corrected, "cost": self.chip.counters.since(start)}
+
+    def correct(self, *, model: OneRingModel, max_steps: int = 3, n_average: int | None = None) -> Counters:
+        """A few ChiL steps on every tile from where it is (no identity reading first, no threshold).
+
+        For a bank in use between its programming and a product that must be exact (e.g. the
+        eigen-solver's Rayleigh quotient): the steps start with the one-ring model's slope at the
+        measured weights (:func:`chil.control.tracking.correct`), so three are enough to take out
+        the drift of a few seconds. Readings are averaged ``n_average`` times (default: the
+        programming's). Returns the cost.
+        """
+        start = self.chip.counters.snapshot()
+        n_avg = self.program_average if n_average is None else n_average
+        for i, tile in enumerate(self.tiles):
+            self._use_tile(i)
+            c = tracking.correct(self.chip, tile.target, model, max_steps=max_steps, n_average=n_avg, patience=max_steps)
+            tile.p_mA2 = np.asarray(self.chip.controls()).copy()
+            tile.result = c.result
+        return self.chip.counters.since(start)
 
     # .............................................................................. products
     @property
