@@ -82,9 +82,12 @@ def fig4_cmd(out, quick, seed, n_average, entries, sizes, matrices, correct_step
               help="images between identity-input monitorings of the bank")
 @click.option("--ramp", "ramp_K_per_s", type=float, default=0.01, show_default=True,
               help="temperature ramp during inference, K/s")
+@click.option("--n-average", type=click.IntRange(1, 100_000), default=None,
+              help="readings averaged per patch product (default: the twin's n_average, 1)")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE", help="override a twin parameter")
 @handle_errors
-def fig5_cmd(out, quick, seed, mnist_dir, download_url, n_test, epochs, monitor_every, ramp_K_per_s, params):
+def fig5_cmd(out, quick, seed, mnist_dir, download_url, n_test, epochs, monitor_every, ramp_K_per_s, n_average,
+             params):
     """MNIST photonic neural network: convolution on the bank, FC layers digital (Fig. 5)."""
     from chil.experiments.fig5 import run_fig5
 
@@ -95,7 +98,7 @@ def fig5_cmd(out, quick, seed, mnist_dir, download_url, n_test, epochs, monitor_
             raise ValueError("--download needs --mnist-dir (where to put the files)")
         download(mnist_dir, base_url=download_url)
     rec = run_fig5(out=Path(out), quick=quick, seed=seed, mnist_dir=mnist_dir, n_test=n_test, epochs=epochs,
-                   monitor_every=monitor_every, ramp_K_per_s=ramp_K_per_s,
+                   monitor_every=monitor_every, ramp_K_per_s=ramp_K_per_s, n_average=n_average,
                    params=build_params("paper-4x4", None, None, params), command=_command_line())
     click.echo(f"data: train {rec['data']['train']}; test {rec['data']['test']}")
     click.echo(f"digital accuracy {rec['digital_accuracy']:.1%}, photonic accuracy {rec['photonic_accuracy']:.1%}, "
