@@ -12,7 +12,13 @@ once from the measured weights, crosstalk compensated by the loop) but changes t
   efficiency plus the crosstalk it feels) is learned from the last two iterations, as
   eq. 1 does for dW/dP, and clamped to [gamma / 2, 2 gamma]; a secant of the wrong sign
   means the ring sits on the other side of its resonance (e.g. after a temperature
-  change), and its branch is flipped, so the next step brings it back to the left branch;
+  change), and its branch is flipped, so the next step brings it back to the branch it aims at;
+* **right-branch switch** (Supplementary 7, as paper-ChiL): a ring held at P = 0 whose weight
+  is still below target (the neighbours' heat has pushed it too close to, or past, its laser)
+  cannot reach its target on the left branch; it then aims at the right branch (resonance red
+  of the laser, weight rising with P) and jumps there in one model-shaped step, from its signed
+  detuning to minus the target's detuning (paper-ChiL jumps to the fixed P = p_switch_mA2; on
+  the 1 024-ring bank both took the same iterations, the model step heats the neighbours less);
 * **averaging that grows near convergence**: readings are averaged ``n_average`` times
   once the measured precision passes ``average_from_bits`` (noise falls as 1/sqrt(n)).
 
@@ -58,6 +64,7 @@ class ShapedState:
     d_prev: np.ndarray | None
     slope: np.ndarray  # d delta / dP per ring (nm/mA^2), positive
     branch: np.ndarray  # +1: resonance blue of the laser (left branch), -1: red of it (right branch)
+    aim: np.ndarray  # branch each ring converges on: +1 left (default), -1 right (after a right-branch switch)
     active: np.ndarray
     trial_status: np.ndarray
     trial_iterations: np.ndarray
@@ -81,7 +88,7 @@ class ShapedChil:
     n_average, average_from_bits : readings averaged once the precision passes this.
     first_margin_nm : extra blue detuning of the first step for rings found near their dip bottom.
     flip_min_nm : detuning change (nm, several times its reading noise) needed before a wrong-sign
-        secant flips a ring's branch.
+        secant flips a ring's branch; the ring's own step, gamma |dP|, must also exceed it.
     """
 
     def __init__(self, model: OneRingModel, target, limits, *, eta: float = 0.9, target_bits: float | None = None,
@@ -114,6 +121,7 @@ class ShapedChil:
         trials = p0.shape[:-2]
         return ShapedState(k=0, p_mA2=self.limits.clip(p0), p_prev=None, d_prev=None,
                            slope=np.full(p0.shape, self.model.gamma_nm_per_mA2), branch=np.ones(p0.shape),
+                           aim=np.ones(p0.shape),
                            active=np.ones(trials, bool),
                            trial_status=np.full(trials, None, dtype=object), trial_iterations=np.zeros(trials, int),
                            best_rmse=np.full(trials, np.inf), since_best=np.zeros(trials, int))
@@ -133,27 +141,16 @@ class ShapedChil:
         status = np.where((status == None) & ~improved & (state.since_best + 1 >= self.patience),  # noqa: E711
                           Status.NO_PROGRESS, status)
         status = np.where((status == None) & (state.k >= self.max_iterations), Status.MAX_ITERATIONS, status)  # noqa: E711
-        g = self.model.gamma_nm_per_mA2
-        branch = state.branch
-        d = branch * self.detuning_nm(w)  # signed detuning: laser - resonance (nm)
-        slope = state.slope
-        if state.p_prev is not None:
-            dp = p - state.p_prev
-            ok = np.abs(dp) > 0.05
-            with np.errstate(divide="ignore", invalid="ignore"):
-                s_new = np.where(ok, (state.d_prev - d) / np.where(ok, dp, 1.0), slope)
-            # detuning that grows with P: the ring is on the other branch than assumed
-            flip = ok & (s_new < -0.25 * g) & (np.abs(state.d_prev - d) > self.flip_min_nm)
-            branch = np.where(flip, -branch, branch)
-            d = np.where(flip, -d, d)
-            slope = np.clip(np.nan_to_num(np.where(flip, slope, s_new), nan=g), 0.5 * g, 2.0 * g)
-        d_target = self.detuning_nm(self.target)
+        d = state.branch * self.detuning_nm(w)  # signed detuning: laser - resonance (nm)
+        branch, d, slope = self._secant(state, p, d)
+        d_target = state.aim * self.detuning_nm(self.target)  # signed detuning wanted (nm)
         if state.p_prev is None:
             # near the dip bottom the branch is ambiguous: aim the first step further blue so a ring
             # that was in fact just red of its laser also lands on the left branch
             d_target = d_target + np.where(np.abs(d) < self.first_margin_nm, self.first_margin_nm, 0.0)
+        aim, d_target = self._right_branch_switch(p, d, d_target, state.aim)
         p_next = self.limits.clip(p + self.eta * (d - d_target) / slope)
-        # the step aims at the left branch: a ring planned to cross its resonance is expected there next
+        # the step aims at a branch: a ring planned to cross its resonance is expected there next
         # (the planned detuning after the step as applied, i.e. after clipping to the heater limits)
         branch = np.where(d - slope * (p_next - p) > 0, 1.0, -1.0)
         stopping = state.active & (status != None)  # noqa: E711
@@ -161,14 +158,50 @@ class ShapedChil:
         frozen = ~active[..., None, None]
         n_avg = self.n_average if np.any(bits[state.active] >= self.average_from_bits) else state.n_average
         return ShapedState(
-            k=state.k + 1, p_mA2=np.where(frozen, p, p_next), p_prev=p, d_prev=d, slope=slope, branch=branch,
-            active=active,
+            k=state.k + 1, p_mA2=np.where(frozen, p, p_next), p_prev=p, d_prev=d, slope=slope,
+            branch=np.where(frozen, state.branch, branch), aim=np.where(frozen, state.aim, aim), active=active,
             trial_status=np.where(stopping, status, state.trial_status),
             trial_iterations=np.where(state.active, state.k, state.trial_iterations),
             best_rmse=np.where(improved, r, state.best_rmse), since_best=np.where(improved, 0, state.since_best + 1),
             n_average=n_avg, history_p=state.history_p + (p.copy(),), history_w=state.history_w + (w.copy(),),
             history_rmse=state.history_rmse + (r,),
         )
+
+    def _secant(self, state: ShapedState, p, d):
+        """Per-ring slope d delta / dP (nm/mA^2) from the last two iterations, and branch flips.
+
+        ``p`` controls (mA^2) and ``d`` signed detuning (nm) under the assumed branch. The slope is
+        clamped to [gamma / 2, 2 gamma]. A detuning that grows with P (secant below -gamma / 4) means
+        the ring is on the other branch: its branch and ``d`` are flipped. A flip is only trusted
+        where both the ring's own step, gamma |dP|, and the change of detuning exceed
+        ``flip_min_nm``: a smaller step is swamped by the neighbours' heat and the reading noise.
+        Returns (branch, d, slope).
+        """
+        g = self.model.gamma_nm_per_mA2
+        if state.p_prev is None:
+            return state.branch, d, state.slope
+        dp = p - state.p_prev
+        ok = np.abs(dp) > 0.05
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_new = np.where(ok, (state.d_prev - d) / np.where(ok, dp, 1.0), state.slope)
+        flip = (ok & (g * np.abs(dp) > self.flip_min_nm) & (s_new < -0.25 * g)
+                & (np.abs(state.d_prev - d) > self.flip_min_nm))
+        slope = np.clip(np.nan_to_num(np.where(flip, state.slope, s_new), nan=g), 0.5 * g, 2.0 * g)
+        return np.where(flip, -state.branch, state.branch), np.where(flip, -d, d), slope
+
+    def _right_branch_switch(self, p, d, d_target, aim):
+        """Rings held at P = 0 that need still more blue detuning aim at the right branch instead.
+
+        ``p`` controls (mA^2), ``d`` measured signed detuning and ``d_target`` the wanted one (nm,
+        laser - resonance). A left-aiming ring at P = 0 (within 1e-9 mA^2) with d < d_target would
+        need P < 0: its target is not reachable on the left branch. It switches to the right
+        branch, whose wanted detuning is minus the target's. Returns the new aim (+1 / -1) and
+        the wanted signed detuning.
+        """
+        switch = (aim > 0) & (p <= 1e-9) & (d < d_target)
+        aim = np.where(switch, -1.0, aim)
+        d_target = np.where(switch, -self.detuning_nm(self.target), d_target)
+        return aim, d_target
 
     def result(self, state: ShapedState, *, counters: Counters, calibration: Counters | None = None) -> ProgramResult:
         if not state.history_w:
