@@ -18,7 +18,7 @@ once from the measured weights, crosstalk compensated by the loop) but changes t
   cannot reach its target on the left branch; it then aims at the right branch (resonance red
   of the laser, weight rising with P) and jumps there in one model-shaped step, from its signed
   detuning to minus the target's detuning (paper-ChiL jumps to the fixed P = p_switch_mA2; on
-  the 1 024-ring bank both took the same iterations, the model step heats the neighbours less);
+  the 1 024-ring bank, 4 target sets of 4 trials, both took the same iterations to 9 bits);
 * **averaging that grows near convergence**: readings are averaged ``n_average`` times
   once the measured precision passes ``average_from_bits`` (noise falls as 1/sqrt(n)).
 
