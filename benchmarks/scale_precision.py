@@ -1,6 +1,6 @@
 """Precision and iterations of paper-ChiL and chil-shaped against bank size, from a cold chip.
 
-Run:  /work/venv/bin/python benchmarks/scale_precision.py --rings 1024,8192,65536 --trials 2 \
+Run:  /work/venv/bin/python benchmarks/scale_precision.py --rings 1024,8192,65536 --trials 4 \
           --out benchmarks/scale_precision.json
 
 One JSON line per bank (banks from chil.experiments.scale.SCALE_BANKS, generator overrides
