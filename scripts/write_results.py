@@ -75,6 +75,12 @@ def fig3_section() -> str:
     s3 = load("figures/figs3.json")
     fr = d["feasible_range"]
     lo_c = min(chil[t]["bits"] for t in chil)
+    meds = [rec[t]["median_updates_to_9bit"] for t in (2.0, -2.0)]
+    met = all(m is not None and m <= 5 for m in meds)
+    out_of_reach = ", ".join(f"{t:+.0f} degC: {rec[t].get('infeasible_seeds', [])}" for t in (2.0, -2.0))
+    recovery_note = (f"Recovery {'meets' if met else 'does not meet'} the issue's 5 updates (median) at both steps; "
+                     f"seeds whose target the feasibility check finds out of reach after the step (counted as never "
+                     f"in the median): {out_of_reach}.")
     return f"""## Fig. 3 and Fig. S3 — temperature drift
 
     chil reproduce fig3 --out docs/figures            # about 5 min
@@ -94,7 +100,7 @@ Model and initialisation at 22 degC, reused unchanged; 100 targets x 3 per offse
 | Fig. S3 at +2 degC, target 0.9367: final weight | 0.9365 | {s3['final_weight']:.4f} (right-branch switch: {s3['switched']}) |
 | feasible range (all targets), paper-4x4 / gen-8x8 | - | {fr['paper-4x4']['all_feasible_C']} / {fr['gen-8x8']['all_feasible_C']} degC |
 
-Recovery at +2 degC needs more than the issue's 5 updates. Details, the +-5 degC sweep, the
+{recovery_note} Details, the +-5 degC sweep, the
 feasibility diagnosis and continuous tracking: [drift.md](drift.md).
 """
 
@@ -106,13 +112,17 @@ def fig4_section() -> str:
         f"| {n}x{n} | {s['tiles']} | {s['n_matrices']} | {s['eigvec_error_mean']:.2g} | {s['eigval_error_mean']:.2g} | "
         f"{s['decomposition_error_mean']:.2g} |" for n, s in sorted(d["sizes"].items(), key=lambda kv: int(kv[0])))
     p = d["paper"]
+    steps = d.get("correct_steps_before_rayleigh", 0)
+    worse = s4["eigval_error_mean"] > p["eigval_error_mean"]
+    verdict = ("worse than the paper's (it is first order in the bank's error at the moment of the product, "
+               "and the chip's temperature wander sets that floor)" if worse else "no worse than the paper's")
     return f"""## Fig. 4 — eigen-solver
 
     chil reproduce fig4 --out docs/figures            # about 4 min
 
-Power iteration with every product on the chip (100 readings averaged), Rayleigh quotient on the
-chip, deflation with each deflated matrix programmed again; random symmetric matrices with
-entries in [0, 1]; eq. 8 as an RMS.
+Power iteration with every product on the chip ({d['n_average']} readings averaged), Rayleigh quotient on
+the chip after {steps} ChiL correction steps, deflation with each deflated matrix programmed again;
+random symmetric matrices with entries in [0, 1]; eq. 8 as an RMS.
 
 | 4x4, mean over {s4['n_matrices']} matrices | paper | twin |
 |---|---|---|
@@ -124,8 +134,8 @@ entries in [0, 1]; eq. 8 as an RMS.
 |---|---|---|---|---|---|
 {rows}
 
-The eigenvalue error is worse than the paper's (it is first order in the bank's programming
-error); with the chip's eigenvector and the exact matrix it is {s4['eigval_error_mean_exact_rayleigh']:.2g}. Details, the MVM
+The eigenvalue error is {verdict}; with the chip's eigenvector and the exact matrix it is
+{s4['eigval_error_mean_exact_rayleigh']:.2g}. Details (and the same run without temperature wander), the MVM
 error against numpy and signed matrices: [computing.md](computing.md).
 """
 
@@ -145,6 +155,16 @@ def fig5_section() -> str:
     paper = ("97.0 % / 97.0 %", "True", "no pixel error", "1000", "-")
     rows = "\n".join(f"| {n} | {p} | {x} | {y} |" for n, p, x, y in zip(names, paper, ca, cb))
     ra, rb = a["temperature_ramp"], b["temperature_ramp"]
+    notes = []
+    for name, d in (("A", a), ("B", b)):
+        diff = d.get("differing_images", [])
+        if diff:
+            margins = ", ".join(f"{x['digital_margin']:.3g}" for x in diff)
+            notes.append(f"On {name} the {len(diff)} differing prediction(s) are images whose two top digital logits "
+                         f"differ by {margins} (median over the test images "
+                         f"{d['digital_margin_quantiles']['0.5']:.3g}): near-ties that a conv-output error of "
+                         f"{d['max_conv_difference']:.2g} at most can flip.")
+    note = ("\n" + " ".join(notes) + "\n") if notes else ""
     return f"""## Fig. 5 — photonic neural network on MNIST
 
     chil reproduce fig5 --out docs/figures                                        # A
@@ -157,7 +177,7 @@ The paper trained on 50 000 images, hence its higher accuracy; the network is Su
 | | paper | A | B |
 |---|---|---|---|
 {rows}
-
+{note}
 Under a {ra['rate_K_per_s']} K/s ramp during inference, with identity-input monitoring and ChiL
 correction: A {ra['monitored']['photonic_accuracy']:.1%} (identical: {ra['monitored']['confusion_identical']}),
 B {rb['monitored']['photonic_accuracy']:.1%} (identical: {rb['monitored']['confusion_identical']},

@@ -88,7 +88,15 @@ def test_cli_reproduce_fig5_small_run(tmp_path):
     assert 0 <= rec["photonic_accuracy"] <= 1 and 0 <= rec["digital_accuracy"] <= 1
     assert isinstance(rec["confusion_identical"], bool)
     assert sum(map(sum, rec["confusion_digital"])) == 10
+    assert len(rec["differing_images"]) == rec["predictions_differing"]
+    assert all(d["digital"] != d["photonic"] and d["digital_margin"] >= 0 for d in rec["differing_images"])
     assert (out / "fig5b_confusion.png").is_file()
+
+
+def test_logit_margin_is_top_minus_runner_up():
+    from chil.experiments.fig5 import _margins
+
+    np.testing.assert_allclose(_margins(np.array([[0.0, 3.0, 1.0], [2.0, 2.0, -1.0]])), [2.0, 0.0])
 
 
 def test_cli_fig5_download_needs_a_folder(tmp_path):

@@ -72,14 +72,26 @@ def _inference(prep, net, t_range, x, *, seed, ramp_K_per_s, monitor_every, min_
     return conv, run, time.process_time() - t0
 
 
+def _margins(logits) -> np.ndarray:
+    """Top logit minus the runner-up, per image."""
+    top2 = np.sort(np.asarray(logits), axis=1)[:, -2:]
+    return top2[:, 1] - top2[:, 0]
+
+
 def _compare(net, run, digital_conv, digital_pred, labels):
-    pred = pnn.head_logits(net, run.outputs).argmax(1)
+    logits = pnn.head_logits(net, run.outputs)
+    pred = logits.argmax(1)
     cm = pnn.confusion_matrix(labels, pred)
+    digital_margin = _margins(pnn.head_logits(net, digital_conv))
+    differing = [{"image": int(i), "label": int(labels[i]), "digital": int(digital_pred[i]), "photonic": int(pred[i]),
+                  "digital_margin": float(digital_margin[i])} for i in np.flatnonzero(pred != digital_pred)]
     return pred, {
         "photonic_accuracy": float(np.mean(pred == labels)),
         "confusion_photonic": cm,
         "confusion_identical": bool(np.array_equal(cm, pnn.confusion_matrix(labels, digital_pred))),
         "predictions_differing": int(np.sum(pred != digital_pred)),
+        "differing_images": differing[:20],  # digital_margin: the digital top logit minus the runner-up
+        "digital_margin_quantiles": {q: float(np.quantile(digital_margin, float(q))) for q in ("0.001", "0.01", "0.5")},
         "max_conv_difference": float(np.max(np.abs(run.outputs - digital_conv))),
         "rms_conv_difference": float(np.sqrt(np.mean((run.outputs - digital_conv) ** 2))),
         "conv_output_range": float(np.ptp(digital_conv)),
