@@ -132,6 +132,19 @@ def test_cli_reproduce_fig4_writes_record(tmp_path):
     assert (out / "fig4b_errors.png").is_file() and (out / "fig4cd_example.png").is_file()
 
 
+def test_fit_scaling_halves_the_eigenvalue_error_of_non_negative_matrices(paper_prepared):
+    """Same matrices, chip and noise; 'fit' maps [min A, max A] onto the whole transmission window."""
+    from chil.apps.mvm import measure_range
+    from chil.experiments.fig4 import solve_size
+    from chil.experiments.pipeline import trial_chip
+
+    prep = paper_prepared
+    tr = measure_range(trial_chip(prep, 1, seed=21), prep.model, p0_mA2=prep.init.p_mA2, n_average=100)
+    err = {s: solve_size(prep, tr, n=4, n_matrices=16, seed=3, n_average=100, low=0.0, high=1.0, tolerance=1e-7,
+                         max_iterations=200, scaling=s)["eigval_error_mean"] for s in ("paper", "fit")}
+    assert err["fit"] < 0.75 * err["paper"]
+
+
 def test_cli_fig4_bad_entries_is_bad_input(tmp_path):
     from click.testing import CliRunner
 

@@ -84,22 +84,47 @@ class _IdealChip:
         return self.p @ x
 
 
-def _ideal_matrix(a, rows, cols, t_range):
+def _ideal_matrix(a, rows, cols, t_range, scaling="paper"):
     """PhotonicMatrix on the ideal chip with each tile's controls = its exact transmissions."""
-    from chil.apps.mvm import _Tile
+    from chil.apps.mvm import _Tile, tile_mapping
 
     chip = _IdealChip(rows, cols)
     scale = np.max(np.abs(a))
     tiles = []
     for rs, cs in tile_slices(a.shape, rows=rows, cols=cols):
-        wt = np.zeros((rows, cols))
-        wt[: rs.stop - rs.start, : cs.stop - cs.start] = a[rs, cs] / scale
-        t = to_transmission(wt, k=t_range.k, b=t_range.b)
-        tiles.append(_Tile(rs, cs, t, None, t))
+        gain, offset = tile_mapping(a[rs, cs], t_range=t_range, scaling=scaling, matrix_scale=scale)
+        t = np.full((rows, cols), 0.5 * (t_range.t_min + t_range.t_max))
+        t[: rs.stop - rs.start, : cs.stop - cs.start] = (a[rs, cs] - offset) / gain
+        tiles.append(_Tile(rs, cs, t, None, t, np.asarray(gain), np.asarray(offset)))
     from chil.chip import Counters
 
-    return PhotonicMatrix(chip, a, scale=np.asarray(scale), t_range=t_range, tiles=tiles, n_average=None,
+    return PhotonicMatrix(chip, a, scaling=scaling, t_range=t_range, tiles=tiles, n_average=None,
                           programming=Counters()), chip
+
+
+@pytest.mark.parametrize("scaling", ["paper", "fit"])
+def test_both_scalings_give_the_exact_product_on_an_ideal_bank(rng, scaling):
+    a = rng.uniform(0.2, 1.0, size=(6, 5))  # non-negative, not spanning a symmetric range
+    pm, _ = _ideal_matrix(a, 4, 4, TransmissionRange(0.05, 0.9), scaling)
+    x = rng.normal(size=(5, 3))
+    np.testing.assert_allclose(pm.matmat(x), a @ x, atol=1e-10)
+
+
+def test_fit_scaling_uses_the_whole_transmission_window(rng):
+    from chil.apps.mvm import tile_mapping
+
+    tr = TransmissionRange(0.05, 0.9)
+    a = rng.uniform(0.0, 1.0, size=(4, 4))
+    gain_fit, off_fit = tile_mapping(a, t_range=tr, scaling="fit")
+    t = (a - off_fit) / gain_fit
+    assert t.min() == pytest.approx(0.05) and t.max() == pytest.approx(0.9)
+    gain_paper, _ = tile_mapping(a, t_range=tr, scaling="paper", matrix_scale=np.max(np.abs(a)))
+    # the bank's error in T is multiplied by the gain: about half as large for a non-negative matrix
+    assert gain_fit / gain_paper == pytest.approx((a.max() - a.min()) / (2 * a.max()))
+    g_const, o_const = tile_mapping(np.full((4, 4), 0.3), t_range=tr, scaling="fit")
+    assert g_const > 0 and 0.05 <= (0.3 - o_const) / g_const <= 0.9
+    with pytest.raises(ValueError, match="scaling must be one of"):
+        tile_mapping(a, t_range=tr, scaling="log")
 
 
 def test_tiled_signed_product_is_exact_on_an_ideal_bank(rng):

@@ -141,6 +141,32 @@ class _Tile:
     p_mA2: np.ndarray
     result: ProgramResult
     target: np.ndarray  # transmissions T of this tile (batch..., rows, cols)
+    gain: np.ndarray  # (batch...): A_tile = gain * T + offset, entry by entry
+    offset: np.ndarray
+
+
+SCALINGS = ("paper", "fit")
+
+
+def tile_mapping(a_tile, *, t_range: TransmissionRange, scaling: str, matrix_scale=None) -> tuple:
+    """(gain, offset), each (batch...), of the map A = gain * T + offset for one tile's entries.
+
+    "paper" (Supplementary 8): the whole matrix is divided by max|A| (``matrix_scale``) into
+    W in [-1, 1] and W = k T + b, so gain = max|A| k and offset = max|A| b.
+    "fit": the tile's own [min A, max A] is mapped onto [t_min, t_max]: a matrix that does not
+    span a symmetric range (e.g. non-negative) uses the whole transmission window, so the
+    bank's error in T is multiplied by a smaller gain (half as large for A >= 0).
+    """
+    if scaling not in SCALINGS:
+        raise ValueError(f"scaling must be one of {', '.join(map(repr, SCALINGS))}, got {scaling!r}")
+    k, b = t_range.k, t_range.b
+    if scaling == "paper":
+        s = np.where(matrix_scale > 0, matrix_scale, 1.0)
+        return s * k, s * b
+    lo, hi = np.min(a_tile, axis=(-2, -1)), np.max(a_tile, axis=(-2, -1))
+    span = np.where(hi > lo, hi - lo, np.maximum(np.abs(hi), 1.0))  # a constant tile: any gain > 0 works
+    gain = span / (t_range.t_max - t_range.t_min)
+    return gain, lo - gain * t_range.t_min
 
 
 class PhotonicMatrix:
@@ -151,11 +177,11 @@ class PhotonicMatrix:
     ``digital(x)`` gives the numpy result for comparison.
     """
 
-    def __init__(self, chip: Chip, matrix: np.ndarray, *, scale: np.ndarray, t_range: TransmissionRange,
+    def __init__(self, chip: Chip, matrix: np.ndarray, *, scaling: str, t_range: TransmissionRange,
                  tiles: list, n_average: int | None, programming: Counters, program_average: int | None = None):
         self.chip = chip
         self.matrix = matrix
-        self.scale = scale  # (batch...) max |A| per trial
+        self.scaling = scaling
         self.t_range = t_range
         self.tiles = tiles
         self.n_average = n_average
@@ -167,12 +193,13 @@ class PhotonicMatrix:
     @classmethod
     def program(cls, chip: Chip, matrix, *, model: OneRingModel, p0_mA2, t_range: TransmissionRange,
                 n_average: int | None = None, program_average: int | None = None, min_bits: float | None = None,
-                retries: int = 0, **chil_options) -> "PhotonicMatrix":
+                retries: int = 0, scaling: str = "paper", **chil_options) -> "PhotonicMatrix":
         """Program ``matrix`` (real, any size) on ``chip`` with ChiL, tile by tile.
 
-        The matrix is divided by max |A| (per trial) so its weights span [-1, 1], mapped to
-        transmissions T = (W - b)/k and programmed from ``p0_mA2`` (the initialisation
-        controls). ``retries`` extra ChiL runs, from the controls reached, are made for tiles
+        ``scaling="paper"``: the matrix is divided by max |A| (per trial) so its weights span
+        [-1, 1], mapped to transmissions T = (W - b)/k; ``"fit"``: each tile's own entry range
+        is mapped onto [t_min, t_max] (:func:`tile_mapping`). Programmed from ``p0_mA2`` (the
+        initialisation controls). ``retries`` extra ChiL runs, from the controls reached, are made for tiles
         whose measured precision (read with identity inputs) is below ``min_bits``.
         ``n_average`` readings are averaged per product pass, ``program_average`` (default:
         ``n_average``) per ChiL reading.
@@ -186,15 +213,14 @@ class PhotonicMatrix:
         if a.shape[:-2] != bshape:
             raise ValueError(f"matrix has leading shape {a.shape[:-2]}; this chip runs batch {bshape}")
         scale = np.max(np.abs(a), axis=(-2, -1))
-        safe = np.where(scale > 0, scale, 1.0)
-        w = a / safe[..., None, None]
         start = chip.counters.snapshot()
-        k, b = t_range.k, t_range.b
+        mid = 0.5 * (t_range.t_min + t_range.t_max)
         tiles = []
         for rs, cs in tile_slices(a.shape[-2:], rows=chip.rows, cols=chip.cols):
-            wt = np.zeros(bshape + (chip.rows, chip.cols))  # padding: W = 0 (mid-range transmission)
-            wt[..., : rs.stop - rs.start, : cs.stop - cs.start] = w[..., rs, cs]
-            target = to_transmission(wt, k=k, b=b)
+            gain, offset = tile_mapping(a[..., rs, cs], t_range=t_range, scaling=scaling, matrix_scale=scale)
+            target = np.full(bshape + (chip.rows, chip.cols), mid)  # padding: mid-range transmission
+            tt = (a[..., rs, cs] - offset[..., None, None]) / gain[..., None, None]
+            target[..., : rs.stop - rs.start, : cs.stop - cs.start] = np.clip(tt, t_range.t_min, t_range.t_max)
             res = program_chil(chip, target, model, p0_mA2=np.broadcast_to(p0_mA2, target.shape),
                                n_average=program_average, **chil_options)
             for _ in range(retries):
@@ -204,8 +230,8 @@ class PhotonicMatrix:
                 if np.all(bits >= min_bits):
                     break
                 res = program_chil(chip, target, model, p0_mA2=res.p_mA2, n_average=program_average, **chil_options)
-            tiles.append(_Tile(rs, cs, np.asarray(res.p_mA2).copy(), res, target))
-        return cls(chip, a, scale=scale, t_range=t_range, tiles=tiles, n_average=n_average,
+            tiles.append(_Tile(rs, cs, np.asarray(res.p_mA2).copy(), res, target, gain, offset))
+        return cls(chip, a, scaling=scaling, t_range=t_range, tiles=tiles, n_average=n_average,
                    program_average=program_average, programming=chip.counters.since(start))
 
     # .............................................................................. monitoring
@@ -287,10 +313,10 @@ class PhotonicMatrix:
             raise ValueError(f"input must be finite with shape (..., {n}, N) for a {m} x {n} matrix, got {x.shape}")
         bshape = tuple(self.chip.batch_shape)
         x = np.broadcast_to(x, bshape + x.shape[-2:]) if x.shape[:-2] != bshape else x
-        k, b = self.t_range.k, self.t_range.b
         out = np.zeros(bshape + (m, x.shape[-1]))
         for i, tile in enumerate(self.tiles):
             self._use_tile(i)
+            k, b = tile.gain[..., None], tile.offset[..., None]  # A x = gain T x + offset sum(x), per trial
             nc, nr = tile.cols.stop - tile.cols.start, tile.rows.stop - tile.rows.start
             xt = x[..., tile.cols, :]
             xs = np.max(np.abs(xt), axis=-2)  # (batch..., N): this tile's input scale into [0, 1]
@@ -302,4 +328,4 @@ class PhotonicMatrix:
                     xin[..., :nc] = part[..., c]
                     yt = yt + sign * stretch(self._pass(xin), np.sum(xin, axis=-1), k=k, b=b)
                 out[..., tile.rows, c] += yt[..., :nr] * xs[..., c, None]
-        return out * self.scale[..., None, None]
+        return out

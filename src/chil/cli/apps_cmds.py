@@ -36,9 +36,12 @@ def register(cli):
 @click.option("--correct-steps", type=click.IntRange(0, 100), default=3, show_default=True,
               help="ChiL steps on the bank before each Rayleigh product, against the drift of the power iterations "
                    "(0: none)")
+@click.option("--scaling", type=click.Choice(["paper", "fit"]), default="paper", show_default=True,
+              help="matrix -> transmission map: paper = A / max|A| in [-1, 1] (Supplementary 8); fit = each tile's "
+                   "own entry range onto the whole transmission window")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE", help="override a twin parameter")
 @handle_errors
-def fig4_cmd(out, quick, seed, n_average, entries, sizes, matrices, correct_steps, params):
+def fig4_cmd(out, quick, seed, n_average, entries, sizes, matrices, correct_steps, scaling, params):
     """Eigenvectors/eigenvalues of random symmetric matrices by power iteration on the bank (Fig. 4)."""
     from chil.experiments.fig4 import FULL_SIZES, PAPER, QUICK_SIZES, run_fig4
 
@@ -58,7 +61,7 @@ def fig4_cmd(out, quick, seed, n_average, entries, sizes, matrices, correct_step
         size_map = {n: matrices or default.get(n, 20) for n in ns}
     rec = run_fig4(out=Path(out), quick=quick, seed=seed, n_average=n_average, low=low, high=high, sizes=size_map,
                    params=build_params("paper-4x4", None, None, params), command=_command_line(),
-                   correct_steps=correct_steps)
+                   correct_steps=correct_steps, scaling=scaling)
     click.echo(f"{'n':>3} {'matrices':>8} {'eigvec err':>11} {'eigval err':>11} {'decomp err':>11}")
     for r in rec["sizes"].values():
         click.echo(f"{r['n']:>3} {r['n_matrices']:>8} {r['eigvec_error_mean']:>11.3g} {r['eigval_error_mean']:>11.3g} "

@@ -41,12 +41,13 @@ class _Digital:
 
 
 def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: int, low: float, high: float,
-               tolerance: float, max_iterations: int, correct_steps: int = 3) -> dict:
+               tolerance: float, max_iterations: int, correct_steps: int = 3, scaling: str = "paper") -> dict:
     """Decompose ``n_matrices`` random symmetric n x n matrices on the chip; errors and costs.
 
     ``correct_steps`` ChiL steps on the bank before each Rayleigh product (0: none): the
     chip's temperature wanders during the power iterations, and the eigenvalue is first
-    order in the weights' error (the eigenvector only second order).
+    order in the weights' error (the eigenvector only second order). ``scaling``: how each
+    (deflated) matrix is mapped onto transmissions (:func:`chil.apps.mvm.tile_mapping`).
     """
     rng = np.random.default_rng(np.random.SeedSequence([seed, n]))
     a = random_symmetric(rng, (n_matrices, n, n), low=low, high=high)
@@ -55,7 +56,7 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
 
     def make_operator(m):
         return PhotonicMatrix.program(chip, m, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=t_range,
-                                      n_average=n_average)
+                                      n_average=n_average, scaling=scaling)
 
     t0 = time.process_time()
     refresh = (lambda op: op.correct(model=prep.model, max_steps=correct_steps)) if correct_steps else None
@@ -76,6 +77,7 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
     sign = np.sign(np.sum(v1[0] * vec_hat[0, :, 0])) or 1.0
     return {
         "n": n, "n_matrices": n_matrices, "tiles": len(dec.operators[0].tiles), "correct_steps": correct_steps,
+        "scaling": scaling,
         "eigvec_error_mean": float(np.mean(ev[:, 0])), "eigval_error_mean": float(np.mean(el[:, 0])),
         "decomposition_error_mean": float(np.mean(ed)),
         "eigval_error_mean_exact_rayleigh": float(np.mean(eigval_error(lam1_exact, lam_hat[:, 0]))),
@@ -131,7 +133,8 @@ def mvm_accuracy(prep, t_range, *, n_matrices: int, n_vectors: int, seed: int, n
 
 def run_fig4(*, out: Path, quick: bool = False, seed: int = 0, params=None, n_average: int = 100,
              low: float = 0.0, high: float = 1.0, tolerance: float = 1e-7, max_iterations: int = 300,
-             sizes: dict | None = None, command: str | None = None, correct_steps: int = 3) -> dict:
+             sizes: dict | None = None, command: str | None = None, correct_steps: int = 3,
+             scaling: str = "paper") -> dict:
     """Run every size, write ``fig4.json`` and the panels ``fig4*.png`` into ``out``."""
     from chil.twin import paper_4x4
 
@@ -144,7 +147,7 @@ def run_fig4(*, out: Path, quick: bool = False, seed: int = 0, params=None, n_av
     for n, count in sizes.items():
         results[str(n)] = solve_size(prep, t_range, n=n, n_matrices=count, seed=seed, n_average=n_average, low=low,
                                      high=high, tolerance=tolerance, max_iterations=max_iterations,
-                                     correct_steps=correct_steps)
+                                     correct_steps=correct_steps, scaling=scaling)
     mvm = {name: mvm_accuracy(prep, t_range, n_matrices=20 if quick else 100, n_vectors=20, seed=seed,
                               n_average=navg, program_average=pavg)
            for name, navg, pavg in (("no_averaging", None, None), ("averaged_programming", None, n_average),
@@ -155,7 +158,7 @@ def run_fig4(*, out: Path, quick: bool = False, seed: int = 0, params=None, n_av
         "chip": f"{params.rows} x {params.cols} twin, seed {seed}", "seed": seed, "quick": quick,
         "matrices": f"random symmetric, upper triangle uniform in [{low}, {high}]",
         "n_average": n_average, "tolerance": tolerance, "max_iterations": max_iterations,
-        "correct_steps_before_rayleigh": correct_steps,
+        "correct_steps_before_rayleigh": correct_steps, "scaling": scaling,
         "t_range": {"t_min": t_range.t_min, "t_max": t_range.t_max, "verified": t_range.verified,
                     "worst_error": t_range.worst_error},
         "calibration": prep.calibration.as_dict(), "paper": PAPER, "sizes": results, "mvm": mvm,
