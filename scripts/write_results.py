@@ -107,34 +107,45 @@ feasibility diagnosis and continuous tracking: [drift.md](drift.md).
 
 def fig4_section() -> str:
     d = load("figures/fig4.json")
-    s4 = d["sizes"]["4"]
+    fit = load("figures/fig4-fit/fig4.json")
+    s4, f4 = d["sizes"]["4"], fit["sizes"]["4"]
     rows = "\n".join(
         f"| {n}x{n} | {s['tiles']} | {s['n_matrices']} | {s['eigvec_error_mean']:.2g} | {s['eigval_error_mean']:.2g} | "
-        f"{s['decomposition_error_mean']:.2g} |" for n, s in sorted(d["sizes"].items(), key=lambda kv: int(kv[0])))
+        f"{s['decomposition_error_mean']:.2g} | {fit['sizes'][n]['eigval_error_mean']:.2g} | "
+        f"{fit['sizes'][n]['decomposition_error_mean']:.2g} |"
+        for n, s in sorted(d["sizes"].items(), key=lambda kv: int(kv[0])))
     p = d["paper"]
     steps = d.get("correct_steps_before_rayleigh", 0)
-    worse = s4["eigval_error_mean"] > p["eigval_error_mean"]
-    verdict = ("worse than the paper's (it is first order in the bank's error at the moment of the product, "
-               "and the chip's temperature wander sets that floor)" if worse else "no worse than the paper's")
+    keys = ("eigvec_error_mean", "eigval_error_mean", "decomposition_error_mean")
+
+    def verdict(r):
+        bad = [k.split("_")[0] for k in keys if r[k] > p[k]]
+        return "all three no worse than the paper's" if not bad else "worse than the paper's: " + ", ".join(bad)
+
     return f"""## Fig. 4 — eigen-solver
 
-    chil reproduce fig4 --out docs/figures            # about 4 min
+    chil reproduce fig4 --out docs/figures                                  # about 4 min
+    chil reproduce fig4 --out docs/figures/fig4-fit --scaling fit           # beyond the paper
 
 Power iteration with every product on the chip ({d['n_average']} readings averaged), Rayleigh quotient on
 the chip after {steps} ChiL correction steps, deflation with each deflated matrix programmed again;
-random symmetric matrices with entries in [0, 1]; eq. 8 as an RMS.
+random symmetric matrices with entries in [0, 1]; eq. 8 as an RMS. `--scaling paper` maps each
+matrix to A / max|A| in [-1, 1] (Supplementary 8); `--scaling fit` maps each tile's own entry range
+onto the whole transmission window.
 
-| 4x4, mean over {s4['n_matrices']} matrices | paper | twin |
-|---|---|---|
-| first eigenvector error (eq. 6) | {p['eigvec_error_mean']:.2g} | {s4['eigvec_error_mean']:.2g} |
-| first eigenvalue error (eq. 7) | {p['eigval_error_mean']:.2g} | **{s4['eigval_error_mean']:.2g}** |
-| eigendecomposition error (eq. 8) | {p['decomposition_error_mean']:.2g} | {s4['decomposition_error_mean']:.2g} |
+| 4x4, mean over {s4['n_matrices']} matrices | paper | twin, paper scaling | twin, fit scaling |
+|---|---|---|---|
+| first eigenvector error (eq. 6) | {p['eigvec_error_mean']:.2g} | {s4['eigvec_error_mean']:.2g} | {f4['eigvec_error_mean']:.2g} |
+| first eigenvalue error (eq. 7) | {p['eigval_error_mean']:.2g} | **{s4['eigval_error_mean']:.2g}** | **{f4['eigval_error_mean']:.2g}** |
+| eigendecomposition error (eq. 8) | {p['decomposition_error_mean']:.2g} | {s4['decomposition_error_mean']:.2g} | {f4['decomposition_error_mean']:.2g} |
 
-| size | tiles | matrices | eigvec error | eigval error | decomposition error |
-|---|---|---|---|---|---|
+| size | tiles | matrices | eigvec error | eigval error | decomposition error | eigval error, fit | decomposition error, fit |
+|---|---|---|---|---|---|---|---|
 {rows}
 
-The eigenvalue error is {verdict}; with the chip's eigenvector and the exact matrix it is
+Paper scaling: {verdict(s4)} (the eigenvalue is first order in the bank's error at the moment of
+the product, and the chip's temperature wander sets that floor). Fit scaling: {verdict(f4)}. With
+the chip's eigenvector and the exact matrix the eigenvalue error is
 {s4['eigval_error_mean_exact_rayleigh']:.2g}. Details (and the same run without temperature wander), the MVM
 error against numpy and signed matrices: [computing.md](computing.md).
 """
