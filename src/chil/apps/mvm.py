@@ -14,6 +14,9 @@ i.e. the bias term is b times the *sum of the inputs*, the same for every output
 (the paper's "k y + b x" is shorthand for this).  A real input is split into
 x = x+ - x- with x+, x- >= 0 and the two passes are subtracted.  Inputs are scaled
 into the chip's relative channel powers [0, 1] and the result is scaled back.
+Instead of the paper's map, ``scaling="fit"`` sends each tile's own [min A, max A] onto
+[t_min, t_max] (A = gain T + offset, the same exact bias algebra with the tile's gain and
+offset): a matrix that does not span a symmetric range uses the whole window.
 Matrices larger than the bank are cut into bank-sized tiles; each tile is programmed
 once by ChiL, its controls are stored, and a product re-applies them tile by tile; each
 tile's slice of the input is scaled to full power [0, 1] on its own.
@@ -151,8 +154,9 @@ SCALINGS = ("paper", "fit")
 def tile_mapping(a_tile, *, t_range: TransmissionRange, scaling: str, matrix_scale=None) -> tuple:
     """(gain, offset), each (batch...), of the map A = gain * T + offset for one tile's entries.
 
-    "paper" (Supplementary 8): the whole matrix is divided by max|A| (``matrix_scale``) into
-    W in [-1, 1] and W = k T + b, so gain = max|A| k and offset = max|A| b.
+    "paper" (Supplementary 8): the whole matrix is divided by max|A| (``matrix_scale``, per
+    trial; default: this tile's) into W in [-1, 1] and W = k T + b, so gain = max|A| k and
+    offset = max|A| b.
     "fit": the tile's own [min A, max A] is mapped onto [t_min, t_max]: a matrix that does not
     span a symmetric range (e.g. non-negative) uses the whole transmission window, so the
     bank's error in T is multiplied by a smaller gain (half as large for A >= 0).
@@ -161,6 +165,8 @@ def tile_mapping(a_tile, *, t_range: TransmissionRange, scaling: str, matrix_sca
         raise ValueError(f"scaling must be one of {', '.join(map(repr, SCALINGS))}, got {scaling!r}")
     k, b = t_range.k, t_range.b
     if scaling == "paper":
+        if matrix_scale is None:
+            matrix_scale = np.max(np.abs(a_tile), axis=(-2, -1))
         s = np.where(matrix_scale > 0, matrix_scale, 1.0)
         return s * k, s * b
     lo, hi = np.min(a_tile, axis=(-2, -1)), np.max(a_tile, axis=(-2, -1))
