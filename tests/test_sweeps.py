@@ -151,3 +151,11 @@ def test_a_real_cluster_of_separate_processes_gives_the_same_table(tmp_path):
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
     assert np.all([p.returncode is not None for p in procs])
+
+
+def test_failures_named_counts_failing_chips_whose_plan_named_rings():
+    df = pd.DataFrame({"name": "s", "value": [0.5] * 4 + [0.1], "chip": range(5), "plan": "auto",
+                       "true_bits": [10.0, 3.0, 4.0, 8.9, 11.0],
+                       "plan_feasible": [True, False, True, False, True], "oracle_feasible": [True] * 5})
+    table = comparison_table({"plan": df})
+    assert list(table["failures named plan"]) == ["0 / 0", "2 / 3"]

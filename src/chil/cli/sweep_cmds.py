@@ -115,10 +115,7 @@ def sweep_table_cmd(records, md_path, png_path, into, yield_bits):
     head = list(table.columns)
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for _, row in table.iterrows():
-        cells = [f"{row[c]:g}" if c == "value" else (f"{int(row[c])}" if c.startswith("chips") else
-                 ("-" if row[c] != row[c] else (f"{row[c]:.1%}" if c.startswith("rings") else f"{row[c]:.0%}")))
-                 for c in head]
-        lines.append("| " + " | ".join(cells) + " |")
+        lines.append("| " + " | ".join(_cell(c, row[c]) for c in head) + " |")
     text = "\n".join(lines) + "\n"
     from chil.files import atomic_write_text
 
@@ -141,3 +138,16 @@ def sweep_table_cmd(records, md_path, png_path, into, yield_bits):
     if png_path:
         plot_comparison(frames, png_path, yield_bits=yield_bits,
                         command="chil sweep-table " + " ".join(f"--records {r}" for r in records))
+
+
+def _cell(column: str, value) -> str:
+    """One table cell: the swept value, a count, a text (e.g. "2 / 3") or a fraction as a percentage."""
+    if column == "value":
+        return f"{value:g}"
+    if isinstance(value, str):
+        return value
+    if value != value:
+        return "-"
+    if column.startswith("chips"):
+        return f"{int(value)}"
+    return f"{value:.1%}" if column.startswith("rings") else f"{value:.0%}"

@@ -230,10 +230,22 @@ def comparison_table(frames: dict, *, yield_bits: float = 9.0):
         for col, what in (("plan_feasible", "plan finds every ring"), ("oracle_feasible", "a plan exists")):
             if col in t and t[col].notna().any():
                 cols.append(t[col].rename(f"{what} {label}"))
+        if "plan_feasible" in df and df["plan_feasible"].notna().any():
+            cols.append(_failures_named(df, yield_bits).rename(f"failures named {label}"))
         if "identified_wrong" in df and df["identified_wrong"].notna().any():
             rings = (df["rows"] * df["cols"]).groupby(df["value"]).sum()
             cols.append((df["identified_wrong"].groupby(df["value"]).sum() / rings).rename(f"rings misplaced {label}"))
     return pd.concat(cols, axis=1).reset_index()
+
+
+def _failures_named(df, yield_bits: float):
+    """Per value: failing chips (true precision < yield_bits) whose plan named rings out of reach before
+    programming, as "named / failing" (the rest failed with a plan that found every ring reachable)."""
+    fail = df[df["true_bits"] < yield_bits]
+    named = fail["plan_feasible"].map(lambda v: v is not None and v == v and not bool(v))
+    total = fail.groupby(fail["value"]).size().reindex(sorted(df["value"].unique()), fill_value=0)
+    hits = named.groupby(fail["value"]).sum().reindex(total.index, fill_value=0)
+    return hits.astype(int).astype(str) + " / " + total.astype(str)
 
 
 def plot_yield(df, path, *, yield_bits: float = 9.0, command: str = "") -> None:
