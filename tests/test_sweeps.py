@@ -79,7 +79,7 @@ def test_sweep_and_sweep_table_commands_write_records_and_the_side_by_side_table
     assert r.exit_code == 0, r.output
     text = md.read_text()
     assert ("| value | chips fixed lasers | yield fixed lasers | chips plan | yield plan | plan finds every ring plan "
-            "| a plan exists plan | rings misplaced plan |") in text
+            "| a plan exists plan | failures named plan | rings misplaced plan |") in text
     assert png.stat().st_size > 0
     page = tmp_path / "page.md"
     page.write_text("intro\n<!-- sweep-table demo -->\nold\n<!-- /sweep-table demo -->\nend\n")
