@@ -1,6 +1,8 @@
 """``chil plan`` on the twin and on a (dry-run) bench: the plan file, the planned bench file, exit codes."""
 
 import json
+
+import numpy as np
 from pathlib import Path
 
 from click.testing import CliRunner
@@ -50,3 +52,41 @@ def test_plan_refuses_bad_input(tmp_path):
     assert r.exit_code == 2 and "LOW,HIGH" in r.output
     r = CliRunner().invoke(cli, ["plan", "--model", str(tmp_path / "missing.json"), "--out", str(tmp_path / "p.json")])
     assert r.exit_code == 2 and "does not exist" in r.output
+
+
+def test_program_with_plan_auto_brings_up_and_reports_the_plan():
+    r = CliRunner().invoke(cli, ["program", *SPREAD, "--plan", "auto", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["reached"] and d["true_bits"] >= 9
+    assert d["plan"]["feasible"] and d["plan"]["tuned"] and d["plan"]["unreachable"] == []
+    plain = json.loads(CliRunner().invoke(cli, ["program", *SPREAD, "--json"]).output)
+    assert plain["plan"] is None and plain["true_bits"] < 6  # the same chip without bring-up
+
+
+def test_program_with_a_plan_file_applies_it(tmp_path):
+    out = tmp_path / "plan.json"
+    assert CliRunner().invoke(cli, ["plan", *SPREAD, "--out", str(out)]).exit_code == 0
+    r = CliRunner().invoke(cli, ["program", *SPREAD, "--plan", str(out), "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["true_bits"] >= 9
+    assert np.allclose(d["plan"]["wavelengths_nm"], ChannelPlan.load(out).wavelengths_nm)
+
+
+def test_program_names_the_rings_the_plan_ruled_out_and_exits_3():
+    r = CliRunner().invoke(cli, ["program", *SPREAD, "--param", "i_max_mA=5", "--plan", "auto", "--json"])
+    assert r.exit_code == 3, r.output  # not a hardware fault: the plan said these rings cannot respond
+    d = json.loads(r.output)
+    assert d["status"] == "INFEASIBLE" and not d["plan"]["feasible"]
+    ruled_out = {tuple(x["ring"]) for x in d["plan"]["unreachable"]}
+    assert ruled_out and all(f"({i},{j})" in d["message"] for i, j in ruled_out)
+
+
+def test_program_plan_errors_are_clear(tmp_path):
+    r = CliRunner().invoke(cli, ["program", "--plan", str(tmp_path / "nope.json")])
+    assert r.exit_code == 2 and "does not exist" in r.output and "chil plan" in r.output
+    out = tmp_path / "plan.json"
+    assert CliRunner().invoke(cli, ["plan", *SPREAD, "--out", str(out)]).exit_code == 0
+    r = CliRunner().invoke(cli, ["program", "--preset", "generated", "--rows", "8", "--cols", "8", "--plan", str(out)])
+    assert r.exit_code == 2 and "4 x 4 bank" in r.output and "8 x 8" in r.output

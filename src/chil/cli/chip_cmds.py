@@ -75,12 +75,16 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 @click.option("--record", "record_dir", type=click.Path(file_okay=False), default=None,
               help="write a run record (run.json + result.npz with the full history) to this folder")
+@click.option("--plan", "plan", default="none", show_default=True, metavar="none|auto|fixed|FILE",
+              help="bring-up before programming: 'auto' identifies every ring and sets the lasers to a channel "
+                   "plan, 'fixed' plans at the present lasers, FILE applies a plan written by `chil plan`; the "
+                   "rings a plan rules out are reported in the result ('plan')")
 @click.option("--check-wiring", is_flag=True,
               help="with --bench: map the wiring first (chil bench-check --map) and stop with exit code 4 if a "
                    "heater or meter channel is miswired")
 @handle_errors
 def program_cmd(preset, rows, cols, seed, params, bench_path, dry_run, target, method, model_path, target_bits,
-                max_iterations, as_json, record_dir, check_wiring):
+                max_iterations, as_json, record_dir, plan, check_wiring):
     """Program one target: one-ring model (unless given), initialisation from a cold chip, then the method."""
     from chil.control import program
     from chil.experiments.pipeline import prepare_on
@@ -90,11 +94,11 @@ def program_cmd(preset, rows, cols, seed, params, bench_path, dry_run, target, m
                    params=params) as chip, cpu_timer() as cpu:
         if check_wiring:
             _check_wiring(chip, bench_path)
-        prep = prepare_on(chip, model=_load_model(model_path))
+        prep = prepare_on(chip, model=_load_model(model_path), plan=plan)
         t = load_target(target, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
         res = program(chip, t, prep.model, method=method, p0_mA2=prep.init.p_mA2, calibration=prep.calibration,
-                      **options)
+                      plan=prep.plan, **options)
         if hasattr(chip, "record_extra"):
             chip.record_extra["result"] = res.summary()
     out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips)
@@ -103,7 +107,7 @@ def program_cmd(preset, rows, cols, seed, params, bench_path, dry_run, target, m
 
         record_program(record_dir, res, command="program", seed=seed, model=prep.model,
                        config={"bench": bench_path, "preset": preset, "rows": rows, "cols": cols, "params": list(params),
-                               "target": target, "method": method, "model": model_path, "target_bits": target_bits,
+                               "target": target, "method": method, "model": model_path, "plan": plan, "target_bits": target_bits,
                                "max_iterations": max_iterations})
     if as_json:
         echo_json(out)

@@ -20,7 +20,7 @@ __all__ = ["open_chip", "is_twin", "program_report", "REPORT_KEYS"]
 #: The keys of ``chil program --json``, on the twin and on the bench.
 REPORT_KEYS = ("method", "status", "reached", "requested_bits", "bits", "true_bits", "iterations",
                "iterations_to_9bit", "measurements", "bench_time_s", "calibration", "cpu_time_s", "rows", "cols",
-               "message", "flagged_rings", "infeasible_rings", "common_mode", "scpi_round_trips", "p_mA2")
+               "message", "flagged_rings", "infeasible_rings", "plan", "common_mode", "scpi_round_trips", "p_mA2")
 
 
 @contextlib.contextmanager

@@ -29,7 +29,7 @@ from .initialise import InitResult, initialise
 from .model import OneRingModel, build_model
 from .plan import ChannelPlan, apply_plan, make_plan
 
-__all__ = ["BringUp", "bring_up", "model_rings_from_plan", "model_from_identification"]
+__all__ = ["BringUp", "bring_up", "model_for_plan", "model_rings_from_plan", "model_from_identification"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,27 @@ def _consistent(model: OneRingModel, rmap: RingMap, tolerance: float) -> bool:
     return not (np.isfinite(cold) and not 0.7 * cold <= width <= 1.3 * cold)
 
 
+def model_for_plan(chip: Chip, plan: ChannelPlan, prior: OneRingModel | None = None, *,
+                   tolerance: float = 0.15) -> tuple[OneRingModel, bool]:
+    """The one-ring model to program with under ``plan`` (applied), and whether it was made here.
+
+    ``prior`` is kept if it agrees with the identification (:func:`_consistent`); otherwise the rings
+    the plan gives the widest margins are characterised, the first that agrees is used; if none
+    does, the model is made from what the identification measured.
+    """
+    rmap = plan.ring_map
+    if prior is not None and _consistent(prior, rmap, tolerance):
+        return prior, False
+    for ring in model_rings_from_plan(plan):
+        try:
+            candidate = build_model(chip, ring=ring)
+        except (RuntimeError, ValueError):
+            continue
+        if _consistent(candidate, rmap, tolerance):
+            return candidate, True
+    return model_from_identification(rmap), True
+
+
 def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True, model_tolerance: float = 0.15,
              **plan_options) -> BringUp:
     """Model, identification, plan and initialisation of ``chip`` (see the module docstring)."""
@@ -126,18 +147,7 @@ def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True
     apply_plan(chip, plan)
     rebuilt = False
     if not given:
-        if prior is None or not _consistent(prior, rmap, model_tolerance):
-            for ring in model_rings_from_plan(plan):
-                try:
-                    candidate = build_model(chip, ring=ring)
-                except (RuntimeError, ValueError):
-                    continue
-                if _consistent(candidate, rmap, model_tolerance):
-                    prior, rebuilt = candidate, True
-                    break
-            else:
-                if prior is None or not _consistent(prior, rmap, model_tolerance):
-                    prior, rebuilt = model_from_identification(rmap), True
+        prior, rebuilt = model_for_plan(chip, plan, prior, tolerance=model_tolerance)
     if prior is None:  # only when a model was given, which it was not: keep mypy informed
         raise RuntimeError("no one-ring model")
     init = initialise(chip, prior, plan=plan)

@@ -96,8 +96,12 @@ def _start(p0, trials) -> RunState:
 def drive(chip: Chip, method: Method, target, *, model: OneRingModel, p0_mA2=None, stop: StopRule = StopRule(),
           health_config: HealthConfig | None = HealthConfig(), callback: Callable[[RunState], Any] | None = None,
           n_average: int | None = None, w0=None, hint: StartHint | None = None, verify: bool = True,
-          calibration: Counters | None = None, requested_bits: float = 9.0) -> ProgramResult:
+          calibration: Counters | None = None, requested_bits: float = 9.0,
+          ruled_out: frozenset = frozenset()) -> ProgramResult:
     """Run ``method`` on ``chip`` towards ``target`` (already checked, control shape) from ``p0_mA2``.
+
+    ``ruled_out``: (row, col) of rings a channel plan found out of reach before the run; a trial whose
+    hardware-flagged rings are all among them ends INFEASIBLE, not FAULT (they were expected not to respond).
 
     ``n_average``: readings averaged per measurement; None lets the method choose (chil-fast averages
     more near its noise floor), a number overrides the method.
@@ -132,7 +136,8 @@ def drive(chip: Chip, method: Method, target, *, model: OneRingModel, p0_mA2=Non
             timeout, rs = e, rs.stopped(Status.FAULT)
             chip.safe_state()
     res = _result(method, monitor, rs, target, model=model, chip=chip, counters=chip.counters.since(start),
-                  calibration=calibration, final=final, requested_bits=requested_bits, stop=stop)
+                  calibration=calibration, final=final, requested_bits=requested_bits, stop=stop,
+                  ruled_out=ruled_out)
     if timeout is not None:
         res = dataclasses.replace(res, message=f"{res.message}; instrument timeout after iteration {len(res.history) - 1}: "
                                                f"{timeout}; heaters set to their safe state")
@@ -224,7 +229,7 @@ def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, b
 
 
 def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip, counters, calibration, final,
-            requested_bits, stop) -> ProgramResult:
+            requested_bits, stop, ruled_out: frozenset = frozenset()) -> ProgramResult:
     """Statuses (FAULT > INFEASIBLE > the stop rule's), flags, diagnosis and message of a finished run."""
     if not rs.history_w:
         raise ValueError("no iteration has been measured yet")
@@ -252,7 +257,7 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
             flagged[d.index] = f"{d.reason.value}; {d.detail}"
         for d in infeasible:
             healthy[d.index] = False
-    status = _label(status, hardware=monitor.flagged(ms), infeasible=infeasible)
+    status = _label(status, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out)
     _flag_missed(res, flagged, healthy, monitor.config.unreached_error)
     ts = tuple(status.ravel())
     summary = summary_status(ts)
@@ -261,16 +266,17 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
     return dataclasses.replace(res, message=compose_message(res, monitor.config))
 
 
-def _label(status, *, hardware: dict, infeasible: tuple) -> np.ndarray:
+def _label(status, *, hardware: dict, infeasible: tuple, ruled_out: frozenset = frozenset()) -> np.ndarray:
     """FAULT for a trial with hardware-flagged rings, INFEASIBLE for one with rings out of reach.
 
     When a trial has both, the more numerous decides: a ring that does not respond because its
     resonance left the laser looks like a dead heater, and many rings out of reach at once point
-    to one cause of the chip (its temperature), not to many broken heaters.
+    to one cause of the chip (its temperature), not to many broken heaters. A flagged ring that the
+    channel plan ruled out (``ruled_out``) counts as out of reach.
     """
     n_hw, n_inf = np.zeros(status.shape, int), np.zeros(status.shape, int)
     for ring in hardware:
-        n_hw[ring[:-2]] += 1
+        (n_inf if tuple(ring[-2:]) in ruled_out else n_hw)[ring[:-2]] += 1
     for d in infeasible:
         n_inf[d.index[:-2]] += 1
     status = set_status(status, n_inf > 0, Status.INFEASIBLE)

@@ -248,8 +248,10 @@ def _model_from_readings(chip: Chip, ring, *, w_high, n_average, spectra, grid) 
     p, w = curve["tuning_p_mA2"], curve["tuning_w"]
     fit = {"gamma_nm_per_mA2": curve["gamma_nm_per_mA2"], "g_max_per_mA2": 2.0 * LORENTZ_MAX_SLOPE * a * b / fw,
            "g_min_per_mA2": _slope_at(w_high, fwhm_mA2=fw, depth=a, baseline=b, p_res_mA2=curve["p_res_mA2"])}
+    with np.errstate(divide="ignore", invalid="ignore"):  # repeated heater settings give no slope (NaN)
+        slope = np.gradient(w, p)
     data = {"p_mA2": np.array([0.0, curve["p_res_mA2"]]), "resonance_nm": np.array([lam0, laser]),
-            "tuning_p_mA2": p, "tuning_w": w, "tuning_slope_per_mA2": np.gradient(w, p),
+            "tuning_p_mA2": p, "tuning_w": w, "tuning_slope_per_mA2": slope,
             "cold_fwhm_nm": np.array(width), "fit_fwhm_mA2": np.array(fw), "fit_depth": np.array(a)}
     return fit, data
 

@@ -66,7 +66,7 @@ def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
             callback: Callable[[RunState], bool | None] | None = None, n_average: int | None = None,
             calibration: Counters | None = None, calibration_data=None, hint: StartHint | None = None, w0=None,
             verify: bool = True, requested_bits: float | None = None, clip_targets: bool = False,
-            reachable=None, **options) -> ProgramResult:
+            reachable=None, plan=None, **options) -> ProgramResult:
     """Program ``target`` on ``chip`` with ``method`` from ``p0_mA2`` (default: the controls now applied).
 
     method : a name of :data:`chil.control.registry.METHODS` (default ``DEFAULT_METHOD``).
@@ -81,6 +81,9 @@ def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
     hint, w0, verify : warm start, a reading already taken at ``p0_mA2``, the verification reading.
     requested_bits : the precision the caller needs (default: ``target_bits`` if given, else 9 bits);
         ``result.reached`` says whether it was met.
+    plan : the :class:`chil.control.plan.ChannelPlan` the chip was brought up with (already applied;
+        see :func:`chil.experiments.pipeline.prepare_on`); its report of the rings it ruled out becomes
+        ``result.plan`` and is named in the message.
     options : the method's own options (``chil.control.registry.METHODS[method].options``).
     """
     spec = get_method(method)
@@ -99,8 +102,31 @@ def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
     m = spec.make(model, target, chip.limits, calibration_data, **options)
     bits = requested_bits if requested_bits is not None else (rule.target_bits if rule.target_bits is not None else 9.0)
     res = drive(chip, m, target, model=model, p0_mA2=p0_mA2, stop=rule, health_config=health_config, callback=callback,
-                n_average=n_average, w0=w0, hint=hint, verify=verify, calibration=cost, requested_bits=bits)
-    return dataclasses.replace(res, options={"method": method, **res.options})
+                n_average=n_average, w0=w0, hint=hint, verify=verify, calibration=cost, requested_bits=bits,
+                ruled_out=frozenset() if plan is None else frozenset(plan.unreachable_rings()))
+    res = dataclasses.replace(res, options={"method": method, **res.options})
+    return res if plan is None else with_plan(res, plan)
+
+
+def plan_report(plan) -> dict:
+    """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach."""
+    feas = plan.feasibility()
+    return {"feasible": plan.feasible, "wavelengths_nm": [float(v) for v in plan.wavelengths_nm],
+            "tuned": bool(plan.tunable), "target_range": list(feas.target_range),
+            "unreachable": [r.as_dict() for r in feas.unreachable]}
+
+
+def with_plan(res: ProgramResult, plan) -> ProgramResult:
+    """``res`` with its channel plan's report, and the rings the plan ruled out named in the message."""
+    if plan.shape != tuple(res.target.shape[-2:]):
+        raise ValueError(f"the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; the target is "
+                         f"{res.target.shape[-2]} x {res.target.shape[-1]}")
+    report = plan_report(plan)
+    message = res.message
+    if not plan.feasible:
+        rings = ", ".join(f"({r['ring'][0]},{r['ring'][1]})" for r in report["unreachable"])
+        message += f"; the channel plan ruled out ring(s) {rings} before programming (see result.plan)"
+    return dataclasses.replace(res, plan=report, message=message)
 
 
 def program_chil(chip: Chip, target, model: OneRingModel, *, detect_faults: bool = True, **options) -> ProgramResult:

@@ -72,6 +72,8 @@ class ProgramResult:
     ``requested_bits`` is the precision the caller asked for (default 9 measured bits);
     ``infeasible`` lists the rings the feasibility diagnosis found out of reach (as dicts:
     index, reason, target, weight, p_mA2, detail).
+    ``plan`` is the channel plan the run was prepared with, as a report (feasible, channel wavelengths,
+    the rings it ruled out with the weights each can reach), or None when no plan was made.
     """
 
     method: str
@@ -91,6 +93,7 @@ class ProgramResult:
     common_mode: tuple = ()
     requested_bits: float = 9.0
     infeasible: tuple = ()
+    plan: dict | None = None
 
     def reached_per_trial(self) -> np.ndarray:
         """Per trial: measured precision >= ``requested_bits``, and the trial ended neither FAULT nor INFEASIBLE."""
@@ -149,4 +152,5 @@ class ProgramResult:
             "common_mode": [{"iteration": k, "trial": list(t), "factor": f, "channels": list(c)}
                             for k, t, f, c in self.common_mode],
             "infeasible_rings": list(self.infeasible),
+            "plan": self.plan,
         }

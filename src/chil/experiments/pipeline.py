@@ -14,6 +14,7 @@ import numpy as np
 
 from chil.chip import Counters
 from chil.control import DEFAULT_METHOD, InitResult, OneRingModel, build_lut, build_model, get_method, initialise, program
+from chil.control.plan import ChannelPlan, apply_plan
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
 from chil.twin import BankParams, TwinChip, make_twin
@@ -28,22 +29,50 @@ class Prepared:
     chip: TwinChip  # or any Chip for prepare_on
     model: OneRingModel
     init: InitResult
-    calibration: Counters  # model building + initialisation
+    calibration: Counters  # model building + initialisation (+ identification and plan)
+    plan: ChannelPlan | None = None  # the channel plan applied to the chip, if one was made or given
+
+
+#: What ``prepare_on(plan=...)`` accepts besides a ChannelPlan or a plan file.
+PLAN_MODES = ("none", "auto", "fixed")
 
 
 def prepare(params: BankParams, *, seed: int = 0, model: OneRingModel | None = None, ambient=None,
-            spectral_rounds: int = 4) -> Prepared:
+            spectral_rounds: int = 4, plan=None) -> Prepared:
     """Fabricate (seed), build the one-ring model (unless given) and initialise from a cold chip."""
     chip = make_twin(params, seed=seed, ambient=ambient)
-    return prepare_on(chip, model=model, spectral_rounds=spectral_rounds)
+    return prepare_on(chip, model=model, spectral_rounds=spectral_rounds, plan=plan)
 
 
-def prepare_on(chip, *, model: OneRingModel | None = None, spectral_rounds: int = 4) -> Prepared:
-    """Model (unless given) and initialisation on any Chip (twin or bench), through its interface only."""
+def prepare_on(chip, *, model: OneRingModel | None = None, spectral_rounds: int = 4, plan=None) -> Prepared:
+    """Model (unless given) and initialisation on any Chip (twin or bench), through its interface only.
+
+    plan : None or "none" (initialise at the present channels, rings assigned to dips by the
+        paper's procedure); "auto" (bring-up: identify every ring, choose and set the channel
+        wavelengths, :func:`chil.control.bringup.bring_up`); "fixed" (identify and plan at the present
+        lasers); a :class:`ChannelPlan` or the path of a plan file written by ``chil plan`` (applied to
+        the lasers, then every ring initialised from its identified resonance). Pass ``prepared.plan``
+        to :func:`chil.control.program` so that the run reports the rings the plan ruled out.
+    """
     start = chip.counters.snapshot()
+    if isinstance(plan, str) and plan in PLAN_MODES:
+        if plan != "none":
+            from chil.control.bringup import bring_up
+
+            up = bring_up(chip, model=model, tune=plan == "auto")
+            return Prepared(chip=chip, model=up.model, init=up.init, calibration=chip.counters.since(start),
+                            plan=up.plan)
+        plan = None
+    if plan is not None and not isinstance(plan, ChannelPlan):
+        plan = ChannelPlan.load(plan)
+    if plan is not None:
+        from chil.control.bringup import model_for_plan
+
+        apply_plan(chip, plan)
+        model = model_for_plan(chip, plan)[0] if model is None else model
     model = build_model(chip) if model is None else model
-    init = initialise(chip, model, spectral_rounds=spectral_rounds)
-    return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
+    init = initialise(chip, model, spectral_rounds=spectral_rounds, plan=plan)
+    return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start), plan=plan)
 
 
 def trial_chip(prep: Prepared, batch: int, *, seed: int, ambient=None) -> TwinChip:
@@ -69,7 +98,7 @@ def run_trials(prep: Prepared, targets: np.ndarray, *, method: str = DEFAULT_MET
     chip = trial_chip(prep, len(targets), seed=seed, ambient=ambient)
     res = program(chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
                   calibration=None if spec.calibrate is not None else prep.calibration,
-                  calibration_data=calibration_data, **options)
+                  calibration_data=calibration_data, plan=prep.plan, **options)
     return res, chip
 
 

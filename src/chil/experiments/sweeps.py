@@ -75,17 +75,12 @@ def _chip_params(task: dict):
 
 
 def _prepare(chip, plan_mode: str):
-    """(model, initialisation, plan or None, calibration counters) for one chip, as ``plan_mode`` says."""
-    from chil.control import build_model, initialise
-    from chil.control.bringup import bring_up
+    """(model, initialisation, plan or None, calibration counters) for one chip, as ``plan_mode`` says
+    (the same preparation as ``chil program --plan``: :func:`chil.experiments.pipeline.prepare_on`)."""
+    from .pipeline import prepare_on
 
-    start = chip.counters.snapshot()
-    if plan_mode == "none":
-        model = build_model(chip)
-        init = initialise(chip, model)
-        return model, init, None, chip.counters.since(start)
-    up = bring_up(chip, tune=plan_mode == "auto")
-    return up.model, up.init, up.plan, up.calibration
+    prep = prepare_on(chip, plan=plan_mode)
+    return prep.model, prep.init, prep.plan, prep.calibration
 
 
 def oracle_ring_map(chip):
