@@ -11,7 +11,7 @@ from chil.metrics import bit_precision
 from chil.twin import faults as F
 
 SHAPE = (4, 4)
-METHOD = "chil"
+METHOD = "chil-fast"
 
 
 def _run(prep, fault, *, n=8, seed=3, method=METHOD, **options):
@@ -22,6 +22,22 @@ def _run(prep, fault, *, n=8, seed=3, method=METHOD, **options):
     res = program(chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
                   **options)
     return res, chip, targets
+
+
+def _time_at(prep, iteration, **options):
+    """Bench time (s) of the chip clock when the fault-free run (same targets, seeds, method) has measured
+    ``iteration`` iterates: a fault starting then hits that run at that point, whatever the method's
+    averaging costs per iterate."""
+    times = []
+
+    def clock(state):
+        times.append(clock.chip.counters.bench_time_s)
+
+    targets = random_targets(np.random.default_rng(3), (8,) + SHAPE)
+    clock.chip = trial_chip(prep, 8, seed=3)
+    program(clock.chip, targets, prep.model, method=METHOD, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+            callback=clock, **options)
+    return times[iteration - 1]
 
 
 def _iteration_s(prep):
@@ -120,7 +136,7 @@ def test_coupling_loss_before_the_run_is_diagnosed_as_common_mode(paper_prepared
 
 
 def test_temperature_jump_beyond_feasible_region(paper_prepared):
-    start = paper_prepared.chip.counters.bench_time_s + 5 * _iteration_s(paper_prepared)
+    start = _time_at(paper_prepared, 1)  # after the first reading, before the first step is measured
     res, _, _ = _run(paper_prepared, F.TemperatureJump(jump_K=-30.0, start_s=start), max_iterations=20)
     assert res.status is Status.INFEASIBLE and not res.success
     assert res.flagged_rings
@@ -128,7 +144,7 @@ def test_temperature_jump_beyond_feasible_region(paper_prepared):
 
 
 def test_timeout_ends_with_fault_and_safe_state(paper_prepared):
-    start = paper_prepared.chip.counters.bench_time_s + 4 * _iteration_s(paper_prepared)
+    start = _time_at(paper_prepared, 3) + 1e-9
     res, chip, _ = _run(paper_prepared, F.Timeout(start_s=start))
     assert res.status is Status.FAULT and "timeout" in res.message
     assert np.all(chip.controls() == 0)

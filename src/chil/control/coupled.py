@@ -207,7 +207,9 @@ class CoupledChil:
         aim, d_target = self._right_branch_switch(p, d, d_target, s.aim)
         if not s.branch_known:
             d_target = self._first_margin(d, d_target, first & (aim == s.aim))
-        dp, aim, d_target = self._step(p, d, d_target, aim, coupling, gains, usable)
+        # a ring the driver did not set where this method asked (its health monitor holds it) is held in the step
+        overridden = (s.n_hist > 0)[..., None, None] & (np.abs(p - s.p_mA2) > 1e-9 * np.maximum(1.0, np.abs(p)))
+        dp, aim, d_target = self._step(p, d, d_target, aim, coupling, gains, usable & ~overridden)
         planned = gains * (dp + coupling.apply(dp))
         d_plan = d - planned
         branch = np.where(d_plan > 0, 1.0, -1.0)
@@ -255,16 +257,21 @@ class CoupledChil:
         """(dP, dd, weight) of the last two iterates: dd the decrease of detuning (nm), weight 1 / its variance."""
         var = s.hist_var[..., -2, :, :] + s.hist_var[..., -1, :, :]
         ok = (s.n_hist >= 2)[..., None, None] & np.isfinite(var)
-        weight = np.where(ok, 1.0 / np.where(ok, var, 1.0), 0.0)
         dp = np.where(ok, s.hist_p[..., -1, :, :] - s.hist_p[..., -2, :, :], 0.0)
-        return dp, np.where(ok, s.hist_d[..., -2, :, :] - s.hist_d[..., -1, :, :], 0.0), weight
+        dd = np.where(ok, s.hist_d[..., -2, :, :] - s.hist_d[..., -1, :, :], 0.0)
+        # a ring that barely moved under a clear step of its own heater (open or stuck heater, a dead
+        # driver channel) would teach the fit a wrong crosstalk: its step is left out
+        own = self.model.gamma_nm_per_mA2 * dp
+        inert = (np.abs(own) > 3.0 * self.flip_min_nm) & (dd * np.sign(own) < 0.25 * np.abs(own))
+        weight = np.where(ok & ~inert, 1.0 / np.where(ok, var, 1.0), 0.0)
+        return dp, np.where(inert, 0.0, dd), weight
 
     def _learn(self, s: CoupledState) -> tuple[CoupledState, Coupling, np.ndarray]:
         """Add the newest step to the fit: the coupling from every step so far, the per-ring efficiencies from
         every step too, older ones discounted by ``gain_forget`` per step."""
         if not np.any(s.n_hist >= 2):
             return s, s.coupling, s.gains
-        pair = self._newest_pair(s)
+        pair = self._robust(self._newest_pair(s), s.coupling, s.gains)
         coupling = s.coupling
         if self.coupling_mode == "learned":
             ng, nh = normal_equations(*pair, coarse=coupling.coarse)
@@ -275,6 +282,26 @@ class CoupledChil:
         s = dataclasses.replace(s, gain_num=self.gain_forget * s.gain_num + num,
                                 gain_den=self.gain_forget * s.gain_den + den)
         return s, coupling, ring_gains(s.gain_num, s.gain_den, coupling, prior_mA2=self.gain_prior_mA2)
+
+    @staticmethod
+    def _robust(pair: tuple, coupling: Coupling, gains) -> tuple:
+        """The step's rings whose move the present fit mispredicts far more than the others' are left out
+        of the fit (weight 0): a saturated or frozen reading, a heater that did not heat, a branch read
+        wrongly. The cut is five robust standard deviations (1.4826 MAD) of the step's residuals, per
+        trial, and never below three of the ring's own reading errors."""
+        dp, dd, weight = pair
+        resid = dd - gains * (dp + coupling.apply(dp))
+        used = weight > 0
+        if not np.any(used):
+            return pair
+        r = np.where(used, resid, np.nan)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            med = np.nanmedian(r, axis=(-2, -1), keepdims=True)
+            mad = 1.4826 * np.nanmedian(np.abs(r - med), axis=(-2, -1), keepdims=True)
+            sigma = np.where(used, 1.0 / np.sqrt(np.where(used, weight, 1.0)), np.inf)
+            cut = np.maximum(5.0 * np.nan_to_num(mad, nan=np.inf), 3.0 * sigma)
+        outlier = used & (np.abs(resid - np.nan_to_num(med)) > cut)
+        return dp, dd, np.where(outlier, 0.0, weight)
 
     # ------------------------------------------------------------------ step
     def _step(self, p, d, d_target, aim, coupling: Coupling, gains, usable):

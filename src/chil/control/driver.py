@@ -257,7 +257,9 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
             flagged[d.index] = f"{d.reason.value}; {d.detail}"
         for d in infeasible:
             healthy[d.index] = False
-    status = _label(status, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out)
+    status = _label(status, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out,
+                    n_rings=int(np.prod(res.target.shape[-2:])),
+                    missed=np.sum(np.abs(res.weights - res.target) > monitor.config.unreached_error, axis=(-2, -1)))
     _flag_missed(res, flagged, healthy, monitor.config.unreached_error)
     ts = tuple(status.ravel())
     summary = summary_status(ts)
@@ -266,21 +268,26 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
     return dataclasses.replace(res, message=compose_message(res, monitor.config))
 
 
-def _label(status, *, hardware: dict, infeasible: tuple, ruled_out: frozenset = frozenset()) -> np.ndarray:
+def _label(status, *, hardware: dict, infeasible: tuple, n_rings: int, missed,
+           ruled_out: frozenset = frozenset()) -> np.ndarray:
     """FAULT for a trial with hardware-flagged rings, INFEASIBLE for one with rings out of reach.
 
     When a trial has both, the more numerous decides: a ring that does not respond because its
     resonance left the laser looks like a dead heater, and many rings out of reach at once point
-    to one cause of the chip (its temperature), not to many broken heaters. A flagged ring that the
-    channel plan ruled out (``ruled_out``) counts as out of reach.
+    to one cause of the chip (its temperature), not to many broken heaters; so does a failing trial
+    (flagged rings, or none left to count) in which half of the rings or more missed their targets
+    at the end (``missed``: count per trial; the message then names a common-mode cause).
+    A flagged ring that the channel plan ruled out (``ruled_out``) counts as out of reach.
     """
     n_hw, n_inf = np.zeros(status.shape, int), np.zeros(status.shape, int)
     for ring in hardware:
         (n_inf if tuple(ring[-2:]) in ruled_out else n_hw)[ring[:-2]] += 1
     for d in infeasible:
         n_inf[d.index[:-2]] += 1
-    status = set_status(status, n_inf > 0, Status.INFEASIBLE)
-    return set_status(status, (n_hw > 0) & (n_hw >= n_inf), Status.FAULT)
+    failing = (n_hw + n_inf > 0) | (status == Status.FAULT)  # flagged rings, or no ring left to count
+    chip_wide = failing & (np.asarray(missed) >= max(2, n_rings / 2))
+    status = set_status(status, (n_inf > 0) | chip_wide, Status.INFEASIBLE)
+    return set_status(status, (n_hw > 0) & (n_hw >= n_inf) & ~chip_wide, Status.FAULT)
 
 
 def _flag_missed(res: ProgramResult, flagged: dict, healthy, error: float) -> None:

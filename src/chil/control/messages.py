@@ -11,7 +11,8 @@ __all__ = ["compose_message"]
 
 def _flagged_text(res) -> str:
     items = list(res.flagged_rings.items())
-    text = f"; {len(items)} ring(s) flagged: " + "; ".join(f"{ring} {reason.split(':')[0]}" for ring, reason in items[:8])
+    text = f"; {len(items)} ring(s) flagged: " + "; ".join(f"{tuple(int(i) for i in ring)} {reason.split(':')[0]}"
+                                                          for ring, reason in items[:8])
     if len(items) > 8:
         text += f"; ... ({len(items) - 8} more)"
     ok = np.asarray(res.healthy) & np.isfinite(res.weights) if res.healthy is not None else np.isfinite(res.weights)
@@ -38,7 +39,7 @@ def compose_message(res, config) -> str:
         f" ({n_ok}/{len(ts)} trials reached the requested {res.requested_bits:g} bit)")
     if res.infeasible:
         message += (f"; {len(res.infeasible)} ring(s) cannot reach their targets within the limits: "
-                    + ", ".join(f"{tuple(d['index'])} {d['reason']}" for d in res.infeasible[:8]))
+                    + ", ".join(f"{tuple(int(i) for i in d['index'])} {d['reason']}" for d in res.infeasible[:8]))
     if res.flagged_rings:
         message += _flagged_text(res)
     suspects = _suspects(res, config) if res.status.name in ("INFEASIBLE", "NO_PROGRESS", "MAX_ITERATIONS") else []
