@@ -187,7 +187,7 @@ def load_program(folder):
 
 
 def program_callback(record: RunRecord, *, every: int = 1):
-    """A ``program_chil`` callback that flushes the history measured so far to ``progress.npz``.
+    """A :func:`chil.control.program` callback that flushes the history measured so far to ``progress.npz``.
 
     Every ``every`` iterations the controls, weights and RMSE of all iterations so far are
     written atomically, so an interrupted programming run keeps every measurement it took.

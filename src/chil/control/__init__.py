@@ -12,13 +12,13 @@ from .lut import LookupTable, build_lut
 from .method import Ask, StartHint
 from .model import OneRingModel, build_model
 from .monitor import HealthConfig
-from .program import checked_target, program, program_chil
+from .program import checked_target, program
 from .registry import DEFAULT_METHOD, METHODS, get_method
 from .result import History, ProgramResult, Status
 from .stop import StopRule
 from .weights import read_weights
 
 __all__ = ["ChilOptimizer", "ChilState", "FastChil", "RunState", "drive", "safe_on_error", "InitResult", "initialise",
-           "LookupTable", "build_lut", "Ask", "StartHint", "OneRingModel", "build_model", "HealthConfig", "program", "program_chil",
+           "LookupTable", "build_lut", "Ask", "StartHint", "OneRingModel", "build_model", "HealthConfig", "program",
            "checked_target", "DEFAULT_METHOD", "METHODS", "get_method", "History", "ProgramResult", "Status",
            "StopRule", "read_weights"]

@@ -28,7 +28,7 @@ from .registry import DEFAULT_METHOD, get_method
 from .result import ProgramResult
 from .stop import StopRule
 
-__all__ = ["program", "program_chil", "checked_target", "safe_on_error", "DEFAULT_METHOD"]
+__all__ = ["program", "plan_report", "checked_target", "safe_on_error", "DEFAULT_METHOD"]
 
 
 def checked_target(target, *, shape, clip: bool = False, reachable=None) -> np.ndarray:
@@ -127,14 +127,3 @@ def with_plan(res: ProgramResult, plan) -> ProgramResult:
         rings = ", ".join(f"({r['ring'][0]},{r['ring'][1]})" for r in report["unreachable"])
         message += f"; the channel plan ruled out ring(s) {rings} before programming (see result.plan)"
     return dataclasses.replace(res, plan=report, message=message)
-
-
-def program_chil(chip: Chip, target, model: OneRingModel, *, detect_faults: bool = True, **options) -> ProgramResult:
-    """The paper's rule: ``program(..., method="chil")`` (kept for callers of the former name).
-
-    ``detect_faults=False`` turns the health monitor off (with ``max_step_mA2=None``: the bare
-    published algorithm).
-    """
-    if not detect_faults:
-        options["health"] = False
-    return program(chip, target, model, method="chil", **options)

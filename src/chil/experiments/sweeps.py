@@ -66,9 +66,9 @@ def sweep_tasks(*, name: str, values, chips: int, seed: int = 0, rows: int = 4, 
 
 
 def _chip_params(task: dict):
-    from chil.experiments.benchmark import bench_params
+    from chil.experiments.compare import compare_params
 
-    params = bench_params(task["rows"], task["cols"]).with_overrides(**task.get("fixed", {}))
+    params = compare_params(task["rows"], task["cols"]).with_overrides(**task.get("fixed", {}))
     if task["name"] != "ambient_offset_K":  # calibrated at 0 K, programmed at the offset
         params = params.with_overrides(**{task["name"]: task["value"]})
     return params
