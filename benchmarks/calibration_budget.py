@@ -82,13 +82,24 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
     gains = ring_gains(*gain_sums(*pair, coupling), coupling, prior_mA2=1.0)
     p2 = chip.limits.clip(p1 + solve_coupled(lasers - lam1, gains, coupling, tol=1e-6))
     target = np.zeros(chip.control_shape)
-    method = ChilOptimizer(model, target, chip.limits) if align == "chil" else \
-        CoupledChil(model, target, chip.limits, channels_nm=lasers)
-    align = drive(chip, method, target, model=model, p0_mA2=p2,
-                  stop=StopRule(max_iterations=max_iterations, patience=6))
+    method = (
+        ChilOptimizer(model, target, chip.limits)
+        if align == "chil"
+        else CoupledChil(model, target, chip.limits, channels_nm=lasers)
+    )
+    align = drive(
+        chip, method, target, model=model, p0_mA2=p2, stop=StopRule(max_iterations=max_iterations, patience=6)
+    )
     chip.set_controls(align.p_mA2)
-    return InitResult(p_mA2=align.p_mA2, lambda0_nm=lam0, chil=align, wavelength_nm=grid, spectra_cold=spectra,
-                      spectra_aligned=None, counters=chip.counters.since(start)), coupling
+    return InitResult(
+        p_mA2=align.p_mA2,
+        lambda0_nm=lam0,
+        chil=align,
+        wavelength_nm=grid,
+        spectra_cold=spectra,
+        spectra_aligned=None,
+        counters=chip.counters.since(start),
+    ), coupling
 
 
 def _program_targets(chip, model, p_init, targets, true_weights, **options) -> dict:
@@ -102,15 +113,22 @@ def _program_targets(chip, model, p_init, targets, true_weights, **options) -> d
         readings.append(c.readings)
         iterations.append(int(res.iterations_to(9.0)))
         true.append(true_weights(res.p_mA2))
-    return {"median_iterations_to_9bit": float(np.median(iterations)),
-            "reached_9bit": float(np.mean(np.array(iterations) >= 0)),
-            "median_bench_time_s": float(np.median(times)), "median_readings": float(np.median(readings)),
-            "true_bits": float(bit_precision(np.stack(true), targets, axis=None))}
+    return {
+        "median_iterations_to_9bit": float(np.median(iterations)),
+        "reached_9bit": float(np.mean(np.array(iterations) >= 0)),
+        "median_bench_time_s": float(np.median(times)),
+        "median_readings": float(np.median(readings)),
+        "true_bits": float(bit_precision(np.stack(true), targets, axis=None)),
+    }
 
 
 def _part(c: Counters) -> dict:
-    return {"spectra": c.spectra, "readings": c.readings, "control_updates": c.control_updates,
-            "bench_time_s": c.bench_time_s}
+    return {
+        "spectra": c.spectra,
+        "readings": c.readings,
+        "control_updates": c.control_updates,
+        "bench_time_s": c.bench_time_s,
+    }
 
 
 def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
@@ -131,8 +149,13 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
         init = initialise(chip, model)
     c2 = chip.counters.snapshot()
     prog = _program_targets(chip, model, init.p_mA2, targets, true_weights, **options)
-    out = {"pipeline": pipeline, "model": _part(c1.since(c0)), "init": _part(c2.since(c1)),
-           "init_bits": float(init.chil.bits), **prog}
+    out = {
+        "pipeline": pipeline,
+        "model": _part(c1.since(c0)),
+        "init": _part(c2.since(c1)),
+        "init_bits": float(init.chil.bits),
+        **prog,
+    }
     out["total_bench_time_s"] = out["model"]["bench_time_s"] + out["init"]["bench_time_s"] + prog["median_bench_time_s"]
     return out
 
@@ -140,10 +163,14 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
 def chips(seed: int):
     from independent_chip import make_independent
 
-    yield "twin paper-4x4, 1 row per sweep (ASE + OSA)", \
-        lambda: make_twin(paper_4x4(spectrum_rows_per_sweep=1), seed=seed)
-    yield "twin paper-4x4, every row per sweep (swept laser + multiport meter)", \
-        lambda: make_twin(paper_4x4(spectrum_rows_per_sweep=4), seed=seed)
+    yield (
+        "twin paper-4x4, 1 row per sweep (ASE + OSA)",
+        lambda: make_twin(paper_4x4(spectrum_rows_per_sweep=1), seed=seed),
+    )
+    yield (
+        "twin paper-4x4, every row per sweep (swept laser + multiport meter)",
+        lambda: make_twin(paper_4x4(spectrum_rows_per_sweep=4), seed=seed),
+    )
     yield "independent 4x4 (every row per sweep, 1 s)", lambda: make_independent(4, 4, seed=seed)
 
 
@@ -189,5 +216,12 @@ if __name__ == "__main__":
                 print(json.dumps(rec), flush=True)
                 records.append(rec)
     if args.out:
-        atomic_write_json(args.out, {"schema": "chil.calibration-budget/1", "targets": args.targets,
-                                     "command": "python " + " ".join(sys.argv), "records": records})
+        atomic_write_json(
+            args.out,
+            {
+                "schema": "chil.calibration-budget/1",
+                "targets": args.targets,
+                "command": "python " + " ".join(sys.argv),
+                "records": records,
+            },
+        )

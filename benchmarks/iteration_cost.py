@@ -31,5 +31,11 @@ if __name__ == "__main__":
             print(json.dumps(info), flush=True)
             rows.append(info)
             if args.out:
-                atomic_write_json(args.out, {"command": "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 "
-                                                        "python " + " ".join(sys.argv), "records": rows})
+                atomic_write_json(
+                    args.out,
+                    {
+                        "command": "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 "
+                        "python " + " ".join(sys.argv),
+                        "records": rows,
+                    },
+                )

@@ -31,12 +31,16 @@ from chil.records import atomic_write_json  # noqa: E402
 
 #: (label, file suffix, function name) of the calls whose cumulative time is reported.
 PARTS = (
-    ("twin spectra", "twin/chip.py", "read_spectrum"), ("twin spectra (multi-row)", "twin/chip.py", "read_spectra"),
-    ("twin readings", "twin/chip.py", "measure"), ("dip finding", "control/spectra.py", "find_dips"),
-    ("dip tracking", "control/initialise.py", "_track"), ("resonance assignment", "control/initialise.py",
-                                                          "assign_resonances"),
-    ("W = 0 alignment (drive)", "control/driver.py", "drive"), ("paper rule steps", "control/chil.py", "tell"),
-    ("health checks", "control/monitor.py", "observe"), ("crosstalk fit", "control/coupling.py", "fit_coupling"),
+    ("twin spectra", "twin/chip.py", "read_spectrum"),
+    ("twin spectra (multi-row)", "twin/chip.py", "read_spectra"),
+    ("twin readings", "twin/chip.py", "measure"),
+    ("dip finding", "control/spectra.py", "find_dips"),
+    ("dip tracking", "control/initialise.py", "_track"),
+    ("resonance assignment", "control/initialise.py", "assign_resonances"),
+    ("W = 0 alignment (drive)", "control/driver.py", "drive"),
+    ("paper rule steps", "control/chil.py", "tell"),
+    ("health checks", "control/monitor.py", "observe"),
+    ("crosstalk fit", "control/coupling.py", "fit_coupling"),
     ("tuning curve (readings model)", "control/tuning_curve.py", "tuning_curve"),
 )
 
@@ -72,9 +76,15 @@ def today(rows, cols, procedure="readings"):
     init = initialise(chip, model) if rows <= 4 and cols <= 4 else initialise_tracked(chip, model)
     t2 = time.process_time()
     c = chip.counters
-    return {"model_cpu_s": t1 - t0, "init_cpu_s": t2 - t1, "spectra": c.spectra, "readings": c.readings,
-            "bench_time_s": c.bench_time_s, "init_bits": init.chil.bits,
-            "init_flagged_rings": len(init.chil.flagged_rings)}
+    return {
+        "model_cpu_s": t1 - t0,
+        "init_cpu_s": t2 - t1,
+        "spectra": c.spectra,
+        "readings": c.readings,
+        "bench_time_s": c.bench_time_s,
+        "init_bits": init.chil.bits,
+        "init_flagged_rings": len(init.chil.flagged_rings),
+    }
 
 
 def before(rows, cols):
@@ -98,9 +108,15 @@ def prototype(rows, cols):
     init, _ = prototype_initialise(chip, model, spectra=spectra, grid=grid)
     t2 = time.process_time()
     c = chip.counters
-    return {"model_cpu_s": t1 - t0, "init_cpu_s": t2 - t1, "spectra": c.spectra, "readings": c.readings,
-            "bench_time_s": c.bench_time_s, "init_bits": init.chil.bits,
-            "init_flagged_rings": len(init.chil.flagged_rings)}
+    return {
+        "model_cpu_s": t1 - t0,
+        "init_cpu_s": t2 - t1,
+        "spectra": c.spectra,
+        "readings": c.readings,
+        "bench_time_s": c.bench_time_s,
+        "init_bits": init.chil.bits,
+        "init_flagged_rings": len(init.chil.flagged_rings),
+    }
 
 
 if __name__ == "__main__":
@@ -119,5 +135,6 @@ if __name__ == "__main__":
             print(json.dumps(rec), flush=True)
             records.append(rec)
             if args.out:
-                atomic_write_json(args.out, {"command": "OMP_NUM_THREADS=1 python " + " ".join(sys.argv),
-                                             "records": records})
+                atomic_write_json(
+                    args.out, {"command": "OMP_NUM_THREADS=1 python " + " ".join(sys.argv), "records": records}
+                )

@@ -49,8 +49,12 @@ from chil.twin import make_twin  # noqa: E402
 METHODS = ("chil", "chil-lineshape", "chil-fast")
 VARIANTS = {
     "twin": {},
-    "xt-shape": {"crosstalk_short_fraction": 0.045, "crosstalk_short_length_um": 45.0,
-                 "crosstalk_floor_fraction": 0.003, "crosstalk_floor_length_um": 400.0},
+    "xt-shape": {
+        "crosstalk_short_fraction": 0.045,
+        "crosstalk_short_length_um": 45.0,
+        "crosstalk_floor_fraction": 0.003,
+        "crosstalk_floor_length_um": 400.0,
+    },
     "xt-2x": {"crosstalk_scale": 2.0},
     "noise-2x": {"relative_power_noise": 0.0036, "detector_noise_mW": 4e-8, "osa_noise": 2e-3},
     "independent": None,
@@ -59,10 +63,14 @@ VARIANTS = {
 
 def _summary(res, tb) -> dict:
     it = np.atleast_1d(res.iterations_to(9.0))
-    return {"median_iterations_to_9bit": float(np.median(it[it >= 0])) if np.any(it >= 0) else None,
-            "reached_9bit": float(np.mean(it >= 0)), "bits": res.bits, "true_bits": float(tb),
-            "readings": int(res.counters.readings),
-            "bits_per_iteration": [round(float(b), 3) for b in np.median(res.history.bits, axis=-1)]}
+    return {
+        "median_iterations_to_9bit": float(np.median(it[it >= 0])) if np.any(it >= 0) else None,
+        "reached_9bit": float(np.mean(it >= 0)),
+        "bits": res.bits,
+        "true_bits": float(tb),
+        "readings": int(res.counters.readings),
+        "bits_per_iteration": [round(float(b), 3) for b in np.median(res.history.bits, axis=-1)],
+    }
 
 
 def twin_runs(rows, cols, overrides, trials, seed) -> tuple[float, int, dict]:
@@ -89,8 +97,9 @@ def independent_runs(rows, cols, trials, seed) -> tuple[float, int, dict]:
     out = {}
     for m in METHODS:
         trial = chip.for_trials(trials, seed=seed + 1)
-        res = program(trial, targets, model, method=m, p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
-                      target_bits=9.0)
+        res = program(
+            trial, targets, model, method=m, p0_mA2=np.broadcast_to(init.p_mA2, targets.shape), target_bits=9.0
+        )
         out[m] = _summary(res, bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
     return init.chil.bits, len(init.chil.flagged_rings), out
 
@@ -115,12 +124,33 @@ if __name__ == "__main__":
                 init_bits, flagged, runs = independent_runs(rows, cols, trials, args.seed)
             else:
                 init_bits, flagged, runs = twin_runs(rows, cols, VARIANTS[v], trials, args.seed)
-            rec = {"rings": n, "rows": rows, "cols": cols, "variant": v, "trials": trials, "init_bits": init_bits,
-                   "init_flagged_rings": flagged, "cpu_s": time.process_time() - t0, "methods": runs}
-            print(json.dumps({k: rec[k] for k in ("rings", "variant", "init_bits")}
-                             | {m: r["median_iterations_to_9bit"] for m, r in runs.items()}), flush=True)
+            rec = {
+                "rings": n,
+                "rows": rows,
+                "cols": cols,
+                "variant": v,
+                "trials": trials,
+                "init_bits": init_bits,
+                "init_flagged_rings": flagged,
+                "cpu_s": time.process_time() - t0,
+                "methods": runs,
+            }
+            print(
+                json.dumps(
+                    {k: rec[k] for k in ("rings", "variant", "init_bits")}
+                    | {m: r["median_iterations_to_9bit"] for m, r in runs.items()}
+                ),
+                flush=True,
+            )
             records.append(rec)
             if args.out:
-                atomic_write_json(args.out, {"schema": "chil.speed-variants/1", "command": "python "
-                                             + " ".join(sys.argv), "methods": list(METHODS),
-                                             "variants": {k: v for k, v in VARIANTS.items()}, "records": records})
+                atomic_write_json(
+                    args.out,
+                    {
+                        "schema": "chil.speed-variants/1",
+                        "command": "python " + " ".join(sys.argv),
+                        "methods": list(METHODS),
+                        "variants": {k: v for k, v in VARIANTS.items()},
+                        "records": records,
+                    },
+                )

@@ -55,17 +55,25 @@ def table(header, rows) -> str:
 def kept_sections() -> str:
     text = DOC.read_text() if DOC.is_file() else ""
     starts = sorted(i for i in (text.find(h) for h in KEPT) if i >= 0)
-    return text[starts[0]:].rstrip() + "\n" if starts else ""
+    return text[starts[0] :].rstrip() + "\n" if starts else ""
 
 
 def methods_section() -> str:
     from chil.control import DEFAULT_METHOD
     from chil.control import METHODS as REG
 
-    rows = [(f"`{s.name}`" + (" (default)" if s.name == DEFAULT_METHOD else ""), s.summary, s.source,
-             f"patience {s.stop.patience}, at most {s.stop.max_iterations}") for s in REG.values()]
-    return "## Methods\n\n`chil program --method NAME` (the registry, `chil.control.registry`):\n\n" + \
-        table(("method", "what it does", "source", "default stop"), rows)
+    rows = [
+        (
+            f"`{s.name}`" + (" (default)" if s.name == DEFAULT_METHOD else ""),
+            s.summary,
+            s.source,
+            f"patience {s.stop.patience}, at most {s.stop.max_iterations}",
+        )
+        for s in REG.values()
+    ]
+    return "## Methods\n\n`chil program --method NAME` (the registry, `chil.control.registry`):\n\n" + table(
+        ("method", "what it does", "source", "default stop"), rows
+    )
 
 
 def _aligned(r: dict) -> bool:
@@ -79,19 +87,30 @@ def variants_section() -> str:
     rows, fast = [], []
     for r in d["records"]:
         m = r["methods"]
-        rows.append([f"{r['rings']:,}", r["variant"], f"{r['init_bits']:.2f} ({r['init_flagged_rings']})"]
-                    + [it(m[k]["median_iterations_to_9bit"], m[k]["reached_9bit"]) for k in METHODS]
-                    + [f"{m[k]['true_bits']:.2f}" for k in METHODS] + [str(m["chil-fast"]["readings"])])
+        rows.append(
+            [f"{r['rings']:,}", r["variant"], f"{r['init_bits']:.2f} ({r['init_flagged_rings']})"]
+            + [it(m[k]["median_iterations_to_9bit"], m[k]["reached_9bit"]) for k in METHODS]
+            + [f"{m[k]['true_bits']:.2f}" for k in METHODS]
+            + [str(m["chil-fast"]["readings"])]
+        )
         if _aligned(r):
             fast.append((r["rings"], r["variant"], m["chil-fast"]["median_iterations_to_9bit"]))
     worst = max((x[2] for x in fast if x[2] is not None), default=None)
-    failed = [f"{r['rings']:,} rings {r['variant']} (W = 0 at {r['init_bits']:.2f} bits, {r['init_flagged_rings']} "
-              f"ring(s) flagged)" for r in d["records"] if not _aligned(r)]
-    hdr = ["rings", "physics", "init bits at W = 0 (flagged)"] + [f"{k} it. to 9 bit" for k in METHODS] + \
-        [f"{k} true bits" for k in METHODS] + ["chil-fast readings"]
+    failed = [
+        f"{r['rings']:,} rings {r['variant']} (W = 0 at {r['init_bits']:.2f} bits, {r['init_flagged_rings']} "
+        f"ring(s) flagged)"
+        for r in d["records"]
+        if not _aligned(r)
+    ]
+    hdr = (
+        ["rings", "physics", "init bits at W = 0 (flagged)"]
+        + [f"{k} it. to 9 bit" for k in METHODS]
+        + [f"{k} true bits" for k in METHODS]
+        + ["chil-fast readings"]
+    )
     return f"""## Speed to precision: iterations to 9 measured bits, on the twin and on other physics
 
-    {d['command']}
+    {d["command"]}
 
 Same chip, targets and noise seed for the three methods of each row; `chil` = the paper's rule,
 `chil-lineshape` = the default before this release's crosstalk Jacobian, `chil-fast` = the default.
@@ -103,10 +122,10 @@ tests/independent_chip.py (see the benchmark's docstring for the parameters).
 
 {table(hdr, rows)}
 
-Where the initialisation aligned every ring, chil-fast needed at most **{f(worst, 'g')}** iterations
+Where the initialisation aligned every ring, chil-fast needed at most **{f(worst, "g")}** iterations
 (median) at every size and on every physics variant. Rows whose initialisation failed (the
 initialisation is not the programming method's, and all three methods start from it) are not a
-programming result: {'; '.join(failed) if failed else 'none'}. The initialisation flags rings of the
+programming result: {"; ".join(failed) if failed else "none"}. The initialisation flags rings of the
 independent chip because W = 0 is below their dip's floor, not because they are misaligned."""
 
 
@@ -117,18 +136,57 @@ def compare_section() -> str:
         rows = []
         for r in d["records"]:
             q = r["ratio_to_chil"] or {}
-            dt = "not tested" if not d["temperature_offsets_K"] else ("N/A" if r["delta_T_C"] is None
-                                                                      else f"{r['delta_T_C']:g}")
-            rows.append([f"{r['rows'] * r['cols']:,}", r["method"], f"{r['bits']:.2f}", f"{r['true_bits']:.2f}",
-                         f"{r['reached_9bit']:.0%}", it(r["iterations_to_9bit"]), r["readings"],
-                         r["readings_with_calibration"], f"{r['bench_time_s']:.1f}",
-                         f"{r['programming_bench_time_s']:.2f}", f"{r['cpu_time_s']:.2f}",
-                         f(q.get("iterations_to_9bit")), f(q.get("readings")), f(q.get("readings_with_calibration")),
-                         f(q.get("bench_time_s")), f(q.get("cpu_time_s")), dt])
-        out.append(f"    {d['command']}\n\n" + table(
-            ("rings", "method", "bits", "true bits", "reached 9 bit", "it. to 9 bit", "readings",
-             "readings with calib.", "bench s", "programming bench s", "CPU s", "it. / chil", "readings / chil",
-             "readings w. calib. / chil", "bench time / chil", "CPU / chil", "delta T C"), rows))
+            dt = (
+                "not tested"
+                if not d["temperature_offsets_K"]
+                else ("N/A" if r["delta_T_C"] is None else f"{r['delta_T_C']:g}")
+            )
+            rows.append(
+                [
+                    f"{r['rows'] * r['cols']:,}",
+                    r["method"],
+                    f"{r['bits']:.2f}",
+                    f"{r['true_bits']:.2f}",
+                    f"{r['reached_9bit']:.0%}",
+                    it(r["iterations_to_9bit"]),
+                    r["readings"],
+                    r["readings_with_calibration"],
+                    f"{r['bench_time_s']:.1f}",
+                    f"{r['programming_bench_time_s']:.2f}",
+                    f"{r['cpu_time_s']:.2f}",
+                    f(q.get("iterations_to_9bit")),
+                    f(q.get("readings")),
+                    f(q.get("readings_with_calibration")),
+                    f(q.get("bench_time_s")),
+                    f(q.get("cpu_time_s")),
+                    dt,
+                ]
+            )
+        out.append(
+            f"    {d['command']}\n\n"
+            + table(
+                (
+                    "rings",
+                    "method",
+                    "bits",
+                    "true bits",
+                    "reached 9 bit",
+                    "it. to 9 bit",
+                    "readings",
+                    "readings with calib.",
+                    "bench s",
+                    "programming bench s",
+                    "CPU s",
+                    "it. / chil",
+                    "readings / chil",
+                    "readings w. calib. / chil",
+                    "bench time / chil",
+                    "CPU / chil",
+                    "delta T C",
+                ),
+                rows,
+            )
+        )
     return """## Every method side by side: `chil compare`
 
 One fabricated chip per size, characterised and initialised once (`build_model`'s default procedure;
@@ -149,23 +207,36 @@ def scale_section() -> str:
     d = load("benchmarks/scale_precision.json")
     rows = []
     for r in d["records"]:
-        row = [f"{r['rings']:,}", f"{r['rows']} x {r['cols']}",
-               f"{r['calibration_spectra']} / {r['calibration_readings']}",
-               f"{r['calibration_bench_time_s']:.0f}", f"{r['model_cpu_s']:.1f} + {r['init_cpu_s']:.1f}",
-               r["init_flagged_rings"]]
+        row = [
+            f"{r['rings']:,}",
+            f"{r['rows']} x {r['cols']}",
+            f"{r['calibration_spectra']} / {r['calibration_readings']}",
+            f"{r['calibration_bench_time_s']:.0f}",
+            f"{r['model_cpu_s']:.1f} + {r['init_cpu_s']:.1f}",
+            r["init_flagged_rings"],
+        ]
         for m in METHODS:
             x = r[m]
-            row += [f"{x['bits']:.2f} / {x['true_bits']:.2f}", it(x["median_iterations_to_9bit"], x["reached_9bit"]),
-                    f"{x['true_bits_usable_rings']:.2f}"]
+            row += [
+                f"{x['bits']:.2f} / {x['true_bits']:.2f}",
+                it(x["median_iterations_to_9bit"], x["reached_9bit"]),
+                f"{x['true_bits_usable_rings']:.2f}",
+            ]
         rows.append(row)
-    hdr = ["rings", "bank", "calibration spectra / readings", "calibration bench s", "prepare CPU s (model + init)",
-           "rings flagged at init"]
+    hdr = [
+        "rings",
+        "bank",
+        "calibration spectra / readings",
+        "calibration bench s",
+        "prepare CPU s (model + init)",
+        "rings flagged at init",
+    ]
     for m in METHODS:
         hdr += [f"{m} bits / true", f"{m} it. to 9 bit", f"{m} true bits, usable rings"]
     big = d["records"][-1]
     return f"""## Precision against size, up to 65 536 rings
 
-    {d['command']}
+    {d["command"]}
 
 Generated banks (`compare_params`; `LARGE_DIE` from 256 rings on), the default model procedure and
 the tracked initialisation, from a cold chip; bits pooled over all rings and trials (measured /
@@ -176,10 +247,10 @@ fabrication outliers pushed past their laser at P = 0, left out as a bench would
 
 {_outliers(d["records"])}
 
-At {big['rings']:,} rings chil-fast reaches the pooled 9 measured bits in a median of
-**{f(big['chil-fast']['median_iterations_to_9bit'], 'g')}** iterations ({big['chil-fast']['reached_9bit']:.0%} of
-trials; goal <= 4), the line-shape method in {f(big['chil-lineshape']['median_iterations_to_9bit'], 'g')} and the
-paper's rule in {f(big['chil']['median_iterations_to_9bit'], 'g')} ({big['chil']['reached_9bit']:.0%} of trials)."""
+At {big["rings"]:,} rings chil-fast reaches the pooled 9 measured bits in a median of
+**{f(big["chil-fast"]["median_iterations_to_9bit"], "g")}** iterations ({big["chil-fast"]["reached_9bit"]:.0%} of
+trials; goal <= 4), the line-shape method in {f(big["chil-lineshape"]["median_iterations_to_9bit"], "g")} and the
+paper's rule in {f(big["chil"]["median_iterations_to_9bit"], "g")} ({big["chil"]["reached_9bit"]:.0%} of trials)."""
 
 
 def _outliers(records) -> str:
@@ -187,39 +258,70 @@ def _outliers(records) -> str:
     for r in records:
         if r["init_flagged_rings"]:
             x = r["chil-fast"]
-            notes.append(f"at {r['rings']:,} rings {r['init_flagged_rings']} ring(s) that the initialisation flagged "
-                         f"(fabrication outliers pushed past their laser at P = 0) cap the pooled precision of every "
-                         f"method (chil-fast {x['bits']:.2f} measured, "
-                         f"{x['true_bits_usable_rings']:.2f} true bits over the usable rings)")
+            notes.append(
+                f"at {r['rings']:,} rings {r['init_flagged_rings']} ring(s) that the initialisation flagged "
+                f"(fabrication outliers pushed past their laser at P = 0) cap the pooled precision of every "
+                f"method (chil-fast {x['bits']:.2f} measured, "
+                f"{x['true_bits_usable_rings']:.2f} true bits over the usable rings)"
+            )
     if not notes:
         return ""
-    return ("Flagged rings: " + "; ".join(notes) + ". The stop rule leaves a ring held at a heater limit for 4 "
-            "iterations out of the precision it checks, so its iterations to 9 bits can be reached while the "
-            "pooled precision of all rings stays below.")
+    return (
+        "Flagged rings: " + "; ".join(notes) + ". The stop rule leaves a ring held at a heater limit for 4 "
+        "iterations out of the precision it checks, so its iterations to 9 bits can be reached while the "
+        "pooled precision of all rings stays below."
+    )
 
 
 def iteration_section() -> str:
     d = load("benchmarks/iteration_cost.json")
-    rows = [[f"{r['rings']:,}", f"{r['rows']} x {r['cols']}", r["method"], r["crosstalk"], f"{r['twin_cpu_s']:.4f}",
-             f"{r['controller_cpu_s']:.4f}", f"{r['iteration_cpu_s']:.4f}", f"{r['iteration_wall_s']:.4f}",
-             f"{r['iteration_peak_MB']:.2f}", f"{r['bank_MB']:.3f}"] for r in d["records"]]
+    rows = [
+        [
+            f"{r['rings']:,}",
+            f"{r['rows']} x {r['cols']}",
+            r["method"],
+            r["crosstalk"],
+            f"{r['twin_cpu_s']:.4f}",
+            f"{r['controller_cpu_s']:.4f}",
+            f"{r['iteration_cpu_s']:.4f}",
+            f"{r['iteration_wall_s']:.4f}",
+            f"{r['iteration_peak_MB']:.2f}",
+            f"{r['bank_MB']:.3f}",
+        ]
+        for r in d["records"]
+    ]
     from chil.control.coupled import MEMORY
 
     fast = [r for r in d["records"] if r["method"] == "chil-fast"][-1]
     return f"""## One iteration at scale: CPU and memory
 
-    {d['command']}
+    {d["command"]}
 
 One iteration = apply the controls and read `cols` noisy readings of the whole twin (the twin's
 share; on a bench the instruments do this), then the health monitor and one step of the method
 (the controller's share); median of 3 after two warm-up iterations; peak = `tracemalloc` peak of
 one more iteration; 2 shared CPU cores (other work ran beside it), process time of one core.
 
-{table(("rings", "bank", "method", "twin crosstalk", "twin CPU s", "controller CPU s", "total CPU s", "wall s",
-        "peak MB", "bank arrays MB"), rows)}
+{
+        table(
+            (
+                "rings",
+                "bank",
+                "method",
+                "twin crosstalk",
+                "twin CPU s",
+                "controller CPU s",
+                "total CPU s",
+                "wall s",
+                "peak MB",
+                "bank arrays MB",
+            ),
+            rows,
+        )
+    }
 
-At {fast['rings']:,} rings the default method's controller step takes **{fast['controller_cpu_s']:.3f} s** of CPU
-(goal <= 0.2 s); the twin's readings add {fast['twin_cpu_s']:.3f} s: it evaluates the whole bank once per
+At {fast["rings"]:,} rings the default method's controller step takes **{fast["controller_cpu_s"]:.3f} s** of CPU
+(goal <= 0.2 s); the twin's readings add {fast["twin_cpu_s"]:.3f} s: it evaluates the whole bank once per
 reading, `cols` times per iteration (a twin change, not the controller's: evaluating the bank once
 per control update would take that to about one evaluation). Memory is O(N): the controller keeps
 {MEMORY} iterates of (controls, detuning, variance) per ring and a crosstalk operator of a few dozen
@@ -229,12 +331,24 @@ coefficients applied by FFT; no N x N array exists."""
 def profile_section() -> str:
     d = load("benchmarks/prepare_profile.json")
     parts = sorted({k for r in d["records"] for k in r["parts_cpu_s"]})
-    rows = [[f"{r['rings']:,}", r["pipeline"], f"{r['model_cpu_s']:.1f}", f"{r['init_cpu_s']:.1f}", r["spectra"],
-             r["readings"], f"{r['bench_time_s']:.0f}", f"{r['init_bits']:.2f}", r["init_flagged_rings"]]
-            + [f(r["parts_cpu_s"].get(p), ".1f") for p in parts] for r in d["records"]]
+    rows = [
+        [
+            f"{r['rings']:,}",
+            r["pipeline"],
+            f"{r['model_cpu_s']:.1f}",
+            f"{r['init_cpu_s']:.1f}",
+            r["spectra"],
+            r["readings"],
+            f"{r['bench_time_s']:.0f}",
+            f"{r['init_bits']:.2f}",
+            r["init_flagged_rings"],
+        ]
+        + [f(r["parts_cpu_s"].get(p), ".1f") for p in parts]
+        for r in d["records"]
+    ]
     return f"""## Where preparation time goes
 
-    {d['command']}
+    {d["command"]}
 
 `before` = main before this release (the paper's 16-spectrum model, the initialisation of `chil compare`),
 `today` = the default model procedure (one cold sweep and readings) with the same initialisation,
@@ -242,8 +356,13 @@ def profile_section() -> str:
 sweep. CPU of the parts is cumulative (cProfile, process time; a reading inside the alignment counts
 in both).
 
-{table(["rings", "pipeline", "model CPU s", "init CPU s", "spectra", "readings", "bench s", "init bits",
-        "flagged"] + [f"{p} CPU s" for p in parts], rows)}"""
+{
+        table(
+            ["rings", "pipeline", "model CPU s", "init CPU s", "spectra", "readings", "bench s", "init bits", "flagged"]
+            + [f"{p} CPU s" for p in parts],
+            rows,
+        )
+    }"""
 
 
 def budget_section() -> str:
@@ -253,31 +372,59 @@ def budget_section() -> str:
         groups.setdefault((r["chip"], r["pipeline"]), []).append(r)
     rows = []
     for (chip, pipe), rs in groups.items():
+
         def med(key, sub=None, rs=rs):
             return float(np.median([(x[sub][key] if sub else x[key]) for x in rs]))
 
-        rows.append([chip, pipe, f"{med('spectra', 'model'):g} / {med('readings', 'model'):g}",
-                     f"{med('bench_time_s', 'model'):.2f}", f"{med('spectra', 'init'):g} / {med('readings', 'init'):g}",
-                     f"{med('bench_time_s', 'init'):.2f}", f"{med('median_iterations_to_9bit'):g}",
-                     f"{med('median_bench_time_s'):.2f}", f"{med('true_bits'):.2f}",
-                     f"**{med('total_bench_time_s'):.2f}**"])
+        rows.append(
+            [
+                chip,
+                pipe,
+                f"{med('spectra', 'model'):g} / {med('readings', 'model'):g}",
+                f"{med('bench_time_s', 'model'):.2f}",
+                f"{med('spectra', 'init'):g} / {med('readings', 'init'):g}",
+                f"{med('bench_time_s', 'init'):.2f}",
+                f"{med('median_iterations_to_9bit'):g}",
+                f"{med('median_bench_time_s'):.2f}",
+                f"{med('true_bits'):.2f}",
+                f"**{med('total_bench_time_s'):.2f}**",
+            ]
+        )
     return f"""## Calibration that costs spectra, not time: bench time to 9 bits on paper-4x4
 
-    {d['command']}
+    {d["command"]}
 
 Model + initialisation + programming one target to 9 measured bits (its verification reading
-included), medians over {len({r['seed'] for r in d['records']})} chips and {d['targets']} targets each, on the
+included), medians over {len({r["seed"] for r in d["records"]})} chips and {d["targets"]} targets each, on the
 bench clock with the documented instrument times (`chil params`: 0.5 s per spectrum sweep, 10 ms settle per
 heater update, 1 ms per reading; the independent chip 1 s, 20 ms, 2 ms). Pipelines and the prototype
 initialisation: benchmarks/calibration_budget.py.
 
-{table(("chip", "pipeline", "model spectra / readings", "model bench s", "init spectra / readings", "init bench s",
-        "programming it. to 9 bit", "programming bench s", "true bits", "total bench s"), rows)}"""
+{
+        table(
+            (
+                "chip",
+                "pipeline",
+                "model spectra / readings",
+                "model bench s",
+                "init spectra / readings",
+                "init bench s",
+                "programming it. to 9 bit",
+                "programming bench s",
+                "true bits",
+                "total bench s",
+            ),
+            rows,
+        )
+    }"""
 
 
 def _budget(chip_prefix: str, pipeline: str, key: str, sub: str | None = None) -> float:
-    rs = [r for r in load("benchmarks/calibration_budget.json")["records"]
-          if r["chip"].startswith(chip_prefix) and r["pipeline"] == pipeline]
+    rs = [
+        r
+        for r in load("benchmarks/calibration_budget.json")["records"]
+        if r["chip"].startswith(chip_prefix) and r["pipeline"] == pipeline
+    ]
     return float(np.median([(r[sub][key] if sub else r[key]) for r in rs]))
 
 
@@ -286,18 +433,20 @@ def notes_section() -> str:
     prof = {(r["rings"], r["pipeline"]): r for r in load("benchmarks/prepare_profile.json")["records"]}
     big = max(n for n, _ in prof if all((n, k) in prof for k in ("before", "today", "prototype")))
     before, today, proto = prof[(big, "before")], prof[(big, "today")], prof[(big, "prototype")]
-    b = {"i_osa_today": _budget(osa, "readings-model", "bench_time_s", "init"),
-         "i_osa_proto": _budget(osa, "prototype", "bench_time_s", "init"),
-         "s_osa_today": _budget(osa, "readings-model", "spectra", "init"),
-         "s_osa_proto": _budget(osa, "prototype", "spectra", "init"),
-         "i_multi_today": _budget(multi, "readings-model", "bench_time_s", "init"),
-         "i_multi_proto": _budget(multi, "prototype", "bench_time_s", "init"),
-         "t_before": _budget(osa, "before", "total_bench_time_s"),
-         "t_readings": _budget(osa, "readings-model", "total_bench_time_s"),
-         "t_osa_proto": _budget(osa, "prototype", "total_bench_time_s"),
-         "t_multi_proto": _budget(multi, "prototype", "total_bench_time_s"),
-         "it_proto": _budget(osa, "prototype", "median_iterations_to_9bit"),
-         "it_coupling": _budget(osa, "prototype+coupling", "median_iterations_to_9bit")}
+    b = {
+        "i_osa_today": _budget(osa, "readings-model", "bench_time_s", "init"),
+        "i_osa_proto": _budget(osa, "prototype", "bench_time_s", "init"),
+        "s_osa_today": _budget(osa, "readings-model", "spectra", "init"),
+        "s_osa_proto": _budget(osa, "prototype", "spectra", "init"),
+        "i_multi_today": _budget(multi, "readings-model", "bench_time_s", "init"),
+        "i_multi_proto": _budget(multi, "prototype", "bench_time_s", "init"),
+        "t_before": _budget(osa, "before", "total_bench_time_s"),
+        "t_readings": _budget(osa, "readings-model", "total_bench_time_s"),
+        "t_osa_proto": _budget(osa, "prototype", "total_bench_time_s"),
+        "t_multi_proto": _budget(multi, "prototype", "total_bench_time_s"),
+        "it_proto": _budget(osa, "prototype", "median_iterations_to_9bit"),
+        "it_coupling": _budget(osa, "prototype+coupling", "median_iterations_to_9bit"),
+    }
     variants = load("docs/data/compare/variants.json")["records"]
     first = [r["methods"]["chil-fast"]["bits_per_iteration"][1] for r in variants if _aligned(r)]
     v = {"lo": min(first), "hi": max(first)}
@@ -330,10 +479,10 @@ uses more of what each reading says:
 * **averaged readings** from the first step on (16 per measurement, 16 ms per column on the twin's
   clock: the reading noise of one step is the error of the next).
 
-The first step still pays for the crosstalk nobody has measured yet ({v['lo']:.1f}-{v['hi']:.1f} measured
+The first step still pays for the crosstalk nobody has measured yet ({v["lo"]:.1f}-{v["hi"]:.1f} measured
 bits after it on the aligned rows of the physics table); the second learns it from that step. Handing the
 crosstalk that the prototype initialisation measures to the first step (`prior_coupling`) takes the median
-on paper-4x4 from {b['it_proto']:g} to {b['it_coupling']:g} iterations (calibration table below).
+on paper-4x4 from {b["it_proto"]:g} to {b["it_coupling"]:g} iterations (calibration table below).
 
 ## What the initialisation must change to reach the 5 s goal (for the bring-up owners)
 
@@ -345,20 +494,20 @@ Measured with the prototype of benchmarks/calibration_budget.py (median over its
 2. **One spectral step instead of up to four correction rounds**: apply P = (laser - lambda0) / gamma,
    read every row once, fit the crosstalk and every ring's efficiency to the resonance shifts
    (`chil.control.coupling.fit_coupling`, `gain_sums`, `ring_gains`) and take one coupled correction
-   (`solve_coupled`). It aligned {proto['rings']:,} rings to {proto['init_bits']:.2f} bits at W = 0
-   ({proto['init_flagged_rings']} rings flagged; the tracked initialisation: {today['init_bits']:.2f} bits,
-   {today['init_flagged_rings']} flagged) with {proto['spectra']} sweeps in all, against {today['spectra']:,}
+   (`solve_coupled`). It aligned {proto["rings"]:,} rings to {proto["init_bits"]:.2f} bits at W = 0
+   ({proto["init_flagged_rings"]} rings flagged; the tracked initialisation: {today["init_bits"]:.2f} bits,
+   {today["init_flagged_rings"]} flagged) with {proto["spectra"]} sweeps in all, against {today["spectra"]:,}
    spectra today.
 3. **No aligned-spectra sweep at the end** unless asked (a diagnostic; programming does not use it).
 4. Keep the W = 0 alignment by readings (the paper's rule: a handful of iterations of `cols` readings).
 5. **Return the fitted crosstalk** (e.g. `InitResult.coupling`, a `chil.control.coupling.Coupling`) and pass
    it to `chil-fast` as `prior_coupling` in `chil program` / `prepare_on` / the bench path.
 
-Initialisation bench time on paper-4x4: {b['i_osa_today']:.2f} s today -> {b['i_osa_proto']:.2f} s with the
-prototype (one row per sweep; spectra {b['s_osa_today']:g} -> {b['s_osa_proto']:g}), and {b['i_multi_today']:.2f} s ->
-{b['i_multi_proto']:.2f} s with every row per sweep. Total to 9 bits: {b['t_before']:.2f} s on main before this
-release, {b['t_readings']:.2f} s with the readings model, and **{b['t_osa_proto']:.2f} s** (one row per sweep) /
-**{b['t_multi_proto']:.2f} s** (every row per sweep) with the prototype.
+Initialisation bench time on paper-4x4: {b["i_osa_today"]:.2f} s today -> {b["i_osa_proto"]:.2f} s with the
+prototype (one row per sweep; spectra {b["s_osa_today"]:g} -> {b["s_osa_proto"]:g}), and {b["i_multi_today"]:.2f} s ->
+{b["i_multi_proto"]:.2f} s with every row per sweep. Total to 9 bits: {b["t_before"]:.2f} s on main before this
+release, {b["t_readings"]:.2f} s with the readings model, and **{b["t_osa_proto"]:.2f} s** (one row per sweep) /
+**{b["t_multi_proto"]:.2f} s** (every row per sweep) with the prototype.
 
 **The twin's default for the bench chil drives** should be `spectrum_rows_per_sweep` >= rows (every row in
 one sweep): chil's bench (examples/paper-bench.toml) sweeps one N7776C laser and logs every output row on
@@ -368,17 +517,18 @@ for synchronized measurement ... especially for spectral measurements with a tun
 N774xC/N7744A user's guide; the laser's wavelength log: N777xC programming guide, `:WAVelength:SWEep:LLOGging`).
 The paper's ASE + OSA (Supplementary 4) reads one row per sweep; keep it as the `paper` option.
 
-Preparation CPU at {big:,} rings: {before['model_cpu_s'] + before['init_cpu_s']:.0f} s before this release
-(model {before['model_cpu_s']:.0f} s, initialisation {before['init_cpu_s']:.0f} s), {today['model_cpu_s'] +
-today['init_cpu_s']:.0f} s today, {proto['model_cpu_s'] + proto['init_cpu_s']:.0f} s with the prototype on a
+Preparation CPU at {big:,} rings: {before["model_cpu_s"] + before["init_cpu_s"]:.0f} s before this release
+(model {before["model_cpu_s"]:.0f} s, initialisation {before["init_cpu_s"]:.0f} s), {
+        today["model_cpu_s"] + today["init_cpu_s"]:.0f} s today, {
+        proto["model_cpu_s"] + proto["init_cpu_s"]:.0f} s with the prototype on a
 twin that reads every row per sweep (goal of the issue: <= 60 s: **not reached**). Of today's,
-{today['parts_cpu_s'].get('twin spectra (multi-row)', 0):.0f} s are the twin simulating its spectra (a
-one-row-per-sweep twin evaluates the whole bank once per row, {today['spectra']:,} times) and
-{today['parts_cpu_s'].get('dip finding', 0):.0f} s the per-row dip finding. Of the prototype's,
-{proto['parts_cpu_s'].get('twin spectra (multi-row)', 0):.0f} s are the twin simulating its two sweeps
-(every row's transmission on the 2 pm scan grid: {proto['rings']:,} rings x the grid's points) and
-{proto['parts_cpu_s'].get('dip finding', 0):.0f} s the dip finding: what the controller itself spends
-is the remaining {b['proto_rest']:.0f} s; on a bench the sweeps are the instruments' time, not the computer's."""
+{today["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its spectra (a
+one-row-per-sweep twin evaluates the whole bank once per row, {today["spectra"]:,} times) and
+{today["parts_cpu_s"].get("dip finding", 0):.0f} s the per-row dip finding. Of the prototype's,
+{proto["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its two sweeps
+(every row's transmission on the 2 pm scan grid: {proto["rings"]:,} rings x the grid's points) and
+{proto["parts_cpu_s"].get("dip finding", 0):.0f} s the dip finding: what the controller itself spends
+is the remaining {b["proto_rest"]:.0f} s; on a bench the sweeps are the instruments' time, not the computer's."""
 
 
 def main() -> None:
@@ -388,8 +538,16 @@ def main() -> None:
         "Written by `python scripts/write_performance.py` from the records named with each table (never by hand);\n"
         "each table prints the command that regenerates its record. Machine: 2 shared CPU cores; CPU times are\n"
         "process times of one core, wall times include waiting for the CPU.",
-        methods_section(), variants_section(), compare_section(), scale_section(), iteration_section(),
-        profile_section(), budget_section(), notes_section(), kept.strip()]
+        methods_section(),
+        variants_section(),
+        compare_section(),
+        scale_section(),
+        iteration_section(),
+        profile_section(),
+        budget_section(),
+        notes_section(),
+        kept.strip(),
+    ]
     DOC.write_text("\n\n".join(p for p in parts if p) + "\n")
     print(DOC)
 

@@ -34,8 +34,11 @@ def methods_table() -> str:
 
     rows = ["| method | what it does | source | default stop rule |", "|---|---|---|---|"]
     for name, spec in METHODS.items():
-        stop = "one shot" if spec.calibrate is not None and not spec.options else (
-            f"patience {spec.stop.patience}, at most {spec.stop.max_iterations} iterations")
+        stop = (
+            "one shot"
+            if spec.calibrate is not None and not spec.options
+            else (f"patience {spec.stop.patience}, at most {spec.stop.max_iterations} iterations")
+        )
         label = f"`{name}` (default)" if name == DEFAULT_METHOD else f"`{name}`"
         rows.append(f"| {label} | {spec.summary} | {spec.source} | {stop} |")
     return "\n".join(rows) + "\n"

@@ -12,8 +12,12 @@ from chil.twin import generated_bank, make_twin, paper_4x4
 
 CHIPS = {
     "paper": (lambda: paper_4x4(), 1),
-    "paper-quiet": (lambda: paper_4x4(relative_power_noise=0.0, detector_noise_mW=0.0, osa_noise=0.0,
-                                      ambient_wander_K_per_sqrt_s=0.0), 1),
+    "paper-quiet": (
+        lambda: paper_4x4(
+            relative_power_noise=0.0, detector_noise_mW=0.0, osa_noise=0.0, ambient_wander_K_per_sqrt_s=0.0
+        ),
+        1,
+    ),
     "paper-2x1": (lambda: paper_4x4(rows=2, cols=1, wavelengths_nm=(1542.2,), radius_um=(20.0,)), 2),
     "gen-8x8": (lambda: generated_bank(rows=8, cols=8), 3),
 }
@@ -42,12 +46,17 @@ def prepared(name):
 #: spectrum in one sweep (a swept laser and a multiport meter). With the present pipeline (dips assigned by
 #: order, lasers where they are) its rings are mis-assigned and it ends near 2 true bits; identified and
 #: planned it reaches 9+.
-CHIPS.update({
-    "paper-spread": (lambda: paper_4x4(fab_resonance_sigma_nm=0.5, spectrum_rows_per_sweep=4), 2),
-    "paper-spread-b": (lambda: paper_4x4(fab_resonance_sigma_nm=0.5, spectrum_rows_per_sweep=4), 6),
-    # a heater range (P_max = 25 mA^2, 0.6 nm) too small for the spread: no plan makes every ring reachable
-    "paper-weak-heaters": (lambda: paper_4x4(fab_resonance_sigma_nm=0.5, i_max_mA=5.0, spectrum_rows_per_sweep=4), 2),
-})
+CHIPS.update(
+    {
+        "paper-spread": (lambda: paper_4x4(fab_resonance_sigma_nm=0.5, spectrum_rows_per_sweep=4), 2),
+        "paper-spread-b": (lambda: paper_4x4(fab_resonance_sigma_nm=0.5, spectrum_rows_per_sweep=4), 6),
+        # a heater range (P_max = 25 mA^2, 0.6 nm) too small for the spread: no plan makes every ring reachable
+        "paper-weak-heaters": (
+            lambda: paper_4x4(fab_resonance_sigma_nm=0.5, i_max_mA=5.0, spectrum_rows_per_sweep=4),
+            2,
+        ),
+    }
+)
 
 #: Chips of the independent model (tests/independent_chip.py): name -> (IndependentParams overrides, seed).
 INDEPENDENT = {

@@ -33,7 +33,6 @@ __all__ = ["IndependentParams", "IndependentChip", "make_independent", "run_pipe
 C_NM_THZ = 299_792.458  # speed of light in nm * THz
 
 
-
 @dataclass(frozen=True)
 class IndependentParams:
     """Everything that defines an independent chip (units in the names)."""
@@ -125,8 +124,15 @@ class _Fab:
 class IndependentChip(Chip):
     """An independent ring-bank model behind the chip interface (see the module docstring)."""
 
-    def __init__(self, params: IndependentParams, *, seed: int = 0, batch: int | None = None, fab: _Fab | None = None,
-                 channels_nm=None):
+    def __init__(
+        self,
+        params: IndependentParams,
+        *,
+        seed: int = 0,
+        batch: int | None = None,
+        fab: _Fab | None = None,
+        channels_nm=None,
+    ):
         self.params = p = params
         fab_ss, noise_ss = np.random.SeedSequence([seed, 4242]).spawn(2)
         self.fab = fab if fab is not None else _Fab.draw(p, np.random.default_rng(fab_ss))
@@ -136,16 +142,19 @@ class IndependentChip(Chip):
         nominal = p.first_channel_nm + p.channel_spacing_nm * np.arange(p.cols)
         self.channel_wavelengths_nm = np.array(nominal if channels_nm is None else channels_nm, dtype=float)
         n = p.rows * p.cols
-        self.limits = ChipLimits(p_max_mA2=np.full((p.rows, p.cols), p.i_max_mA**2),
-                                 heater_resistance_ohm=np.full((p.rows, p.cols), p.heater_ohm),
-                                 total_power_mW=p.power_budget_per_ring_mW * n)
+        self.limits = ChipLimits(
+            p_max_mA2=np.full((p.rows, p.cols), p.i_max_mA**2),
+            heater_resistance_ohm=np.full((p.rows, p.cols), p.heater_ohm),
+            total_power_mW=p.power_budget_per_ring_mW * n,
+        )
         self.counters = Counters()
         self._p = np.zeros(self.control_shape)
 
     def for_trials(self, batch: int, *, seed: int) -> IndependentChip:
         """A batched copy (same die, same channels, controls as now) with independent noise per trial."""
-        other = IndependentChip(self.params, seed=seed, batch=batch, fab=self.fab,
-                                channels_nm=self.channel_wavelengths_nm)
+        other = IndependentChip(
+            self.params, seed=seed, batch=batch, fab=self.fab, channels_nm=self.channel_wavelengths_nm
+        )
         other.counters.bench_time_s = self.counters.bench_time_s
         other.set_controls(np.broadcast_to(self._p if self._p.ndim == 2 else self._p[0], other.control_shape))
         return other
@@ -193,8 +202,10 @@ class IndependentChip(Chip):
         w = self.true_weights()
         lit = w * x[..., None, :] * (1 + p.noise_multiplicative / np.sqrt(k) * rng.standard_normal(w.shape))
         y = np.sum(lit, axis=-1)
-        y = y + (p.noise_shot * np.sqrt(np.maximum(y, 0.0)) * rng.standard_normal(y.shape)
-                 + p.noise_floor * rng.standard_normal(y.shape)) / np.sqrt(k)
+        y = y + (
+            p.noise_shot * np.sqrt(np.maximum(y, 0.0)) * rng.standard_normal(y.shape)
+            + p.noise_floor * rng.standard_normal(y.shape)
+        ) / np.sqrt(k)
         self.counters.readings += 1
         self.counters.bench_time_s += p.reading_s * k
         return y
@@ -259,11 +270,24 @@ def run_pipeline(chip, *, plan: bool, trials: int = 6, seed: int = 0) -> dict:
 
         trial = TwinChip(chip.bank, np.random.default_rng([seed, 3]), batch=trials)
         trial.set_controls(np.broadcast_to(init.p_mA2, trial.control_shape))
-    res = program(trial, targets, model, method=DEFAULT_METHOD, p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
-                  target_bits=9.0, plan=the_plan)
+    res = program(
+        trial,
+        targets,
+        model,
+        method=DEFAULT_METHOD,
+        p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
+        target_bits=9.0,
+        plan=the_plan,
+    )
     true_bits = float(bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
-    return {"true_bits": true_bits, "bits": res.bits, "plan": the_plan, "init": init, "method": DEFAULT_METHOD,
-            "result": res}
+    return {
+        "true_bits": true_bits,
+        "bits": res.bits,
+        "plan": the_plan,
+        "init": init,
+        "method": DEFAULT_METHOD,
+        "result": res,
+    }
 
 
 if __name__ == "__main__":  # the finding of issue 13 on this model, with and without bring-up
@@ -276,18 +300,27 @@ if __name__ == "__main__":  # the finding of issue 13 on this model, with and wi
         plain = run_pipeline(make_independent(**chip_args), plan=False, seed=seed)["true_bits"]
         planned = run_pipeline(make_independent(**chip_args), plan=True, seed=seed)
         bad = planned["plan"].unreachable_rings()
-        lines.append((plain, planned["true_bits"], f"seed {seed}: without bring-up {plain:5.2f} true bits; "
-                      f"identified + planned {planned['true_bits']:5.2f} (rings the plan rules out: {bad or 'none'})"))
+        lines.append(
+            (
+                plain,
+                planned["true_bits"],
+                f"seed {seed}: without bring-up {plain:5.2f} true bits; "
+                f"identified + planned {planned['true_bits']:5.2f} (rings the plan rules out: {bad or 'none'})",
+            )
+        )
     text = [t for _, _, t in lines]
     from chil.control import DEFAULT_METHOD
 
     plain_med, plan_med = np.median([a for a, _, _ in lines]), np.median([b for _, b, _ in lines])
-    text.append(f"sigma = {sigma} nm, 8 chips, method {DEFAULT_METHOD}: median {plain_med:.2f} true bits without "
-                f"bring-up, {plan_med:.2f} with it; {sum(a >= 9 for a, _, _ in lines)} / 8 and "
-                f"{sum(b >= 9 for _, b, _ in lines)} / 8 chips reach 9 bits")
+    text.append(
+        f"sigma = {sigma} nm, 8 chips, method {DEFAULT_METHOD}: median {plain_med:.2f} true bits without "
+        f"bring-up, {plan_med:.2f} with it; {sum(a >= 9 for a, _, _ in lines)} / 8 and "
+        f"{sum(b >= 9 for _, b, _ in lines)} / 8 chips reach 9 bits"
+    )
     print("\n".join(text))
     if len(sys.argv) > 2:  # write the record the docs cite
         from chil.files import atomic_write_text
 
-        atomic_write_text(sys.argv[2], f"python tests/independent_chip.py {sigma} {sys.argv[2]}\n"
-                          + "\n".join(text) + "\n")
+        atomic_write_text(
+            sys.argv[2], f"python tests/independent_chip.py {sigma} {sys.argv[2]}\n" + "\n".join(text) + "\n"
+        )

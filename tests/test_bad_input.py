@@ -60,12 +60,24 @@ def test_model_file_malformed(tmp_path):
     f.write_text(json.dumps({"schema": "chil.one-ring-model/1", "gamma_nm_per_mA2": 0.02}))
     r = _chil("program", "--model", str(f))
     assert r.exit_code == 2 and "missing field(s) g_min_per_mA2, g_max_per_mA2" in r.output
-    f.write_text(json.dumps({"schema": "chil.one-ring-model/1", "gamma_nm_per_mA2": -1, "g_min_per_mA2": 0.02,
-                             "g_max_per_mA2": 0.2}))
+    f.write_text(
+        json.dumps(
+            {"schema": "chil.one-ring-model/1", "gamma_nm_per_mA2": -1, "g_min_per_mA2": 0.02, "g_max_per_mA2": 0.2}
+        )
+    )
     r = _chil("program", "--model", str(f))
     assert r.exit_code == 2 and "gamma_nm_per_mA2 must be a positive finite number, got -1" in r.output
-    f.write_text(json.dumps({"schema": "chil.one-ring-model/1", "gamma_nm_per_mA2": 0.02, "g_min_per_mA2": 0.02,
-                             "g_max_per_mA2": 0.2, "ring": "0,3"}))
+    f.write_text(
+        json.dumps(
+            {
+                "schema": "chil.one-ring-model/1",
+                "gamma_nm_per_mA2": 0.02,
+                "g_min_per_mA2": 0.02,
+                "g_max_per_mA2": 0.2,
+                "ring": "0,3",
+            }
+        )
+    )
     r = _chil("program", "--model", str(f))
     assert r.exit_code == 2 and "model field ring must be [row, col] (two integers >= 0), got '0,3'" in r.output
     r = _chil("program", "--model", str(tmp_path / "missing.json"))
@@ -78,15 +90,18 @@ def test_unknown_preset():
     assert "Did you mean paper-4x4" in r.output
 
 
-@pytest.mark.parametrize("param, expected", [
-    ("q_loaded", "expected NAME=VALUE, e.g. --param crosstalk_scale=1.5"),
-    ("q_loadd=1e4", "unknown parameter 'q_loadd'. Did you mean q_loaded"),
-    ("q_loaded=big", "q_loaded expects float in no unit, got 'big'"),
-    ("q_loaded=-5", "parameter q_loaded = -5.0  is outside the allowed range [100.0, 1000000.0]"),
-    ("i_max_mA=nan", "parameter i_max_mA must be finite"),
-    ("rows=2.5", "rows expects int"),
-    ("wavelengths_nm=1542,1543", "wavelengths_nm has 2 entries but cols = 4; give one per column"),
-])
+@pytest.mark.parametrize(
+    "param, expected",
+    [
+        ("q_loaded", "expected NAME=VALUE, e.g. --param crosstalk_scale=1.5"),
+        ("q_loadd=1e4", "unknown parameter 'q_loadd'. Did you mean q_loaded"),
+        ("q_loaded=big", "q_loaded expects float in no unit, got 'big'"),
+        ("q_loaded=-5", "parameter q_loaded = -5.0  is outside the allowed range [100.0, 1000000.0]"),
+        ("i_max_mA=nan", "parameter i_max_mA must be finite"),
+        ("rows=2.5", "rows expects int"),
+        ("wavelengths_nm=1542,1543", "wavelengths_nm has 2 entries but cols = 4; give one per column"),
+    ],
+)
 def test_nonsensical_param(param, expected):
     r = _chil("params", "--param", param)
     assert r.exit_code == 2, r.output

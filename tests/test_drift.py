@@ -4,12 +4,19 @@ import numpy as np
 import pytest
 
 import catalogue
+from chil.control import build_lut
 from chil.experiments.fig3 import chil_at_offset, lut_at_offset, recovery
 from chil.experiments.figs3 import phases, run_figs3
 from chil.experiments.targets import random_targets
-from chil.control import build_lut
-from chil.twin.ambient import (ConstantTemperature, RampTemperature, SampledTemperature, StepTemperature,
-                               SumTemperature, parse_profile, random_walk)
+from chil.twin.ambient import (
+    ConstantTemperature,
+    RampTemperature,
+    SampledTemperature,
+    StepTemperature,
+    SumTemperature,
+    parse_profile,
+    random_walk,
+)
 
 
 def test_profiles_are_functions_of_bench_time():

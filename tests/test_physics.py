@@ -36,7 +36,9 @@ def test_transmission_is_periodic_in_the_fsr(ring_args):
     wl = np.linspace(1541.0, 1543.0, 301)
     phi = ring.round_trip_phase(wavelength_nm=wl, resonance_nm=1542.0, fsr_nm=fsr)
     phi_next = ring.round_trip_phase(wavelength_nm=wl + fsr, resonance_nm=1542.0, fsr_nm=fsr)
-    np.testing.assert_allclose(ring.through_power(phi=phi, **args), ring.through_power(phi=phi_next, **args), atol=1e-12)
+    np.testing.assert_allclose(
+        ring.through_power(phi=phi, **args), ring.through_power(phi=phi_next, **args), atol=1e-12
+    )
 
 
 def test_fsr_of_the_paper_ring():
@@ -58,9 +60,13 @@ def test_q_above_intrinsic_limit_is_refused():
 
 def test_crosstalk_kernel_fits_the_cited_points():
     p = paper_4x4()
-    f = crosstalk_kernel(distance_um=np.array([30.0, 60.0, 90.0]), short_fraction=p.crosstalk_short_fraction,
-                         short_length_um=p.crosstalk_short_length_um, floor_fraction=p.crosstalk_floor_fraction,
-                         floor_length_um=p.crosstalk_floor_length_um)
+    f = crosstalk_kernel(
+        distance_um=np.array([30.0, 60.0, 90.0]),
+        short_fraction=p.crosstalk_short_fraction,
+        short_length_um=p.crosstalk_short_length_um,
+        floor_fraction=p.crosstalk_floor_fraction,
+        floor_length_um=p.crosstalk_floor_length_um,
+    )
     np.testing.assert_allclose(f, [0.018, 0.011, 0.008], rtol=0.01)
     fit = fit_crosstalk_kernel(distance_um=[30, 60, 90], fraction=[0.018, 0.011, 0.008], floor_length_um=1000.0)
     assert fit["short_length_um"] == pytest.approx(p.crosstalk_short_length_um, rel=0.01)
@@ -68,8 +74,9 @@ def test_crosstalk_kernel_fits_the_cited_points():
 
 def test_crosstalk_matrix_symmetric_unit_diagonal_decaying():
     pos = ring_positions_um(rows=4, cols=4, pitch_x_um=50.0, pitch_y_um=60.0)
-    x = crosstalk_matrix(positions_um=pos, short_fraction=0.028, short_length_um=34.0, floor_fraction=0.0066,
-                         floor_length_um=1000.0)
+    x = crosstalk_matrix(
+        positions_um=pos, short_fraction=0.028, short_length_um=34.0, floor_fraction=0.0066, floor_length_um=1000.0
+    )
     np.testing.assert_allclose(x, x.T)
     np.testing.assert_allclose(np.diag(x), 1.0)
     d = np.linalg.norm(pos - pos[0], axis=1)[1:]

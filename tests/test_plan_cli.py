@@ -1,10 +1,9 @@
 """``chil plan`` on the twin and on a (dry-run) bench: the plan file, the planned bench file, exit codes."""
 
 import json
-
-import numpy as np
 from pathlib import Path
 
+import numpy as np
 from click.testing import CliRunner
 
 from chil.cli.main import cli
@@ -39,8 +38,19 @@ def test_plan_with_a_bench_file_writes_the_bench_file_with_the_lasers_set(tmp_pa
     from chil.bench import load_bench
 
     planned = tmp_path / "planned.toml"
-    r = CliRunner().invoke(cli, ["plan", "--bench", str(EXAMPLE), "--dry-run", "--out", str(tmp_path / "p.json"),
-                                 "--write-bench", str(planned)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "plan",
+            "--bench",
+            str(EXAMPLE),
+            "--dry-run",
+            "--out",
+            str(tmp_path / "p.json"),
+            "--write-bench",
+            str(planned),
+        ],
+    )
     assert r.exit_code in (0, 3), r.output
     plan = ChannelPlan.load(tmp_path / "p.json")
     config = load_bench(planned)

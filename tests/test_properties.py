@@ -11,8 +11,9 @@ from chil.metrics import bits_from_rmse
 from chil.records import load_program, record_program
 from chil.twin import faults as F
 
-SETTINGS = settings(max_examples=12, deadline=None, derandomize=True,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture])
+SETTINGS = settings(
+    max_examples=12, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 FAULTS = st.sampled_from(["none", "open", "stuck", "nan", "inf", "saturation", "dropout", "coupling", "jump"])
 METHODS = st.sampled_from(["chil-fast", "chil", "finite-difference", "dither"])
@@ -48,8 +49,15 @@ def _run(prep, seed, kind, method="chil", **options):
         real_set(p)
 
     chip.set_controls = spy
-    res = program(chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-                  max_iterations=12, **options)
+    res = program(
+        chip,
+        targets,
+        prep.model,
+        method=method,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        max_iterations=12,
+        **options,
+    )
     return res, setpoints, chip
 
 
@@ -66,8 +74,7 @@ def test_setpoints_are_finite_and_within_limits(paper_prepared, seed, kind, meth
 
 
 @SETTINGS
-@given(seed=st.integers(0, 2**31 - 1), kind=FAULTS, method=METHODS,
-       target_bits=st.one_of(st.none(), st.floats(5, 10)))
+@given(seed=st.integers(0, 2**31 - 1), kind=FAULTS, method=METHODS, target_bits=st.one_of(st.none(), st.floats(5, 10)))
 def test_statuses_are_consistent_with_the_history(paper_prepared, seed, kind, method, target_bits):
     res, _, _ = _run(paper_prepared, seed, kind, method, target_bits=target_bits)
     h = res.history
@@ -107,9 +114,11 @@ def test_records_round_trip(paper_prepared, tmp_path_factory, seed, kind):
     assert np.array_equal(back.history.rmse, res.history.rmse, equal_nan=True)
 
 
-JSON_VALUES = st.recursive(st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),
-                           lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids, max_size=4),
-                           max_leaves=12)
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),
+    lambda kids: st.lists(kids, max_size=4) | st.dictionaries(st.text(max_size=8), kids, max_size=4),
+    max_leaves=12,
+)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -131,8 +140,10 @@ def test_any_target_json_is_loaded_or_rejected_with_the_file_name(tmp_path_facto
 
 MODEL_FIELDS = st.fixed_dictionaries(
     {"schema": st.just("chil.one-ring-model/1")},
-    optional={k: JSON_VALUES for k in ("gamma_nm_per_mA2", "g_min_per_mA2", "g_max_per_mA2", "p_switch_mA2",
-                                       "ring", "data")})
+    optional={
+        k: JSON_VALUES for k in ("gamma_nm_per_mA2", "g_min_per_mA2", "g_max_per_mA2", "p_switch_mA2", "ring", "data")
+    },
+)
 
 
 @settings(max_examples=40, deadline=None)

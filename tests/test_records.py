@@ -19,7 +19,9 @@ def _program(prep, n=3, fault=None, **kw):
     chip = trial_chip(prep, n, seed=2)
     if fault is not None:
         chip.faults.append(fault)
-    return program(chip, targets, prep.model, method="chil", p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape), **kw)
+    return program(
+        chip, targets, prep.model, method="chil", p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape), **kw
+    )
 
 
 def test_run_record_is_self_describing(tmp_path):

@@ -11,12 +11,25 @@ from chil.twin.bank import DENSE_CROSSTALK_MAX_RINGS, WeightBank, ring_positions
 
 @pytest.mark.parametrize("rows,cols", [(1, 1), (4, 4), (3, 7), (8, 8)])
 def test_grid_crosstalk_matches_dense_matrix(rows, cols):
-    p = generated_bank(rows=rows, cols=cols) if cols > 4 else paper_4x4().with_overrides(
-        rows=rows, cols=cols, wavelengths_nm=paper_4x4().wavelengths_nm[:cols], radius_um=paper_4x4().radius_um[:cols])
+    p = (
+        generated_bank(rows=rows, cols=cols)
+        if cols > 4
+        else paper_4x4().with_overrides(
+            rows=rows,
+            cols=cols,
+            wavelengths_nm=paper_4x4().wavelengths_nm[:cols],
+            radius_um=paper_4x4().radius_um[:cols],
+        )
+    )
     pos = ring_positions_um(rows=rows, cols=cols, pitch_x_um=p.pitch_x_um, pitch_y_um=p.pitch_y_um)
-    dense = crosstalk_matrix(positions_um=pos, short_fraction=p.crosstalk_short_fraction,
-                             short_length_um=p.crosstalk_short_length_um, floor_fraction=p.crosstalk_floor_fraction,
-                             floor_length_um=p.crosstalk_floor_length_um, scale=p.crosstalk_scale)
+    dense = crosstalk_matrix(
+        positions_um=pos,
+        short_fraction=p.crosstalk_short_fraction,
+        short_length_um=p.crosstalk_short_length_um,
+        floor_fraction=p.crosstalk_floor_fraction,
+        floor_length_um=p.crosstalk_floor_length_um,
+        scale=p.crosstalk_scale,
+    )
     op = GridCrosstalk.from_params(p)
     np.testing.assert_allclose(op.to_dense(), dense, rtol=0, atol=1e-15)
     x = np.random.default_rng(0).uniform(0, 80, (5, rows * cols))

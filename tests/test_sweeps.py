@@ -16,13 +16,25 @@ from chil.experiments.sweeps import comparison_table, plot_yield, run_sweep, run
 
 pytest.importorskip("dask.distributed")
 
-COLS = ["name", "value", "chip", "seed", "plan", "method", "bits", "true_bits", "iterations", "plan_feasible",
-        "unreachable"]
+COLS = [
+    "name",
+    "value",
+    "chip",
+    "seed",
+    "plan",
+    "method",
+    "bits",
+    "true_bits",
+    "iterations",
+    "plan_feasible",
+    "unreachable",
+]
 
 
 def _tasks(**kw):
-    return sweep_tasks(name="fab_resonance_sigma_nm", values=[0.05, 0.3], chips=2, seed=3, rows=2, cols=1, trials=3,
-                       **kw)
+    return sweep_tasks(
+        name="fab_resonance_sigma_nm", values=[0.05, 0.3], chips=2, seed=3, rows=2, cols=1, trials=3, **kw
+    )
 
 
 def test_serial_and_dask_give_identical_tables(tmp_path):
@@ -40,8 +52,7 @@ def test_serial_and_dask_give_identical_tables(tmp_path):
 
 
 def test_planned_chip_records_its_plan_and_names_the_rings_physics_rules_out():
-    task = sweep_tasks(name="fab_resonance_sigma_nm", values=[0.5], chips=3, rows=4, cols=4, trials=4,
-                       plan="auto")[2]
+    task = sweep_tasks(name="fab_resonance_sigma_nm", values=[0.5], chips=3, rows=4, cols=4, trials=4, plan="auto")[2]
     row = run_task(task)
     assert row["plan"] == "auto" and row["plan_feasible"] is True and row["true_bits"] >= 9
     assert len(row["channels_nm"].split()) == 4
@@ -65,21 +76,56 @@ def test_sweep_and_sweep_table_commands_write_records_and_the_side_by_side_table
     outs = {}
     for plan in ("none", "auto"):
         out = tmp_path / plan
-        r = CliRunner().invoke(cli, ["sweep", "--param", "fab_resonance_sigma_nm", "--values", "0.5", "--chips", "2",
-                                     "--trials", "2", "--rows", "4", "--cols", "4", "--plan", plan,
-                                     "--scheduler", "serial", "--out", str(out)])
+        r = CliRunner().invoke(
+            cli,
+            [
+                "sweep",
+                "--param",
+                "fab_resonance_sigma_nm",
+                "--values",
+                "0.5",
+                "--chips",
+                "2",
+                "--trials",
+                "2",
+                "--rows",
+                "4",
+                "--cols",
+                "4",
+                "--plan",
+                plan,
+                "--scheduler",
+                "serial",
+                "--out",
+                str(out),
+            ],
+        )
         assert r.exit_code == 0, r.output
         df = pd.read_csv(out / "sweep.csv")
         assert list(df["plan"]) == [plan, plan] and {"bits", "true_bits", "seed", "method", "unreachable"} <= set(df)
         assert (out / "yield.png").stat().st_size > 0
         outs[plan] = out
     md, png = tmp_path / "t.md", tmp_path / "t.png"
-    r = CliRunner().invoke(cli, ["sweep-table", "--records", f"fixed lasers={outs['none']}",
-                                 "--records", f"plan={outs['auto']}", "--markdown", str(md), "--figure", str(png)])
+    r = CliRunner().invoke(
+        cli,
+        [
+            "sweep-table",
+            "--records",
+            f"fixed lasers={outs['none']}",
+            "--records",
+            f"plan={outs['auto']}",
+            "--markdown",
+            str(md),
+            "--figure",
+            str(png),
+        ],
+    )
     assert r.exit_code == 0, r.output
     text = md.read_text()
-    assert ("| value | chips fixed lasers | yield fixed lasers | chips plan | yield plan | plan finds every ring plan "
-            "| a plan exists plan | failures named plan | rings misplaced plan |") in text
+    assert (
+        "| value | chips fixed lasers | yield fixed lasers | chips plan | yield plan | plan finds every ring plan "
+        "| a plan exists plan | failures named plan | rings misplaced plan |"
+    ) in text
     assert png.stat().st_size > 0
     page = tmp_path / "page.md"
     page.write_text("intro\n<!-- sweep-table demo -->\nold\n<!-- /sweep-table demo -->\nend\n")
@@ -115,12 +161,28 @@ def test_a_real_cluster_of_separate_processes_gives_the_same_table(tmp_path):
     address = f"tcp://127.0.0.1:{port}"
     env = dict(os.environ, PYTHONWARNINGS="ignore")
     common = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, cwd=tmp_path, start_new_session=True)
-    procs = [subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              **common)]
+    procs = [
+        subprocess.Popen(["dask", "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"], **common)
+    ]
     try:
         for _ in range(2):
-            procs.append(subprocess.Popen(["dask", "worker", address, "--nthreads", "1", "--host", "127.0.0.1",
-                                           "--no-dashboard", "--local-directory", str(tmp_path)], **common))
+            procs.append(
+                subprocess.Popen(
+                    [
+                        "dask",
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                        "--local-directory",
+                        str(tmp_path),
+                    ],
+                    **common,
+                )
+            )
         deadline = time.monotonic() + 60
         while True:
             try:
@@ -132,8 +194,23 @@ def test_a_real_cluster_of_separate_processes_gives_the_same_table(tmp_path):
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.5)
-        args = ["sweep", "--param", "fab_resonance_sigma_nm", "--values", "0.05,0.3", "--chips", "2", "--trials", "3",
-                "--rows", "2", "--cols", "1", "--seed", "3"]
+        args = [
+            "sweep",
+            "--param",
+            "fab_resonance_sigma_nm",
+            "--values",
+            "0.05,0.3",
+            "--chips",
+            "2",
+            "--trials",
+            "3",
+            "--rows",
+            "2",
+            "--cols",
+            "1",
+            "--seed",
+            "3",
+        ]
         remote = CliRunner().invoke(cli, args + ["--scheduler", address, "--out", str(tmp_path / "remote")])
         assert remote.exit_code == 0, remote.output
         local = CliRunner().invoke(cli, args + ["--scheduler", "local", "--workers", "1", "--out", str(tmp_path / "l")])
@@ -154,8 +231,16 @@ def test_a_real_cluster_of_separate_processes_gives_the_same_table(tmp_path):
 
 
 def test_failures_named_counts_failing_chips_whose_plan_named_rings():
-    df = pd.DataFrame({"name": "s", "value": [0.5] * 4 + [0.1], "chip": range(5), "plan": "auto",
-                       "true_bits": [10.0, 3.0, 4.0, 8.9, 11.0],
-                       "plan_feasible": [True, False, True, False, True], "oracle_feasible": [True] * 5})
+    df = pd.DataFrame(
+        {
+            "name": "s",
+            "value": [0.5] * 4 + [0.1],
+            "chip": range(5),
+            "plan": "auto",
+            "true_bits": [10.0, 3.0, 4.0, 8.9, 11.0],
+            "plan_feasible": [True, False, True, False, True],
+            "oracle_feasible": [True] * 5,
+        }
+    )
     table = comparison_table({"plan": df})
     assert list(table["failures named plan"]) == ["0 / 0", "2 / 3"]

@@ -32,8 +32,9 @@ def test_program_lut_json():
 def test_program_with_target_file_and_param(tmp_path):
     t = tmp_path / "t.json"
     t.write_text(json.dumps(np.full((2, 2), 0.4).tolist()))
-    r = run("program", "--rows", "2", "--cols", "2", "--target", str(t), "--param", "relative_power_noise=0.001",
-            "--json")
+    r = run(
+        "program", "--rows", "2", "--cols", "2", "--target", str(t), "--param", "relative_power_noise=0.001", "--json"
+    )
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["bits"] > 9
 

@@ -52,20 +52,33 @@ class Counters:
         """Readings plus spectra: the paper's measurement count."""
         return self.readings + self.spectra
 
-    def snapshot(self) -> "Counters":
+    def snapshot(self) -> Counters:
         return Counters(self.readings, self.spectra, self.control_updates, self.bench_time_s)
 
-    def since(self, start: "Counters") -> "Counters":
-        return Counters(self.readings - start.readings, self.spectra - start.spectra,
-                        self.control_updates - start.control_updates, self.bench_time_s - start.bench_time_s)
+    def since(self, start: Counters) -> Counters:
+        return Counters(
+            self.readings - start.readings,
+            self.spectra - start.spectra,
+            self.control_updates - start.control_updates,
+            self.bench_time_s - start.bench_time_s,
+        )
 
-    def __add__(self, other: "Counters") -> "Counters":
-        return Counters(self.readings + other.readings, self.spectra + other.spectra,
-                        self.control_updates + other.control_updates, self.bench_time_s + other.bench_time_s)
+    def __add__(self, other: Counters) -> Counters:
+        return Counters(
+            self.readings + other.readings,
+            self.spectra + other.spectra,
+            self.control_updates + other.control_updates,
+            self.bench_time_s + other.bench_time_s,
+        )
 
     def as_dict(self) -> dict:
-        return {"readings": self.readings, "spectra": self.spectra, "measurements": self.measurements,
-                "control_updates": self.control_updates, "bench_time_s": self.bench_time_s}
+        return {
+            "readings": self.readings,
+            "spectra": self.spectra,
+            "measurements": self.measurements,
+            "control_updates": self.control_updates,
+            "bench_time_s": self.bench_time_s,
+        }
 
 
 @dataclass(frozen=True)
@@ -116,7 +129,9 @@ def check_wavelengths(wavelengths_nm, *, cols: int, tuning: LaserTuning | None) 
     """
     wl = np.asarray(wavelengths_nm, dtype=float)
     if wl.shape != (cols,):
-        raise ValueError(f"channel wavelengths have shape {wl.shape}; this chip has {cols} channels (one per column), in nm")
+        raise ValueError(
+            f"channel wavelengths have shape {wl.shape}; this chip has {cols} channels (one per column), in nm"
+        )
     if not np.all(np.isfinite(wl)):
         raise ValueError("channel wavelengths must be finite numbers in nm")
     if np.any(np.diff(wl) <= 0):
@@ -127,8 +142,10 @@ def check_wavelengths(wavelengths_nm, *, cols: int, tuning: LaserTuning | None) 
     out = (wl < lo - 1e-9) | (wl > hi + 1e-9)
     if np.any(out):
         j = int(np.argmax(out))
-        raise LimitError(f"channel {j}: {wl[j]:.4f} nm is outside its laser's tuning range [{lo[j]:.4f}, {hi[j]:.4f}] nm; "
-                         "nothing was tuned")
+        raise LimitError(
+            f"channel {j}: {wl[j]:.4f} nm is outside its laser's tuning range [{lo[j]:.4f}, {hi[j]:.4f}] nm; "
+            "nothing was tuned"
+        )
     step = float(tuning.step_nm)
     return np.round(wl / step) * step if step > 0 else wl
 
@@ -148,7 +165,8 @@ def check_controls(p_mA2, *, shape, limits: ChipLimits) -> np.ndarray:
     if np.any(over):
         idx = tuple(int(i) for i in np.argwhere(over)[0])
         raise LimitError(
-            f"P = {p[idx]:.4g} mA^2 at ring {idx} exceeds its limit {np.broadcast_to(limits.p_max_mA2, p.shape)[idx]:.4g} "
+            f"P = {p[idx]:.4g} mA^2 at ring {idx} exceeds its limit "
+            f"{np.broadcast_to(limits.p_max_mA2, p.shape)[idx]:.4g} "
             "mA^2 (I_max^2); nothing was written"
         )
     total = limits.total_power(p)
@@ -226,7 +244,7 @@ class Chip(abc.ABC):
         """Put the heaters in their safe state (default: all zero)."""
         self.set_controls(np.zeros(self.control_shape))
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 -- a no-op default, not abstract: most chips have nothing to release
         """Release instruments. The twin has nothing to release."""
 
     def __enter__(self):

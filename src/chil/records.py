@@ -19,8 +19,19 @@ import numpy as np
 
 from chil.files import atomic_write_json, atomic_write_npz, atomic_write_text, to_jsonable
 
-__all__ = ["atomic_write_text", "atomic_write_json", "atomic_write_npz", "to_jsonable", "Checkpoint", "RunRecord",
-           "RUN_SCHEMA", "versions", "record_program", "load_program", "program_callback"]
+__all__ = [
+    "atomic_write_text",
+    "atomic_write_json",
+    "atomic_write_npz",
+    "to_jsonable",
+    "Checkpoint",
+    "RunRecord",
+    "RUN_SCHEMA",
+    "versions",
+    "record_program",
+    "load_program",
+    "program_callback",
+]
 
 #: Schema tag of run.json (also used by experiments/fig2.py).
 RUN_SCHEMA = "chil.run/1"
@@ -62,8 +73,11 @@ def versions() -> dict:
     import sys
     from importlib import metadata
 
-    out: dict[str, str | None] = {"python": sys.version.split()[0], "platform": platform.platform(),
-                                  "numpy": np.__version__}
+    out: dict[str, str | None] = {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "numpy": np.__version__,
+    }
     for pkg in ("chil", "scipy"):
         try:
             out[pkg] = metadata.version(pkg)
@@ -86,22 +100,29 @@ class RunRecord:
         self.path = self.folder / "run.json"
 
     @classmethod
-    def create(cls, folder, *, command: str, config: dict, seed=None, **fields) -> "RunRecord":
+    def create(cls, folder, *, command: str, config: dict, seed=None, **fields) -> RunRecord:
         import datetime
 
         rec = cls(folder)
-        meta = {"schema": RUN_SCHEMA, "command": command, "config": config, "seed": seed, "versions": versions(),
-                "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-                "status": "running", "complete": False}
+        meta = {
+            "schema": RUN_SCHEMA,
+            "command": command,
+            "config": config,
+            "seed": seed,
+            "versions": versions(),
+            "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "status": "running",
+            "complete": False,
+        }
         atomic_write_json(rec.path, meta | fields)
         return rec
 
     @classmethod
-    def open(cls, path) -> "RunRecord":
+    def open(cls, path) -> RunRecord:
         """Open a record folder (or its run.json); a malformed record raises ValueError naming the file and field."""
         p = Path(path)
         rec = cls(p.parent if p.name == "run.json" else p)
-        rec.meta  # validate
+        _ = rec.meta  # validate
         return rec
 
     @property
@@ -143,22 +164,37 @@ def _history_arrays(history) -> dict:
     return {f"history_{k}": getattr(history, k) for k in _HISTORY_FIELDS if getattr(history, k) is not None}
 
 
-def record_program(folder, result, *, command: str = "program", config: dict | None = None, seed=None,
-                   model=None) -> RunRecord:
+def record_program(
+    folder, result, *, command: str = "program", config: dict | None = None, seed=None, model=None
+) -> RunRecord:
     """Write a programming result (status, flags, counters, model, full history) as a run record."""
     rec = RunRecord.create(folder, command=command, config=config or {}, seed=seed)
-    arrays = {"target": result.target, "p_mA2": result.p_mA2, "weights": result.weights,
-              "iterations": result.iterations, **_history_arrays(result.history)}
+    arrays = {
+        "target": result.target,
+        "p_mA2": result.p_mA2,
+        "weights": result.weights,
+        "iterations": result.iterations,
+        **_history_arrays(result.history),
+    }
     if result.healthy is not None:
         arrays["healthy"] = result.healthy
     rec.save_arrays("result", **arrays)
-    rec.finish(status=result.status.name, result={
-        "method": result.method, "status": result.status.name, "message": result.message,
-        "trial_status": [s.name for s in result.trial_status],
-        "flagged_rings": [[list(k), v] for k, v in result.flagged_rings.items()],
-        "counters": result.counters.as_dict(), "calibration": result.calibration.as_dict(),
-        "options": result.options, "common_mode": [[k, list(t), f, list(c)] for k, t, f, c in result.common_mode],
-        "summary": result.summary()}, model=None if model is None else json.loads(model.to_json()))
+    rec.finish(
+        status=result.status.name,
+        result={
+            "method": result.method,
+            "status": result.status.name,
+            "message": result.message,
+            "trial_status": [s.name for s in result.trial_status],
+            "flagged_rings": [[list(k), v] for k, v in result.flagged_rings.items()],
+            "counters": result.counters.as_dict(),
+            "calibration": result.calibration.as_dict(),
+            "options": result.options,
+            "common_mode": [[k, list(t), f, list(c)] for k, t, f, c in result.common_mode],
+            "summary": result.summary(),
+        },
+        model=None if model is None else json.loads(model.to_json()),
+    )
     return rec
 
 
@@ -176,14 +212,30 @@ def load_program(folder):
     def counters(d):
         return Counters(d["readings"], d["spectra"], d["control_updates"], d["bench_time_s"])
 
-    hist = History(a["history_p_mA2"], a["history_weights"], a["history_rmse"], healthy=a.get("history_healthy"),
-                   usable=a.get("history_usable"))
+    hist = History(
+        a["history_p_mA2"],
+        a["history_weights"],
+        a["history_rmse"],
+        healthy=a.get("history_healthy"),
+        usable=a.get("history_usable"),
+    )
     return ProgramResult(
-        method=r["method"], status=Status[r["status"]], message=r["message"], target=a["target"], p_mA2=a["p_mA2"],
-        weights=a["weights"], history=hist, iterations=a["iterations"], counters=counters(r["counters"]),
-        calibration=counters(r["calibration"]), trial_status=tuple(Status[s] for s in r["trial_status"]),
-        flagged_rings={tuple(k): v for k, v in r["flagged_rings"]}, options=r["options"], healthy=a.get("healthy"),
-        common_mode=tuple((k, tuple(t), f, tuple(c)) for k, t, f, c in r["common_mode"]))
+        method=r["method"],
+        status=Status[r["status"]],
+        message=r["message"],
+        target=a["target"],
+        p_mA2=a["p_mA2"],
+        weights=a["weights"],
+        history=hist,
+        iterations=a["iterations"],
+        counters=counters(r["counters"]),
+        calibration=counters(r["calibration"]),
+        trial_status=tuple(Status[s] for s in r["trial_status"]),
+        flagged_rings={tuple(k): v for k, v in r["flagged_rings"]},
+        options=r["options"],
+        healthy=a.get("healthy"),
+        common_mode=tuple((k, tuple(t), f, tuple(c)) for k, t, f, c in r["common_mode"]),
+    )
 
 
 def program_callback(record: RunRecord, *, every: int = 1):
@@ -192,10 +244,15 @@ def program_callback(record: RunRecord, *, every: int = 1):
     Every ``every`` iterations the controls, weights and RMSE of all iterations so far are
     written atomically, so an interrupted programming run keeps every measurement it took.
     """
+
     def callback(state) -> bool:
         if state.k % every == 0 and state.history_w:
-            record.save_arrays("progress", p_mA2=np.stack(state.history_p), weights=np.stack(state.history_w),
-                               rmse=np.stack(state.history_rmse))
+            record.save_arrays(
+                "progress",
+                p_mA2=np.stack(state.history_p),
+                weights=np.stack(state.history_w),
+                rmse=np.stack(state.history_rmse),
+            )
             record.update(iterations_recorded=len(state.history_w))
         return False
 

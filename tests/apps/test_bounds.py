@@ -9,8 +9,12 @@ R, Q, J, H, C = 4, 30, 4, 24, 5
 
 
 def _head(rng):
-    return NetworkHead(w1=rng.normal(0, 0.3, (H, R * Q)), b1=rng.normal(0, 0.1, H), w2=rng.normal(0, 0.5, (C, H)),
-                       b2=rng.normal(0, 0.1, C))
+    return NetworkHead(
+        w1=rng.normal(0, 0.3, (H, R * Q)),
+        b1=rng.normal(0, 0.1, H),
+        w2=rng.normal(0, 0.5, (C, H)),
+        b2=rng.normal(0, 0.1, C),
+    )
 
 
 def _scene(rng, n, *, sigma=2e-3, gain=3.0, drift=1e-3, n_state=10, n_prod=1, scale=1.0):
@@ -48,8 +52,17 @@ def test_an_optimistic_bound_would_certify_wrong_predictions(rng):
     """The scene is hard enough for the test above to fail with a bound that ignores the bank's error."""
     head = _head(rng)
     exact, phot, p, states, sig, gain = _scene(rng, 400, drift=4e-3)
-    cert = logit_bounds(head, phot, p, gain=gain, states=np.zeros_like(states), state_average=10,
-                        sigma_ring=sig * 1e-3, n_products=1, kappa=0.5)
+    cert = logit_bounds(
+        head,
+        phot,
+        p,
+        gain=gain,
+        states=np.zeros_like(states),
+        state_average=10,
+        sigma_ring=sig * 1e-3,
+        n_products=1,
+        kappa=0.5,
+    )
     wrong = cert.certified & (cert.predicted != head.logits(exact).argmax(1))
     assert np.any(wrong)
     honest = logit_bounds(head, phot, p, gain=gain, states=states, state_average=10, sigma_ring=sig, n_products=1)
@@ -89,8 +102,12 @@ def test_shapes_are_checked(rng):
     _, phot, p, states, sig, gain = _scene(rng, 4)
     with pytest.raises(ValueError, match="shapes do not match"):
         logit_bounds(head, phot, p[:3], gain=gain, states=states, state_average=10, sigma_ring=sig, n_products=1)
-    assert isinstance(logit_bounds(head, phot, p, gain=gain, states=states, state_average=10, sigma_ring=sig,
-                                   n_products=np.ones((4, Q))), Certificate)
+    assert isinstance(
+        logit_bounds(
+            head, phot, p, gain=gain, states=states, state_average=10, sigma_ring=sig, n_products=np.ones((4, Q))
+        ),
+        Certificate,
+    )
 
 
 def test_reading_noise_matches_the_twin_relative_noise(paper_prepared):

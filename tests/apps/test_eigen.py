@@ -66,8 +66,9 @@ def test_before_rayleigh_runs_once_between_the_iterations_and_the_last_product(r
         calls.append("product")
         return op.matvec(v)
 
-    res = power_iterate(matvec, rng.standard_normal(3), tolerance=1e-12, max_iterations=50,
-                        before_rayleigh=lambda: calls.append("hook"))
+    res = power_iterate(
+        matvec, rng.standard_normal(3), tolerance=1e-12, max_iterations=50, before_rayleigh=lambda: calls.append("hook")
+    )
     assert calls.count("hook") == 1 and calls[-2:] == ["hook", "product"]
     assert len(calls) == res.iterations + 2
 
@@ -116,8 +117,9 @@ def test_chip_eigen_solver_beats_paper_on_first_pair(paper_prepared):
 
     prep = paper_prepared
     tr = measure_range(trial_chip(prep, 1, seed=21), prep.model, p0_mA2=prep.init.p_mA2, n_average=100)
-    r = solve_size(prep, tr, n=4, n_matrices=8, seed=2, n_average=100, low=0.0, high=1.0, tolerance=1e-7,
-                   max_iterations=200)
+    r = solve_size(
+        prep, tr, n=4, n_matrices=8, seed=2, n_average=100, low=0.0, high=1.0, tolerance=1e-7, max_iterations=200
+    )
     assert r["eigvec_error_mean"] < PAPER["eigvec_error_mean"]
     assert r["decomposition_error_mean"] < PAPER["decomposition_error_mean"]
     assert r["eigval_error_mean"] < 10 * PAPER["eigval_error_mean"]
@@ -132,8 +134,23 @@ def test_cli_reproduce_fig4_writes_record(tmp_path):
     from chil.cli.main import cli
 
     out = tmp_path / "f4"
-    res = CliRunner().invoke(cli, ["reproduce", "fig4", "--out", str(out), "--sizes", "4,8", "--matrices", "3",
-                                   "--n-average", "10", "--pairs", "2"])
+    res = CliRunner().invoke(
+        cli,
+        [
+            "reproduce",
+            "fig4",
+            "--out",
+            str(out),
+            "--sizes",
+            "4,8",
+            "--matrices",
+            "3",
+            "--n-average",
+            "10",
+            "--pairs",
+            "2",
+        ],
+    )
     assert res.exit_code == 0, res.output
     rec = json.loads((out / "fig4.json").read_text())
     assert rec["scaling"] == "fit" and rec["averaging"] == "adaptive" and rec["method"] == "chil"
@@ -156,8 +173,22 @@ def test_fit_scaling_halves_the_eigenvalue_error_of_non_negative_matrices(paper_
 
     prep = paper_prepared
     tr = measure_range(trial_chip(prep, 1, seed=21), prep.model, p0_mA2=prep.init.p_mA2, n_average=100)
-    err = {s: solve_size(prep, tr, n=4, n_matrices=16, seed=3, n_average=100, low=0.0, high=1.0, tolerance=1e-7,
-                         max_iterations=200, scaling=s)["eigval_error_mean"] for s in ("paper", "fit")}
+    err = {
+        s: solve_size(
+            prep,
+            tr,
+            n=4,
+            n_matrices=16,
+            seed=3,
+            n_average=100,
+            low=0.0,
+            high=1.0,
+            tolerance=1e-7,
+            max_iterations=200,
+            scaling=s,
+        )["eigval_error_mean"]
+        for s in ("paper", "fit")
+    }
     assert err["fit"] < 0.75 * err["paper"]
 
 
@@ -187,8 +218,9 @@ def test_adaptive_averaging_rises_as_the_iteration_converges_and_costs_fewer_rea
     lam, vec = reference_eigh(a)
     v0 = rng.standard_normal((40, 4))
     adaptive = _NoisyProduct(a, np.random.default_rng(1))
-    res = power_iterate(adaptive.matvec, v0, tolerance=1e-7, max_iterations=300,
-                        averaging=Averaging(levels=(1, 4, 16, 64)))
+    res = power_iterate(
+        adaptive.matvec, v0, tolerance=1e-7, max_iterations=300, averaging=Averaging(levels=(1, 4, 16, 64))
+    )
     fixed = _NoisyProduct(a, np.random.default_rng(1))
     ref = power_iterate(lambda v: fixed.matvec(v, 64), v0, tolerance=1e-7, max_iterations=300)
     assert adaptive.calls[0] == 1 and adaptive.calls[-1] == 64  # single readings first, the Rayleigh product at 64

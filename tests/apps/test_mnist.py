@@ -15,8 +15,9 @@ from chil.apps import mnist
 
 # the real MNIST test set: $CHIL_MNIST_DIR, else the shared data folder next to the repository (never committed)
 SHARED = Path(os.environ.get("CHIL_MNIST_DIR", Path(__file__).resolve().parents[3] / "shared" / "data" / "mnist"))
-needs_shared = pytest.mark.skipif(not (SHARED / "t10k-labels-idx1-ubyte.gz").is_file(),
-                                  reason="reference MNIST test set not available")
+needs_shared = pytest.mark.skipif(
+    not (SHARED / "t10k-labels-idx1-ubyte.gz").is_file(), reason="reference MNIST test set not available"
+)
 
 
 def _write_idx(path, array, *, compress=True):

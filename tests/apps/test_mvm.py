@@ -107,8 +107,9 @@ def _ideal_matrix(a, rows, cols, t_range, scaling="paper"):
         tiles.append(_Tile(rs, cs, t, None, t, np.asarray(gain), np.asarray(offset)))
     from chil.chip import Counters
 
-    return PhotonicMatrix(chip, a, scaling=scaling, t_range=t_range, tiles=tiles, n_average=None,
-                          programming=Counters()), chip
+    return PhotonicMatrix(
+        chip, a, scaling=scaling, t_range=t_range, tiles=tiles, n_average=None, programming=Counters()
+    ), chip
 
 
 @pytest.mark.parametrize("scaling", ["paper", "fit"])
@@ -190,7 +191,7 @@ def test_chip_mvm_error_matches_bank_precision(paper_range):
     y, y_dig = pm.matmat(x), np.einsum("bmn,bnk->bmk", a, x)
     err = np.sqrt(np.mean((y - y_dig) ** 2))
     # weight error (in W units) ~ k * 2^-bits; an output sums 4 products: allow a factor 4 of headroom
-    assert err < 4 * tr.k * 2.0 ** -bits * 2
+    assert err < 4 * tr.k * 2.0**-bits * 2
     assert err > 0  # the chip is analog: never exactly the digital result
     assert bits_from_rmse(err / 2) > 6  # relative to the output range of +-2 for |W|,|x| <= 1 in 4 columns
 

@@ -59,8 +59,16 @@ def test_photonic_convolution_matches_digital_end_to_end(trained, paper_prepared
     tr = measure_range(trial_chip(prep, 1, seed=31), prep.model, p0_mA2=prep.init.p_mA2, n_average=100)
     chip = TwinChip(prep.chip.bank, np.random.default_rng(32))
     chip.set_controls(prep.init.p_mA2)
-    conv = pnn.PhotonicConv.program(chip, net, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=tr,
-                                    program_average=100, monitor_every=5, method="chil")
+    conv = pnn.PhotonicConv.program(
+        chip,
+        net,
+        model=prep.model,
+        p0_mA2=prep.init.p_mA2,
+        t_range=tr,
+        program_average=100,
+        monitor_every=5,
+        method="chil",
+    )
     run = conv(x)
     w, b = pnn.kernel_matrix(net)
     ref = pnn.digital_conv(w, b, x)
@@ -144,19 +152,27 @@ def _certified_run(trained, near_ties, prep, *, ramp=0.0, seed=51):
     from chil.twin import TwinChip
 
     net = trained[0]
-    tr = measure_range(trial_chip(prep, 1, seed=seed), prep.model, p0_mA2=prep.init.p_mA2, n_average=100,
-                       method="chil")
+    tr = measure_range(trial_chip(prep, 1, seed=seed), prep.model, p0_mA2=prep.init.p_mA2, n_average=100, method="chil")
     chip = TwinChip(prep.chip.bank, np.random.default_rng(seed + 1))
     chip.set_controls(prep.init.p_mA2)
-    conv = pnn.PhotonicConv.program(chip, net, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=tr,
-                                    program_average=100, monitor_every=4, method="chil")
+    conv = pnn.PhotonicConv.program(
+        chip,
+        net,
+        model=prep.model,
+        p0_mA2=prep.init.p_mA2,
+        t_range=tr,
+        program_average=100,
+        monitor_every=4,
+        method="chil",
+    )
     if ramp:
         chip.ambient = LinearRamp(ramp, start_s=chip.time_s)
     return certified_inference(conv, near_ties, NetworkHead.from_net(net), ladder=(4, 16), max_rounds=2)
 
 
-def test_certified_inference_remeasures_near_ties_and_certified_predictions_are_digital(trained, near_ties,
-                                                                                       paper_prepared):
+def test_certified_inference_remeasures_near_ties_and_certified_predictions_are_digital(
+    trained, near_ties, paper_prepared
+):
     run = _certified_run(trained, near_ties, paper_prepared)
     digital = pnn.predict_digital(trained[0], near_ties)
     cert = run.certificate
@@ -168,12 +184,14 @@ def test_certified_inference_remeasures_near_ties_and_certified_predictions_are_
     assert set(s["rounds"][0]["n_average_histogram"]) <= {"4", "16"}
     # re-measured images were measured with more averaging, the others only once
     assert np.all(run.n_average[run.remeasured > 0] >= 4) and np.all(run.n_average[run.remeasured == 0] == 1)
-    np.testing.assert_allclose(pnn.head_logits(trained[0], run.outputs).argmax(1)[cert.certified],
-                               run.predictions[cert.certified])
+    np.testing.assert_allclose(
+        pnn.head_logits(trained[0], run.outputs).argmax(1)[cert.certified], run.predictions[cert.certified]
+    )
 
 
-def test_certified_inference_under_a_ramp_measures_the_drift_and_keeps_remeasurements_short(trained, near_ties,
-                                                                                            paper_prepared):
+def test_certified_inference_under_a_ramp_measures_the_drift_and_keeps_remeasurements_short(
+    trained, near_ties, paper_prepared
+):
     run = _certified_run(trained, near_ties, paper_prepared, ramp=0.005, seed=61)
     digital = pnn.predict_digital(trained[0], near_ties)
     cert = run.certificate

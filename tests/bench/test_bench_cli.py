@@ -27,7 +27,7 @@ def test_program_dry_run_prints_scpi_and_programs(tmp_path, monkeypatch):
     assert r.exit_code == 0, r.output[-2000:]
     assert "heaters> I15=" in r.output  # Qontrol channel 15: ring (3, 3)
     assert "meter> :SENS1:FUNC:RES?" in r.output and "meter> :READ:POW:ALL?" in r.output
-    result = json.loads(r.output[r.output.index("{\n"):])
+    result = json.loads(r.output[r.output.index("{\n") :])
     assert result["bits"] >= 9.0
     assert json.loads((tmp_path / "bench-run.json").read_text())["status"] == "ok"
 
@@ -50,8 +50,9 @@ def test_bench_check_reports_a_miswired_heater_and_meter(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     text = (EXAMPLES / "keithley-8164-bench.toml").read_text()
     bench = tmp_path / "swapped.toml"
-    bench.write_text(text.replace('seed = 3', 'seed = 3\nfaults = ["swap:smu:1a,smu:1b", '
-                                               '"swap:mainframe:1.1,mainframe:1.2"]'))
+    bench.write_text(
+        text.replace("seed = 3", 'seed = 3\nfaults = ["swap:smu:1a,smu:1b", "swap:mainframe:1.1,mainframe:1.2"]')
+    )
     r = CliRunner().invoke(cli, ["bench-check", "--bench", str(bench), "--dry-run"])
     assert r.exit_code == 4, r.output[-3000:]
     assert "miswired: meter channel mainframe:1.1 (row 0) sees the light of row 1" in r.output
@@ -63,9 +64,23 @@ def test_bench_check_reports_a_miswired_heater_and_meter(tmp_path, monkeypatch):
 def test_virtual_bench_command_serves_a_usable_bench(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     written = tmp_path / "vb.toml"
-    proc = subprocess.Popen([sys.executable, "-m", "chil.cli.main", "virtual-bench", "--config", str(EXAMPLE),
-                             "--duration", "60", "--write-bench", str(written)], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "chil.cli.main",
+            "virtual-bench",
+            "--config",
+            str(EXAMPLE),
+            "--duration",
+            "60",
+            "--write-bench",
+            str(written),
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
     try:
         deadline = time.monotonic() + 30
         while not written.exists() and time.monotonic() < deadline and proc.poll() is None:

@@ -70,8 +70,10 @@ CASES = [
     (lambda d: d["inputs"][1].update(laser="laser1"), r"each input needs its own laser"),
     (lambda d: d["inputs"][0].update(tuning_range_nm=[1400.0, 1550.0]), r"#0 tuning_range_nm.*1480"),
     (lambda d: d["inputs"][0].update(tuning_range_nm=[1543.0, 1544.0]), r"#0 wavelength_nm.*outside its tuning"),
-    (lambda d: d["inputs"][0].pop("tuning_range_nm") and d["inputs"][0].update(tuning_step_nm=0.01),
-     r"tuning_step_nm.*needs tuning_range_nm"),
+    (
+        lambda d: d["inputs"][0].pop("tuning_range_nm") and d["inputs"][0].update(tuning_step_nm=0.01),
+        r"tuning_step_nm.*needs tuning_range_nm",
+    ),
     (lambda d: d["inputs"][0].update(tuning_step_nm=1e-6), r"#0 tuning_step_nm.*outside"),
     (lambda d: d["safety"].update(on_error="panic"), r"\[safety\] on_error.*zero, hold"),
     (lambda d: d["safety"].update(outputs_off=True, on_close="hold"), r"outputs_off.*on_close"),
@@ -122,7 +124,11 @@ def test_with_wavelengths_rewrites_the_inputs_and_keeps_everything_else(tmp_path
     new = with_wavelengths(text, [1542.25, 1542.95, 1543.65, 1544.2])
     assert len(new.splitlines()) == len(text.splitlines())
     assert [a for a, b in zip(text.splitlines(), new.splitlines(), strict=True) if a != b] == [
-        "wavelength_nm = 1542.2", "wavelength_nm = 1542.9", "wavelength_nm = 1543.6", "wavelength_nm = 1544.3"]
+        "wavelength_nm = 1542.2",
+        "wavelength_nm = 1542.9",
+        "wavelength_nm = 1543.6",
+        "wavelength_nm = 1544.3",
+    ]
     (tmp_path / "b.toml").write_text(new)
     np.testing.assert_allclose(load_bench(tmp_path / "b.toml").wavelengths_nm, [1542.25, 1542.95, 1543.65, 1544.2])
     assert "wavelength_nm = 1543.0" in new  # the [detector] wavelength is not an input's

@@ -14,13 +14,16 @@ from chil.chip import LimitError
 
 GRID = np.arange(1541.4, 1541.9, 0.002)
 current = st.floats(-40.0, 160.0, allow_nan=False)
-OPS = st.lists(st.one_of(
-    st.tuples(st.just("set"), st.lists(st.floats(-20.0, 160.0, allow_nan=False), min_size=2, max_size=2)),
-    st.tuples(st.just("driver"), st.sampled_from([1, 2]), current),
-    st.tuples(st.just("measure"), st.floats(0.0, 1.0)),
-    st.tuples(st.just("spectrum"), st.just(None)),
-    st.tuples(st.just("behind"), st.sampled_from([1, 2]), st.floats(0.0, 9.9)),
-), max_size=7)
+OPS = st.lists(
+    st.one_of(
+        st.tuples(st.just("set"), st.lists(st.floats(-20.0, 160.0, allow_nan=False), min_size=2, max_size=2)),
+        st.tuples(st.just("driver"), st.sampled_from([1, 2]), current),
+        st.tuples(st.just("measure"), st.floats(0.0, 1.0)),
+        st.tuples(st.just("spectrum"), st.just(None)),
+        st.tuples(st.just("behind"), st.sampled_from([1, 2]), st.floats(0.0, 9.9)),
+    ),
+    max_size=7,
+)
 
 
 class Stop(Exception):
@@ -59,8 +62,11 @@ def _run(chip, vb, ops, ending):
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(ops=OPS, ending=st.sampled_from(["normal", "error", "ctrl-c", "SIGTERM", "SIGHUP"]),
-       found=st.one_of(st.none(), st.floats(10.5, 60.0)))
+@given(
+    ops=OPS,
+    ending=st.sampled_from(["normal", "error", "ctrl-c", "SIGTERM", "SIGHUP"]),
+    found=st.one_of(st.none(), st.floats(10.5, 60.0)),
+)
 def test_no_sequence_exceeds_a_limit_and_every_ending_is_zero(ops, ending, found):
     faults = [] if found is None else [f"heater-above-limit:heaters:2={found:.3f}"]
     chip, vb = local_chip(small_bench_dict(), faults=faults)

@@ -15,8 +15,11 @@ from chil.control import OneRingModel, program
 
 
 def _writes(log, name="heaters"):
-    return [line.split("> ", 1)[1] for line in log.getvalue().splitlines()
-            if line.startswith(f"{name}> ") and ":CURR " in line]
+    return [
+        line.split("> ", 1)[1]
+        for line in log.getvalue().splitlines()
+        if line.startswith(f"{name}> ") and ":CURR " in line
+    ]
 
 
 def test_constructor_does_no_io():
@@ -30,11 +33,14 @@ def test_constructor_does_no_io():
         chip.measure(np.ones(1))
 
 
-@pytest.mark.parametrize("p, match", [
-    (np.array([[101.0], [0.0]]), "exceeds its limit"),  # I_max = 10 mA -> P_max = 100 mA^2
-    (np.array([[-1.0], [0.0]]), ">= 0"),
-    (np.array([[np.nan], [0.0]]), "NaN"),
-])
+@pytest.mark.parametrize(
+    "p, match",
+    [
+        (np.array([[101.0], [0.0]]), "exceeds its limit"),  # I_max = 10 mA -> P_max = 100 mA^2
+        (np.array([[-1.0], [0.0]]), ">= 0"),
+        (np.array([[np.nan], [0.0]]), "NaN"),
+    ],
+)
 def test_limit_violation_is_refused_before_any_write(p, match):
     log = io.StringIO()
     chip, vb = local_chip(small_bench_dict(), stream=log)

@@ -30,16 +30,33 @@ SMALL = {
         "laser1": {"driver": "keysight-n7776c", "address": "TCPIP::192.0.2.3::INSTR"},
         "voa": {"driver": "keysight-n7764a", "address": "TCPIP::192.0.2.4::INSTR"},
     },
-    "heaters": {"source": "heaters", "channels": [[1], [2]], "i_max_mA": 10.0, "resistance_ohm": 380.0,
-                "total_power_mW": 1000.0, "compliance_V": 6.0, "ramp_step_mA": 1.0, "ramp_dwell_s": 0.0,
-                "settle_time_s": 0.0},
-    "detector": {"meter": "meter", "channels": [1, 2], "averaging_time_s": 0.001, "range_dBm": 0,
-                 "wavelength_nm": 1543.0, "insertion_loss_dB": 20.0},
+    "heaters": {
+        "source": "heaters",
+        "channels": [[1], [2]],
+        "i_max_mA": 10.0,
+        "resistance_ohm": 380.0,
+        "total_power_mW": 1000.0,
+        "compliance_V": 6.0,
+        "ramp_step_mA": 1.0,
+        "ramp_dwell_s": 0.0,
+        "settle_time_s": 0.0,
+    },
+    "detector": {
+        "meter": "meter",
+        "channels": [1, 2],
+        "averaging_time_s": 0.001,
+        "range_dBm": 0,
+        "wavelength_nm": 1543.0,
+        "insertion_loss_dB": 20.0,
+    },
     "inputs": [{"laser": "laser1", "wavelength_nm": 1542.2, "power_dBm": 10.0, "voa": "voa", "voa_channel": 1}],
     "spectrum": {"input": 0, "averaging_time_s": 0.0001},
     "safety": {"on_error": "zero", "on_close": "zero"},
-    "virtual": {"preset": "paper-4x4", "seed": 1, "params": ["rows=2", "cols=1", "wavelengths_nm=1542.2",
-                                                              "radius_um=20.0"]},
+    "virtual": {
+        "preset": "paper-4x4",
+        "seed": 1,
+        "params": ["rows=2", "cols=1", "wavelengths_nm=1542.2", "radius_um=20.0"],
+    },
 }
 GRID = np.arange(1540.7, 1543.0, 0.002)
 
@@ -67,10 +84,12 @@ def test_defect1_heater_found_above_the_source_range_is_ramped_down():
     """A Qontrol Q8iv channel (24 mA full scale) left at 30 mA on a 10 mA ring: every step down is allowed
     from the read-back, so connect ramps it to zero and succeeds. (Needs the qontrol driver and the
     ``[virtual] faults`` field, both new.)"""
+
     def edit(d):
         d["instruments"]["heaters"] = {"driver": "qontrol-q8iv", "channels": 8, "address": "ASRL1::INSTR"}
         d["heaters"]["channels"] = [[0], [1]]
         d["virtual"]["faults"] = ["heater-above-limit:heaters:0=30"]
+
     chip, vb, log = _chip(edit)
     assert vb.heater_currents_mA()[0, 0] > 24.0
     with chip:
@@ -98,8 +117,11 @@ def test_defect2_close_ramps_down_from_what_the_source_reads_back():
         vb.handle("heaters", ":SOUR2:CURR 0.0099")
         start = len(_messages(log, "heaters"))
     np.testing.assert_allclose(vb.heater_currents_mA(), 0.0, atol=1e-9)
-    steps = [float(m.split()[1]) for m in _messages(log, "heaters")[start:] if re.match(r":SOUR(CE)?2:CURR", m)
-             and not m.endswith("?")]
+    steps = [
+        float(m.split()[1])
+        for m in _messages(log, "heaters")[start:]
+        if re.match(r":SOUR(CE)?2:CURR", m) and not m.endswith("?")
+    ]
     assert len(steps) >= 10 and np.all(np.abs(np.diff([9.9e-3] + steps)) <= 1e-3 + 1e-12)
 
 
@@ -206,12 +228,12 @@ def test_defect7_voas_and_the_laser_settle_before_the_next_reading():
     lines = [line for line in log.getvalue().splitlines() if line.startswith(("voa> ", "laser1> ", "meter> "))]
     for k, line in enumerate(lines):
         if re.match(r"voa> :(INP(UT)?1:ATT|OUTP(UT)?1(:STAT(E)?)? )", line, re.I):  # a VOA change ...
-            rest = lines[k + 1:]
+            rest = lines[k + 1 :]
             nxt = next((m for m in rest if m.startswith("meter> ") and ("READ" in m or "INIT" in m)), None)
             if nxt is not None:  # ... is followed by *OPC? on the VOA before the next reading
-                assert "voa> *OPC?" in rest[:rest.index(nxt)], line
+                assert "voa> *OPC?" in rest[: rest.index(nxt)], line
     back = [k for k, line in enumerate(lines) if abs(_wavelength_nm(line) - 1542.2) < 1e-6]
-    assert back and all("laser1> *OPC?" in lines[k + 1:k + 3] for k in back)  # the laser back on its channel, settled
+    assert back and all("laser1> *OPC?" in lines[k + 1 : k + 3] for k in back)  # the laser back on its channel, settled
 
 
 def _wavelength_nm(line):
@@ -240,12 +262,15 @@ def test_defect8_a_query_that_broke_the_emulator_keeps_the_connection():
     assert b"B2902A" in replies[1]
 
 
-@pytest.mark.parametrize("name, commands, query, expect", [
-    ("heaters", [":SOUR1:FUNC:MODE CURR;:SOUR1:CURR 0.001"], ":SOUR1:CURR?", 1e-3),  # ; chain
-    ("heaters", [":SOUR1:CURR:LEV 0.002"], ":SOUR1:CURR?", 2e-3),  # optional node [:LEVel]
-    ("meter", [":SENS1:CHAN1:POW:ATIM 0.01"], ":SENS1:POW:ATIM?", 1e-2),  # optional [:CHANnel1]
-    ("voa", [":INP1:ATT 3", "*RST"], ":INP1:ATT?", 0.0),  # *RST resets
-])
+@pytest.mark.parametrize(
+    "name, commands, query, expect",
+    [
+        ("heaters", [":SOUR1:FUNC:MODE CURR;:SOUR1:CURR 0.001"], ":SOUR1:CURR?", 1e-3),  # ; chain
+        ("heaters", [":SOUR1:CURR:LEV 0.002"], ":SOUR1:CURR?", 2e-3),  # optional node [:LEVel]
+        ("meter", [":SENS1:CHAN1:POW:ATIM 0.01"], ":SENS1:POW:ATIM?", 1e-2),  # optional [:CHANnel1]
+        ("voa", [":INP1:ATT 3", "*RST"], ":INP1:ATT?", 0.0),  # *RST resets
+    ],
+)
 def test_defect9_emulators_accept_what_instruments_accept(name, commands, query, expect):
     config, vb = _bench()
     for c in commands:

@@ -23,9 +23,15 @@ def _block(values, datatype="f"):
 
 # ------------------------------------------------------------------------------------ N77xx
 def _configure_port(n):
-    return [(f":SENS{n}:FUNC:STAT LOGG,STOP", None), (f":TRIG{n}:INP IGN", None), (f":INIT{n}:CONT 0", None),
-            (f":SENS{n}:POW:UNIT 1", None), (f":SENS{n}:POW:RANG:AUTO 0", None), (f":SENS{n}:POW:RANG 0DBM", None),
-            (f":SENS{n}:POW:WAV 1.543000E-06", None)]
+    return [
+        (f":SENS{n}:FUNC:STAT LOGG,STOP", None),
+        (f":TRIG{n}:INP IGN", None),
+        (f":INIT{n}:CONT 0", None),
+        (f":SENS{n}:POW:UNIT 1", None),
+        (f":SENS{n}:POW:RANG:AUTO 0", None),
+        (f":SENS{n}:POW:RANG 0DBM", None),
+        (f":SENS{n}:POW:WAV 1.543000E-06", None),
+    ]
 
 
 def test_n77xx_configure_sets_the_trigger_state_of_every_port():
@@ -47,10 +53,14 @@ def test_n77xx_arms_every_port_before_logging_starts():
     pairs = [(f":SENS{n}:FUNC:STAT LOGG,STOP", None) for n in (1, 2, 3, 4)]
     for n in (1, 2, 3, 4):
         pairs += [(f":SENS{n}:FUNC:PAR:LOGG 1500,2.500000E-05", None), (f":TRIG{n}:INP SME", None)]
-    pairs += [(":SENS1:FUNC:STAT LOGG,STAR", None), (":SENS3:FUNC:STAT LOGG,STAR", None),
-              (":SENS1:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
-              (":SENS3:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
-              (":SENS1:FUNC:RES?", _block([1e-6, 2e-6])), (":SENS3:FUNC:RES?", _block([3e-6, 4e-6]))]
+    pairs += [
+        (":SENS1:FUNC:STAT LOGG,STAR", None),
+        (":SENS3:FUNC:STAT LOGG,STAR", None),
+        (":SENS1:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
+        (":SENS3:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
+        (":SENS1:FUNC:RES?", _block([1e-6, 2e-6])),
+        (":SENS3:FUNC:RES?", _block([3e-6, 4e-6])),
+    ]
     with expected_protocol(KeysightN77xx, pairs) as d:
         d.arm_logging(["1", "3"], 1500, 2.5e-5)
         logged = d.logged_W(["1", "3"])
@@ -67,15 +77,18 @@ def test_n77xx_a_port_that_does_not_arm_raises():
             d.arm_logging(["1"], 10, 1e-4)
 
 
-@pytest.mark.parametrize("action", [
-    lambda d: setattr(d.port(1), "averaging_time_s", 20.0),
-    lambda d: setattr(d.port(1), "range_dBm", -15),
-    lambda d: setattr(d.port(1), "wavelength_nm", 1100.0),
-    lambda d: setattr(d.port(1), "trigger_input", "SOFT"),
-    lambda d: d.port(1).set_logging(0, 1e-4),
-    lambda d: d.port(1).set_logging(10, 1e-9),
-    lambda d: d.port(5),
-])
+@pytest.mark.parametrize(
+    "action",
+    [
+        lambda d: setattr(d.port(1), "averaging_time_s", 20.0),
+        lambda d: setattr(d.port(1), "range_dBm", -15),
+        lambda d: setattr(d.port(1), "wavelength_nm", 1100.0),
+        lambda d: setattr(d.port(1), "trigger_input", "SOFT"),
+        lambda d: d.port(1).set_logging(0, 1e-4),
+        lambda d: d.port(1).set_logging(10, 1e-9),
+        lambda d: d.port(5),
+    ],
+)
 def test_n77xx_validators_raise_before_writing(action):
     with expected_protocol(KeysightN77xx, [], model="N7744A") as d:
         with pytest.raises(ValueError):
@@ -96,12 +109,21 @@ def test_over_range_markers_and_the_range_limit():
 def test_816x_slot_channel_addressing():
     pairs = [(":TRIG:CONF DEF", None)]
     for m in (1, 2):
-        pairs += [(f":SENS1:CHAN{m}:FUNC:STAT LOGG,STOP", None), (f":TRIG1:CHAN{m}:INP IGN", None),
-                  (f":INIT1:CHAN{m}:CONT 0", None), (f":SENS1:CHAN{m}:POW:UNIT 1", None),
-                  (f":SENS1:CHAN{m}:POW:RANG:AUTO 0", None), (f":SENS1:CHAN{m}:POW:RANG -10DBM", None),
-                  (f":SENS1:CHAN{m}:POW:WAV 1.550000E-06", None)]
-    pairs += [(":SENS1:CHAN1:POW:ATIM 1.000000E-03", None), (":SENS1:CHAN2:POW:ATIM 1.000000E-03", None),
-              (":READ1:CHAN1:POW?", "+1.20000000E-05"), (":READ1:CHAN2:POW?", "+3.40000000E-06")]
+        pairs += [
+            (f":SENS1:CHAN{m}:FUNC:STAT LOGG,STOP", None),
+            (f":TRIG1:CHAN{m}:INP IGN", None),
+            (f":INIT1:CHAN{m}:CONT 0", None),
+            (f":SENS1:CHAN{m}:POW:UNIT 1", None),
+            (f":SENS1:CHAN{m}:POW:RANG:AUTO 0", None),
+            (f":SENS1:CHAN{m}:POW:RANG -10DBM", None),
+            (f":SENS1:CHAN{m}:POW:WAV 1.550000E-06", None),
+        ]
+    pairs += [
+        (":SENS1:CHAN1:POW:ATIM 1.000000E-03", None),
+        (":SENS1:CHAN2:POW:ATIM 1.000000E-03", None),
+        (":READ1:CHAN1:POW?", "+1.20000000E-05"),
+        (":READ1:CHAN2:POW?", "+3.40000000E-06"),
+    ]
     with expected_protocol(Keysight816x, pairs, slots={1: "81635A", 2: "81634B"}) as d:
         assert list(d.sensors) == ["1.1", "1.2", "2.1"]
         d.configure_meter(["1.1", "1.2"], range_dBm=-10, wavelength_nm=1550.0, averaging_time_s=1e-3)
@@ -112,11 +134,15 @@ def test_816x_slot_channel_addressing():
 
 
 def test_816x_logging_per_head():
-    pairs = [(":SENS2:CHAN1:FUNC:STAT LOGG,STOP", None), (":SENS2:CHAN1:FUNC:PAR:LOGG 5,1.000000E-04", None),
-             (":TRIG2:CHAN1:INP SME", None), (":SENS2:CHAN1:FUNC:STAT LOGG,STAR", None),
-             (":SENS2:CHAN1:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
-             (":SENS2:CHAN1:FUNC:STAT?", "LOGGING_STABILITY,COMPLETE"),
-             (":SENS2:CHAN1:FUNC:RES?", _block([1e-6] * 5))]
+    pairs = [
+        (":SENS2:CHAN1:FUNC:STAT LOGG,STOP", None),
+        (":SENS2:CHAN1:FUNC:PAR:LOGG 5,1.000000E-04", None),
+        (":TRIG2:CHAN1:INP SME", None),
+        (":SENS2:CHAN1:FUNC:STAT LOGG,STAR", None),
+        (":SENS2:CHAN1:FUNC:STAT?", "LOGGING_STABILITY,PROGRESS"),
+        (":SENS2:CHAN1:FUNC:STAT?", "LOGGING_STABILITY,COMPLETE"),
+        (":SENS2:CHAN1:FUNC:RES?", _block([1e-6] * 5)),
+    ]
     with expected_protocol(Keysight816x, pairs, slots={2: "81634B"}) as d:
         d.arm_logging(["2.1"], 5, 1e-4)
         assert d.logging_done(["2.1"])
@@ -128,10 +154,16 @@ PM100_INIT = [("SYST:SENSOR:IDN?", "S155C,17011234,01-Jan-2024,1,18,289")]
 
 
 def test_pm100_configure_and_read():
-    pairs = PM100_INIT + [("SENS:POW:UNIT W", None), ("SENS:POW:RANG:AUTO 0", None),
-                          ("SENS:POW:RANG 1.000000E-03", None),
-                          ("SENS:CORR:WAV? MIN", "8.0E+02"), ("SENS:CORR:WAV? MAX", "1.7E+03"),
-                          ("SENS:CORR:WAV 1542.5", None), ("SENS:AVER 1", None), ("MEAS:POW?", "1.234E-05")]
+    pairs = PM100_INIT + [
+        ("SENS:POW:UNIT W", None),
+        ("SENS:POW:RANG:AUTO 0", None),
+        ("SENS:POW:RANG 1.000000E-03", None),
+        ("SENS:CORR:WAV? MIN", "8.0E+02"),
+        ("SENS:CORR:WAV? MAX", "1.7E+03"),
+        ("SENS:CORR:WAV 1542.5", None),
+        ("SENS:AVER 1", None),
+        ("MEAS:POW?", "1.234E-05"),
+    ]
     with expected_protocol(ThorlabsPM100, pairs) as d:
         d.configure_meter(["1"], range_dBm=0, wavelength_nm=1542.5, averaging_time_s=3e-3)
         np.testing.assert_allclose(d.read_powers_W(["1"]), [1.234e-5])
@@ -147,12 +179,19 @@ def test_pm100_refuses_a_wavelength_outside_its_sensor():
 
 # ------------------------------------------------------------------------------------ N7776C laser (pymeasure)
 def test_n7776c_sweep_configuration():
-    pairs = [("sour0:wav:swe:mode CONT", None), ("sour0:wav:swe:star 1540.000000nm", None),
-             ("sour0:wav:swe:stop 1541.000000nm", None), ("sour0:wav:swe:step 0.002000nm", None),
-             ("sour0:wav:swe:speed 50.000000nm/s", None), ("sour0:wav:swe:cycl 1", None),
-             ("SOUR0:WAV:SWE:LLOG 1", None),
-             ("TRIG0:OUTP STF", None), ("sour0:wav:swe:chec?", "0,OK"), ("sour0:wav:swe 1", None),
-             ("sour0:read:data? llog", _block([1540e-9, 1540.002e-9], "d"))]
+    pairs = [
+        ("sour0:wav:swe:mode CONT", None),
+        ("sour0:wav:swe:star 1540.000000nm", None),
+        ("sour0:wav:swe:stop 1541.000000nm", None),
+        ("sour0:wav:swe:step 0.002000nm", None),
+        ("sour0:wav:swe:speed 50.000000nm/s", None),
+        ("sour0:wav:swe:cycl 1", None),
+        ("SOUR0:WAV:SWE:LLOG 1", None),
+        ("TRIG0:OUTP STF", None),
+        ("sour0:wav:swe:chec?", "0,OK"),
+        ("sour0:wav:swe 1", None),
+        ("sour0:read:data? llog", _block([1540e-9, 1540.002e-9], "d")),
+    ]
     with expected_protocol(N7776C, pairs) as d:
         assert d.configure_sweep(start_nm=1540.0, stop_nm=1541.0, step_nm=0.002, speed_nm_s=50.0) == 501
         d.check_sweep()
@@ -160,13 +199,16 @@ def test_n7776c_sweep_configuration():
         np.testing.assert_allclose(d.lambda_log_nm(), [1540.0, 1540.002])
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    (dict(start_nm=1540.0, stop_nm=1541.0, step_nm=0.002, speed_nm_s=16.0), "speed"),
-    (dict(start_nm=1540.0, stop_nm=1561.0, step_nm=0.0002, speed_nm_s=1.0), "100001"),
-    (dict(start_nm=1541.0, stop_nm=1540.0, step_nm=0.002, speed_nm_s=1.0), "above start"),
-    (dict(start_nm=1400.0, stop_nm=1541.0, step_nm=0.002, speed_nm_s=1.0), "outside"),
-    (dict(start_nm=1540.0, stop_nm=1541.0, step_nm=0.00001, speed_nm_s=1.0), "step"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(start_nm=1540.0, stop_nm=1541.0, step_nm=0.002, speed_nm_s=16.0), "speed"),
+        (dict(start_nm=1540.0, stop_nm=1561.0, step_nm=0.0002, speed_nm_s=1.0), "100001"),
+        (dict(start_nm=1541.0, stop_nm=1540.0, step_nm=0.002, speed_nm_s=1.0), "above start"),
+        (dict(start_nm=1400.0, stop_nm=1541.0, step_nm=0.002, speed_nm_s=1.0), "outside"),
+        (dict(start_nm=1540.0, stop_nm=1541.0, step_nm=0.00001, speed_nm_s=1.0), "step"),
+    ],
+)
 def test_n7776c_refuses_a_sweep_it_cannot_run_before_writing(kwargs, match):
     with expected_protocol(N7776C, []) as d:
         with pytest.raises(ValueError, match=match):
@@ -174,9 +216,15 @@ def test_n7776c_refuses_a_sweep_it_cannot_run_before_writing(kwargs, match):
 
 
 def test_n7776c_rejected_sweep_settle_lock_and_power():
-    pairs = [("sour0:wav:swe:chec?", '373,"Number of triggers exceeds allowed limit"'), ("*OPC?", "1"),
-             (":LOCK?", "1"), ("SOUR0:POW:UNIT 0", None), ("SOUR0:POW 10.000 dBm", None),
-             ("sour0:wav 1542.200000nm", None), ("*OPC?", "1")]
+    pairs = [
+        ("sour0:wav:swe:chec?", '373,"Number of triggers exceeds allowed limit"'),
+        ("*OPC?", "1"),
+        (":LOCK?", "1"),
+        ("SOUR0:POW:UNIT 0", None),
+        ("SOUR0:POW 10.000 dBm", None),
+        ("sour0:wav 1542.200000nm", None),
+        ("*OPC?", "1"),
+    ]
     with expected_protocol(N7776C, pairs) as d:
         with pytest.raises(InstrumentError, match="373"):
             d.check_sweep()
@@ -190,11 +238,20 @@ def test_n7776c_rejected_sweep_settle_lock_and_power():
 
 
 def test_n7776c_manual_stepping():
-    pairs = [("sour0:wav:swe:mode MAN", None), ("sour0:wav:swe:star 1540.000000nm", None),
-             ("sour0:wav:swe:stop 1540.010000nm", None), ("sour0:wav:swe:step 0.002000nm", None),
-             ("SOUR0:WAV:SWE:LLOG 0", None), ("TRIG0:OUTP DIS", None), ("sour0:wav:swe:chec?", "0,OK"),
-             ("sour0:wav:swe 1", None), ("*OPC?", "1"), ("sour0:wav:swe:step:next", None), ("*OPC?", "1"),
-             ("sour0:wav:swe 0", None)]
+    pairs = [
+        ("sour0:wav:swe:mode MAN", None),
+        ("sour0:wav:swe:star 1540.000000nm", None),
+        ("sour0:wav:swe:stop 1540.010000nm", None),
+        ("sour0:wav:swe:step 0.002000nm", None),
+        ("SOUR0:WAV:SWE:LLOG 0", None),
+        ("TRIG0:OUTP DIS", None),
+        ("sour0:wav:swe:chec?", "0,OK"),
+        ("sour0:wav:swe 1", None),
+        ("*OPC?", "1"),
+        ("sour0:wav:swe:step:next", None),
+        ("*OPC?", "1"),
+        ("sour0:wav:swe 0", None),
+    ]
     with expected_protocol(N7776C, pairs) as d:
         assert d.start_stepping(start_nm=1540.0, stop_nm=1540.01, step_nm=0.002) == 6
         d.step_settled()
@@ -203,8 +260,14 @@ def test_n7776c_manual_stepping():
 
 # ------------------------------------------------------------------------------------ N776x VOA
 def test_n776x_commands_and_validation():
-    pairs = [(":INP2:ATT 3.000", None), (":INP2:ATT?", "+3.000000E+00"), (":INP2:WAV 1.542900E-06", None),
-             (":OUTP2:STAT 1", None), (":OUTP2:STAT?", "1"), ("*OPC?", "1")]
+    pairs = [
+        (":INP2:ATT 3.000", None),
+        (":INP2:ATT?", "+3.000000E+00"),
+        (":INP2:WAV 1.542900E-06", None),
+        (":OUTP2:STAT 1", None),
+        (":OUTP2:STAT?", "1"),
+        ("*OPC?", "1"),
+    ]
     with expected_protocol(KeysightN776x, pairs, model="N7762A") as d:
         d.channel(2).attenuation_dB = 3.0
         assert d.channel(2).attenuation_dB == 3.0

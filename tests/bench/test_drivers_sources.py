@@ -16,13 +16,23 @@ K2400_INIT = [(":FORMAT:ELEMENTS VOLTAGE, CURRENT, RESISTANCE, TIME, STATUS", No
 
 # ------------------------------------------------------------------------------------ Keysight B2900
 def test_b2900_commands():
-    with expected_protocol(KeysightB2900, [
-        (":SOUR1:FUNC:MODE CURR", None), (":SOUR1:FUNC:MODE?", "CURR"),
-        (":SOUR2:CURR 5.000000E-03", None), (":SOUR2:CURR?", "+5.00000000E-03"),
-        (":SENS1:VOLT:PROT 6", None), (":SENS1:VOLT:PROT?", "+6.0E+00"), (":SENS2:VOLT:PROT:TRIP?", "1"),
-        (":OUTP1 1", None), (":OUTP1?", "1"), (":MEAS:CURR? (@2)", "+4.99E-03"),
-        (":MEAS:CURR? (@1,2)", "+1.0E-03,+4.99E-03"),
-    ], model="B2902A") as d:
+    with expected_protocol(
+        KeysightB2900,
+        [
+            (":SOUR1:FUNC:MODE CURR", None),
+            (":SOUR1:FUNC:MODE?", "CURR"),
+            (":SOUR2:CURR 5.000000E-03", None),
+            (":SOUR2:CURR?", "+5.00000000E-03"),
+            (":SENS1:VOLT:PROT 6", None),
+            (":SENS1:VOLT:PROT?", "+6.0E+00"),
+            (":SENS2:VOLT:PROT:TRIP?", "1"),
+            (":OUTP1 1", None),
+            (":OUTP1?", "1"),
+            (":MEAS:CURR? (@2)", "+4.99E-03"),
+            (":MEAS:CURR? (@1,2)", "+1.0E-03,+4.99E-03"),
+        ],
+        model="B2902A",
+    ) as d:
         d.channel(1).source_mode = "current"
         assert d.channel(1).source_mode == "current"
         d.channel(2).current_mA = 5.0
@@ -47,8 +57,11 @@ def test_b2900_refuses_a_current_above_the_ring_limit_before_writing(value):
 def test_b2900_ramps_down_from_a_read_back_above_its_range():
     """Defect 1 at the driver: 3.2 A read back on a 3.03 A channel with a 10 mA ring limit - every step toward
     zero is allowed, a step up or a jump to the other sign is not."""
-    with expected_protocol(KeysightB2900, [(":SOUR1:CURR?", "+3.2E+00"), (":SOUR1:CURR 3.100000E+00", None),
-                                           (":SOUR1:CURR 1.000000E-03", None)], model="B2901A") as d:
+    with expected_protocol(
+        KeysightB2900,
+        [(":SOUR1:CURR?", "+3.2E+00"), (":SOUR1:CURR 3.100000E+00", None), (":SOUR1:CURR 1.000000E-03", None)],
+        model="B2901A",
+    ) as d:
         ch = d.channel(1)
         ch.limit.limit_mA = 10.0
         assert ch.current_mA == pytest.approx(3200.0)
@@ -73,8 +86,10 @@ def test_b2900_models_and_bad_channel():
 def test_check_errors_drains_the_queue():
     from chil.bench.drivers.heater import raise_errors
 
-    with expected_protocol(KeysightB2900, [("SYST:ERR?", '-222,"Data out of range"'), ("SYST:ERR?", '+0,"No error"'),
-                                           ("SYST:ERR?", '+0,"No error"')]) as d:
+    with expected_protocol(
+        KeysightB2900,
+        [("SYST:ERR?", '-222,"Data out of range"'), ("SYST:ERR?", '+0,"No error"'), ("SYST:ERR?", '+0,"No error"')],
+    ) as d:
         with pytest.raises(InstrumentError, match="-222"):
             raise_errors(d)
         raise_errors(d)
@@ -82,10 +97,19 @@ def test_check_errors_drains_the_queue():
 
 # ------------------------------------------------------------------------------------ Qontrol
 def test_qontrol_set_get_and_ok_replies():
-    with expected_protocol(QontrolQ8, [
-        ("I3=5.0000", "OK"), ("I3?", "4.9980"), ("VMAX3=6.000", "OK"), ("V3?", "1.8990"), ("V3=0", "OK"),
-        ("ID?", "Q8iv-0123"),
-    ], model="Q8iv", channels=8) as d:
+    with expected_protocol(
+        QontrolQ8,
+        [
+            ("I3=5.0000", "OK"),
+            ("I3?", "4.9980"),
+            ("VMAX3=6.000", "OK"),
+            ("V3?", "1.8990"),
+            ("V3=0", "OK"),
+            ("ID?", "Q8iv-0123"),
+        ],
+        model="Q8iv",
+        channels=8,
+    ) as d:
         d.channel(3).current_mA = 5.0
         assert d.channel(3).measured_current_mA == pytest.approx(4.998)
         d.channel(3).compliance_V = 6.0
@@ -95,9 +119,17 @@ def test_qontrol_set_get_and_ok_replies():
 
 
 def test_qontrol_over_voltage_is_a_compliance_trip_and_a_refused_set_raises():
-    with expected_protocol(QontrolQ8, [
-        ("I2=20.0000", "E01:02"), (None, "OK"), ("I2?", "15.7800"), ("I9=1.0000", "E12:09"),
-    ], model="Q8iv", channels=16) as d:
+    with expected_protocol(
+        QontrolQ8,
+        [
+            ("I2=20.0000", "E01:02"),
+            (None, "OK"),
+            ("I2?", "15.7800"),
+            ("I9=1.0000", "E12:09"),
+        ],
+        model="Q8iv",
+        channels=16,
+    ) as d:
         d.channel(2).current_mA = 20.0
         assert d.channel(2).compliance_tripped is True
         assert d.channel(2).measured_current_mA == pytest.approx(15.78)
@@ -123,13 +155,23 @@ def test_qontrol_full_scale_is_the_range():
 
 # ------------------------------------------------------------------------------------ Keithley 2600B over TSP
 def test_k2600_tsp_link_channels_and_bulk_reads():
-    with expected_protocol(Keithley2600B, [
-        ("smua.source.leveli = 5.000000e-03", None), ("node[2].smub.source.limitv = 6", None),
-        ("print(node[2].smub.source.func)", "0.00000e+00"), ("print(smua.source.output)", "1.00000e+00"),
-        ("print(smua.measure.i(), smub.measure.i(), node[2].smua.measure.i())", "5.00000e-03\t0.00000e+00\t1.0e-03"),
-        ("print(smua.source.compliance, node[2].smub.source.compliance)", "false\ttrue"),
-        ("print(smua.source.leveli, node[2].smua.source.leveli)", "5.00000e-03\t1.00000e-03"),
-    ], model="2602B", nodes=[1, 2]) as d:
+    with expected_protocol(
+        Keithley2600B,
+        [
+            ("smua.source.leveli = 5.000000e-03", None),
+            ("node[2].smub.source.limitv = 6", None),
+            ("print(node[2].smub.source.func)", "0.00000e+00"),
+            ("print(smua.source.output)", "1.00000e+00"),
+            (
+                "print(smua.measure.i(), smub.measure.i(), node[2].smua.measure.i())",
+                "5.00000e-03\t0.00000e+00\t1.0e-03",
+            ),
+            ("print(smua.source.compliance, node[2].smub.source.compliance)", "false\ttrue"),
+            ("print(smua.source.leveli, node[2].smua.source.leveli)", "5.00000e-03\t1.00000e-03"),
+        ],
+        model="2602B",
+        nodes=[1, 2],
+    ) as d:
         assert list(d.heaters) == ["1a", "1b", "2a", "2b"]
         d.channel("1a").current_mA = 5.0
         d.channel("2b").compliance_V = 6
@@ -142,11 +184,15 @@ def test_k2600_tsp_link_channels_and_bulk_reads():
 
 
 def test_k2600_errorqueue_and_limits():
-    with expected_protocol(Keithley2600B, [
-        ("print(errorqueue.next())", "-285\tTSP Syntax error\t2\t1"),
-        ("print(errorqueue.next())", "0\tQueue Is Empty\t0\t0"),
-        ("errorqueue.clear()", None),
-    ], model="2612B") as d:
+    with expected_protocol(
+        Keithley2600B,
+        [
+            ("print(errorqueue.next())", "-285\tTSP Syntax error\t2\t1"),
+            ("print(errorqueue.next())", "0\tQueue Is Empty\t0\t0"),
+            ("errorqueue.clear()", None),
+        ],
+        model="2612B",
+    ) as d:
         assert d.check_errors() == [(-285, "TSP Syntax error")]
         d.clear()
         with pytest.raises(ValueError):
@@ -161,10 +207,16 @@ def test_k2600_errorqueue_and_limits():
 
 # ------------------------------------------------------------------------------------ Keithley 2400 (pymeasure)
 def test_k2400_routes_pymeasure_source_current_through_the_limit():
-    with expected_protocol(Keithley2400Heater, K2400_INIT + [
-        (":SOUR:CURR 2.000000E-03", None), (":SOUR:CURR?", "+2.000000E-03"),
-        (":MEAS:CURR?", "+7.6E-01,+2.0E-03,+3.8E+02,+1.0E+00,+0.0E+00"), (":SENS:VOLT:PROT:TRIP?", "0"),
-    ]) as d:
+    with expected_protocol(
+        Keithley2400Heater,
+        K2400_INIT
+        + [
+            (":SOUR:CURR 2.000000E-03", None),
+            (":SOUR:CURR?", "+2.000000E-03"),
+            (":MEAS:CURR?", "+7.6E-01,+2.0E-03,+3.8E+02,+1.0E+00,+0.0E+00"),
+            (":SENS:VOLT:PROT:TRIP?", "0"),
+        ],
+    ) as d:
         d.output.limit.limit_mA = 10.0
         d.source_current = 2e-3  # pymeasure's own property, in A
         assert d.source_current == pytest.approx(2e-3)

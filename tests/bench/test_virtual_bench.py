@@ -28,8 +28,9 @@ FILES = [pytest.param(p, marks=pytest.mark.slow) if "pm100" in p.name else p for
 
 @pytest.mark.parametrize("path", FILES, ids=[p.stem for p in EXAMPLE_FILES])
 def test_default_method_reaches_9_bits_over_pyvisa(path, tmp_path):
-    config = dataclasses.replace(load_bench(path), settle_time_s=0.0, ramp_dwell_s=0.0,
-                                 record=str(tmp_path / "run.json"))
+    config = dataclasses.replace(
+        load_bench(path), settle_time_s=0.0, ramp_dwell_s=0.0, record=str(tmp_path / "run.json")
+    )
     vb = VirtualBench(config, virtual_twin(config))
     with VirtualBenchServer(vb) as server:
         assert all(a.startswith("TCPIP::127.0.0.1::") and a.endswith("::SOCKET") for a in server.addresses.values())
@@ -104,8 +105,11 @@ def test_example_files_name_only_drivers_with_emulators():
     from chil.bench.emulators import EMULATORS
 
     assert set(DRIVERS) == set(EMULATORS)
-    assert {p.name for p in EXAMPLES.glob("*.toml")} >= {"paper-bench.toml", "b2902a-pm100-bench.toml",
-                                                           "keithley-8164-bench.toml"}
+    assert {p.name for p in EXAMPLES.glob("*.toml")} >= {
+        "paper-bench.toml",
+        "b2902a-pm100-bench.toml",
+        "keithley-8164-bench.toml",
+    }
 
 
 @pytest.mark.device

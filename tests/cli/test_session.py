@@ -1,15 +1,15 @@
 """One code path on twin and bench: a heater fault on the bench exits 4 with a message, not a traceback."""
 
 import json
-
-from click.testing import CliRunner
-
 import sys
 from pathlib import Path
+
+from click.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 from benchfiles import EXAMPLE  # noqa: E402
+
 from chil.cli.main import cli  # noqa: E402
 from chil.cli.session import REPORT_KEYS  # noqa: E402
 
@@ -28,7 +28,7 @@ def test_bench_and_twin_give_the_same_json_keys(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = CliRunner().invoke(cli, ["program", "--bench", str(EXAMPLE), "--dry-run", "--json"])
     assert r.exit_code == 0, r.output[-2000:]
-    bench = json.loads(r.output[r.output.index("{\n"):])
+    bench = json.loads(r.output[r.output.index("{\n") :])
     twin = json.loads(CliRunner().invoke(cli, ["program", "--json"]).output)
     assert tuple(bench) == tuple(twin) == REPORT_KEYS
     assert bench["true_bits"] is None and twin["scpi_round_trips"] is None

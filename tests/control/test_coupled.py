@@ -23,8 +23,10 @@ def test_default_method_is_the_coupled_controller():
 
 def test_three_iterations_to_9_bits_on_the_paper_chip_fewer_than_today(paper_prepared):
     targets = random_targets(np.random.default_rng(3), (12, 4, 4))
-    runs = {m: run_trials(paper_prepared, targets, method=m, seed=5, target_bits=9.0)
-            for m in ("chil", "chil-lineshape", "chil-fast")}
+    runs = {
+        m: run_trials(paper_prepared, targets, method=m, seed=5, target_bits=9.0)
+        for m in ("chil", "chil-lineshape", "chil-fast")
+    }
     it = {m: np.median(r.iterations_to(9.0)) for m, (r, _) in runs.items()}
     fast, chip = runs["chil-fast"]
     assert np.all(fast.iterations_to(9.0) >= 0) and it["chil-fast"] <= 3 < it["chil-lineshape"] < it["chil"]
@@ -56,8 +58,15 @@ def test_the_crosstalk_it_learns_is_the_chips():
     chip = trial_chip(prep, 2, seed=8)
     method = CoupledChil(prep.model, targets, chip.limits, channels_nm=chip.channel_wavelengths_nm)
     states = []
-    drive(chip, method, targets, model=prep.model, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-          stop=StopRule(max_iterations=3, patience=5), callback=lambda rs: states.append(rs.method_state))
+    drive(
+        chip,
+        method,
+        targets,
+        model=prep.model,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        stop=StopRule(max_iterations=3, patience=5),
+        callback=lambda rs: states.append(rs.method_state),
+    )
     learned = states[-1].coupling
     assert np.all(learned.coef >= 0) and not learned.coarse
     dp = np.random.default_rng(9).uniform(-6, 0, (8, 8))  # a first-step-like move of every heater
@@ -88,7 +97,12 @@ def test_a_branch_hint_starts_rings_on_the_right_branch():
 
 def test_bad_options_are_refused():
     m = OneRingModel.paper()
-    for kw, match in (({"eta": 0}, "eta"), ({"floor_average": 0}, "floor_average"), ({"coupling": "dense"}, "coupling"),
-                      ({"gain_forget": 2}, "gain_forget"), ({"channels_nm": [1550.0]}, "one wavelength")):
+    for kw, match in (
+        ({"eta": 0}, "eta"),
+        ({"floor_average": 0}, "floor_average"),
+        ({"coupling": "dense"}, "coupling"),
+        ({"gain_forget": 2}, "gain_forget"),
+        ({"channels_nm": [1550.0]}, "one wavelength"),
+    ):
         with pytest.raises(ValueError, match=match):
             CoupledChil(m, np.zeros((2, 2)), None, **kw)

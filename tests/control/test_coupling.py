@@ -11,7 +11,7 @@ def _brute_box(x, r):
     out = np.zeros_like(x)
     for i in range(rows):
         for j in range(cols):
-            out[..., i, j] = x[..., max(0, i - r):i + r + 1, max(0, j - r):j + r + 1].sum(axis=(-2, -1))
+            out[..., i, j] = x[..., max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1].sum(axis=(-2, -1))
     return out
 
 
@@ -25,8 +25,11 @@ def test_box_sums_match_brute_force(rng):
 def test_fft_product_equals_the_sum_of_features(rng, shape, coarse):
     x = rng.normal(size=shape)
     rows, cols = shape[-2:]
-    k = C.Coupling(coef=rng.normal(size=shape[:-2] + (C.n_features(rows, cols, coarse=coarse),)),
-                   gain=np.ones(shape[:-2]), coarse=coarse)
+    k = C.Coupling(
+        coef=rng.normal(size=shape[:-2] + (C.n_features(rows, cols, coarse=coarse),)),
+        gain=np.ones(shape[:-2]),
+        coarse=coarse,
+    )
     direct = np.einsum("m...ij,...m->...ij", C.coupling_features(x, coarse=coarse), k.coef)
     np.testing.assert_allclose(k.apply(x), direct, atol=1e-12)
 
@@ -44,8 +47,9 @@ def test_small_banks_use_the_coarse_operator():
 @pytest.mark.parametrize("spread", [0.0, 0.03])
 def test_fit_recovers_a_translation_invariant_crosstalk_from_one_step(rng, spread):
     rows, cols = 32, 16
-    truth = C.Coupling(coef=np.array([0.012, 0.010, 0.008, 0.007, 0.005, 0.003, 0.001, 0.0003, 0.0]),
-                       gain=np.array(0.025))
+    truth = C.Coupling(
+        coef=np.array([0.012, 0.010, 0.008, 0.007, 0.005, 0.003, 0.001, 0.0003, 0.0]), gain=np.array(0.025)
+    )
     assert truth.coef.size == C.n_features(rows, cols, coarse=False)
     gains = 0.025 * (1 + spread * rng.standard_normal((rows, cols)))  # rings differ: the fit sees a common gain
     dp = -rng.uniform(0, 8, (rows, cols))  # a first step: every ring cools by a random amount

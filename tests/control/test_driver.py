@@ -16,8 +16,14 @@ def test_callback_sees_every_iterate_and_can_stop(paper_prepared):
     prep = paper_prepared
     target = random_targets(np.random.default_rng(7), (4, 4))
     seen = []
-    res = program(chip, target, prep.model, method="chil", p0_mA2=prep.init.p_mA2,
-                  callback=lambda state: seen.append(state.k) or state.k >= 3)
+    res = program(
+        chip,
+        target,
+        prep.model,
+        method="chil",
+        p0_mA2=prep.init.p_mA2,
+        callback=lambda state: seen.append(state.k) or state.k >= 3,
+    )
     assert res.status is Status.STOPPED and seen == [1, 2, 3]
     assert len(res.history) == 3
     assert res.counters.readings == 4 * (3 + 1)  # 3 iterations + the final verification reading
@@ -27,9 +33,15 @@ def test_callback_sees_every_iterate_and_can_stop(paper_prepared):
 def test_every_trial_stops_on_its_own_and_stays_frozen(paper_prepared, method):
     targets = random_targets(np.random.default_rng(21), (4, 4, 4))
     chip = trial_chip(paper_prepared, 4, seed=21)
-    res = program(chip, targets, paper_prepared.model, method=method, p0_mA2=np.broadcast_to(paper_prepared.init.p_mA2,
-                                                                                          targets.shape),
-                  target_bits=8.0, max_iterations=40)
+    res = program(
+        chip,
+        targets,
+        paper_prepared.model,
+        method=method,
+        p0_mA2=np.broadcast_to(paper_prepared.init.p_mA2, targets.shape),
+        target_bits=8.0,
+        max_iterations=40,
+    )
     assert all(s is Status.TARGET_REACHED for s in res.trial_status)
     p = res.history.p_mA2
     for t, k in enumerate(res.iterations):
@@ -40,8 +52,7 @@ def test_every_trial_stops_on_its_own_and_stays_frozen(paper_prepared, method):
 def test_verification_reading_is_taken_at_the_final_controls(paper_prepared):
     chip = catalogue.make("paper")
     target = random_targets(np.random.default_rng(9), (4, 4))
-    res = program(chip, target, paper_prepared.model, method="chil", p0_mA2=paper_prepared.init.p_mA2,
-                  target_bits=9.0)
+    res = program(chip, target, paper_prepared.model, method="chil", p0_mA2=paper_prepared.init.p_mA2, target_bits=9.0)
     assert np.array_equal(chip.controls(), res.p_mA2)
     assert not np.array_equal(res.weights, res.history.weights[-1])  # a new reading, not the last iterate
     assert np.max(np.abs(res.weights - chip.true_weights())) < 0.01
@@ -63,8 +74,15 @@ def test_a_reading_already_taken_is_the_first_iterate(paper_prepared):
 def test_stop_rule_order_and_status_precedence():
     rule = StopRule(target_bits=9.0, patience=2, max_iterations=5)
     r = np.array([1e-4, 0.01, 0.01, 0.01])  # reached, stalled, not yet stalled, at the iteration limit
-    st = stop_status(rule, rmse=r, best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0]), since_best=np.array([0, 1, 0, 0]),
-                     k=5, bench_time_s=None, time_per_iteration_s=0.0)
+    st = stop_status(
+        rule,
+        rmse=r,
+        best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0]),
+        since_best=np.array([0, 1, 0, 0]),
+        k=5,
+        bench_time_s=None,
+        time_per_iteration_s=0.0,
+    )
     assert list(st) == [Status.TARGET_REACHED, Status.NO_PROGRESS, Status.MAX_ITERATIONS, Status.MAX_ITERATIONS]
     assert summary_status((Status.TARGET_REACHED, Status.FAULT, Status.INFEASIBLE)) is Status.FAULT
     assert summary_status((Status.TARGET_REACHED,) * 3) is Status.TARGET_REACHED
@@ -76,8 +94,15 @@ def test_stop_rule_order_and_status_precedence():
 def test_time_limit_ends_before_the_budget(paper_prepared):
     chip = catalogue.make("paper")
     start = chip.counters.bench_time_s
-    res = program(chip, np.full((4, 4), 0.5), paper_prepared.model, method="chil", p0_mA2=paper_prepared.init.p_mA2,
-                  max_bench_time_s=0.05, patience=100)
+    res = program(
+        chip,
+        np.full((4, 4), 0.5),
+        paper_prepared.model,
+        method="chil",
+        p0_mA2=paper_prepared.init.p_mA2,
+        max_bench_time_s=0.05,
+        patience=100,
+    )
     assert res.status is Status.TIME_LIMIT and chip.counters.bench_time_s - start <= 0.05 + 1e-9
 
 

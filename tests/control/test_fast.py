@@ -65,8 +65,9 @@ def test_fast_recovers_rings_pushed_across_resonance_by_temperature(paper_prepar
     from chil.twin.ambient import ConstantTemperature
 
     targets = random_targets(np.random.default_rng(8), (8, 4, 4))
-    res, _ = run_trials(paper_prepared, targets, method=method, seed=9, ambient=ConstantTemperature(0.5),
-                        target_bits=9.0)  # calibrated at 0 K: rings now red of their lasers
+    res, _ = run_trials(
+        paper_prepared, targets, method=method, seed=9, ambient=ConstantTemperature(0.5), target_bits=9.0
+    )  # calibrated at 0 K: rings now red of their lasers
     assert res.bits >= 9.0
 
 

@@ -7,8 +7,8 @@ from chil.control import program
 from chil.control.feasibility import Reason, diagnose, line_width_nm
 from chil.control.result import Status
 from chil.experiments.pipeline import trial_chip
-from chil.twin.ambient import ConstantTemperature
 from chil.twin import make_twin
+from chil.twin.ambient import ConstantTemperature
 
 
 def test_model_line_width_is_close_to_the_ring(paper_prepared):

@@ -19,8 +19,9 @@ def _run(prep, fault, *, n=8, seed=3, method=METHOD, **options):
     chip = trial_chip(prep, n, seed=seed)
     if fault is not None:
         chip.faults.append(fault)
-    res = program(chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-                  **options)
+    res = program(
+        chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape), **options
+    )
     return res, chip, targets
 
 
@@ -35,8 +36,15 @@ def _time_at(prep, iteration, **options):
 
     targets = random_targets(np.random.default_rng(3), (8,) + SHAPE)
     clock.chip = trial_chip(prep, 8, seed=3)
-    program(clock.chip, targets, prep.model, method=METHOD, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-            callback=clock, **options)
+    program(
+        clock.chip,
+        targets,
+        prep.model,
+        method=METHOD,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        callback=clock,
+        **options,
+    )
     return times[iteration - 1]
 
 
@@ -81,9 +89,12 @@ def test_stuck_heater_is_flagged_and_not_driven(paper_prepared):
 
 def test_nan_and_inf_readings_never_reach_a_setpoint(paper_prepared):
     for value in (np.nan, np.inf):
-        seen = []
-        res, _, _ = _run(paper_prepared, F.BadReadings(rows=[0], value=value),
-                         callback=lambda s: seen.append(s.p_mA2.copy()))
+        seen: list = []
+        res, _, _ = _run(
+            paper_prepared,
+            F.BadReadings(rows=[0], value=value),
+            callback=lambda s, seen=seen: seen.append(s.p_mA2.copy()),
+        )
         assert all(np.all(np.isfinite(p)) for p in seen)
         assert all(np.all(p >= 0) and np.all(p <= paper_prepared.chip.limits.p_max_mA2) for p in seen)
         assert all("NaN/inf" in res.flagged_rings.get((t, 0, j), "") for t in range(8) for j in range(4))
@@ -123,7 +134,7 @@ def test_coupling_loss_is_one_common_mode_event(paper_prepared):
     res, chip, targets = _run(paper_prepared, F.CouplingLoss(loss_dB=3.0, start_s=start))
     trials = {t for _, t, _, _ in res.common_mode}
     assert trials == {(t,) for t in range(8)}
-    assert all(f == pytest.approx(10 ** -0.3, rel=0.02) for _, _, f, _ in res.common_mode)
+    assert all(f == pytest.approx(10**-0.3, rel=0.02) for _, _, f, _ in res.common_mode)
     assert not res.flagged_rings and "common-mode change" in res.message
     assert res.bits >= 9.0
     assert bit_precision(chip.true_weights(), targets, axis=None) >= 7.5

@@ -60,9 +60,23 @@ def test_bad_targets_and_options_name_what_is_wrong(paper_prepared):
 def test_reached_means_the_requested_precision_not_the_stop_rule(paper_prepared):
     chip = catalogue.make("paper")
     target = random_targets(np.random.default_rng(33), (4, 4))
-    res = program(chip, target, paper_prepared.model, method="chil", p0_mA2=paper_prepared.init.p_mA2,
-                  max_iterations=40, patience=40)
+    res = program(
+        chip,
+        target,
+        paper_prepared.model,
+        method="chil",
+        p0_mA2=paper_prepared.init.p_mA2,
+        max_iterations=40,
+        patience=40,
+    )
     assert res.status.name == "MAX_ITERATIONS" and res.bits >= 9.0 and res.reached  # ended by the limit, yet reached
-    res = program(chip, target, paper_prepared.model, method="chil", p0_mA2=paper_prepared.init.p_mA2,
-                  max_iterations=40, requested_bits=14.0)
+    res = program(
+        chip,
+        target,
+        paper_prepared.model,
+        method="chil",
+        p0_mA2=paper_prepared.init.p_mA2,
+        max_iterations=40,
+        requested_bits=14.0,
+    )
     assert not res.reached

@@ -5,8 +5,15 @@ import pytest
 
 import catalogue
 from chil.control import program
-from chil.control.tracking import (TrackingConfig, common_shift_nm, compensate_drift, correct, model_gradient,
-                                   reference_dips, track)
+from chil.control.tracking import (
+    TrackingConfig,
+    common_shift_nm,
+    compensate_drift,
+    correct,
+    model_gradient,
+    reference_dips,
+    track,
+)
 from chil.experiments.pipeline import prepare
 from chil.metrics import bit_precision
 from chil.twin.ambient import RampTemperature, StepTemperature
@@ -68,8 +75,15 @@ def test_a_ring_without_heat_to_give_back_is_mirrored_onto_the_other_branch():
 def test_track_keeps_precision_under_a_slow_ramp_and_reports_overhead():
     prep, chip, target = _programmed(seed=2)
     chip.ambient = RampTemperature(rate_K_per_s=1 / 60, start_s=chip.time_s)
-    res = track(chip, target, prep.model, duration_s=20.0, compute=lambda c, s: c.advance(s),
-                config=TrackingConfig(duty_cycle=0.2), probe=lambda c: float(bit_precision(c.true_weights(), target)))
+    res = track(
+        chip,
+        target,
+        prep.model,
+        duration_s=20.0,
+        compute=lambda c, s: c.advance(s),
+        config=TrackingConfig(duty_cycle=0.2),
+        probe=lambda c: float(bit_precision(c.true_weights(), target)),
+    )
     assert res.total_time_s >= 20.0
     assert np.any(res.corrected_steps > 0)  # 0.33 K of drift needs corrections
     assert np.median(res.probes_before) > 8.5
@@ -83,15 +97,27 @@ def test_track_keeps_precision_under_a_slow_ramp_and_reports_overhead():
 def test_without_corrections_the_ramp_degrades_the_bank():
     prep, chip, target = _programmed(seed=2)
     chip.ambient = RampTemperature(rate_K_per_s=1 / 60, start_s=chip.time_s)
-    res = track(chip, target, prep.model, duration_s=20.0, compute=lambda c, s: c.advance(s),
-                config=TrackingConfig(duty_cycle=0.2, threshold_bits=-np.inf, stop_bits=-np.inf),
-                probe=lambda c: float(bit_precision(c.true_weights(), target)))
+    res = track(
+        chip,
+        target,
+        prep.model,
+        duration_s=20.0,
+        compute=lambda c, s: c.advance(s),
+        config=TrackingConfig(duty_cycle=0.2, threshold_bits=-np.inf, stop_bits=-np.inf),
+        probe=lambda c: float(bit_precision(c.true_weights(), target)),
+    )
     assert np.all(res.corrected_steps == 0)
     assert res.probes_before[-1] < 7.0
 
 
-@pytest.mark.parametrize("kw, match", [(dict(duty_cycle=0.0), "duty_cycle"), (dict(max_steps=0), "max_steps"),
-                                       (dict(threshold_bits=9.5, stop_bits=9.0), "stop_bits")])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(duty_cycle=0.0), "duty_cycle"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(threshold_bits=9.5, stop_bits=9.0), "stop_bits"),
+    ],
+)
 def test_tracking_config_validation(kw, match):
     with pytest.raises(ValueError, match=match):
         TrackingConfig(**kw)

@@ -33,8 +33,23 @@ def test_without_the_papers_rule_there_are_no_ratios():
 
 
 def test_compare_command_writes_the_record_with_its_command(tmp_path):
-    r = CliRunner().invoke(cli, ["compare", "--out", str(tmp_path), "--sizes", "2", "--trials", "2", "--temperatures",
-                                 "", "--methods", "chil,chil-fast"], catch_exceptions=False)
+    r = CliRunner().invoke(
+        cli,
+        [
+            "compare",
+            "--out",
+            str(tmp_path),
+            "--sizes",
+            "2",
+            "--trials",
+            "2",
+            "--temperatures",
+            "",
+            "--methods",
+            "chil,chil-fast",
+        ],
+        catch_exceptions=False,
+    )
     assert r.exit_code == 0, r.output
     data = json.loads((tmp_path / "compare.json").read_text())
     assert data["schema"] == "chil.compare/2" and data["sizes"] == [2] and data["methods"] == ["chil", "chil-fast"]

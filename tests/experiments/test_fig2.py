@@ -15,8 +15,15 @@ def test_fig2_quick_and_resume(tmp_path):
     recs = {(x["rows"], x["cols"], x["method"]): x for x in data["records"]}
     assert set(recs) == {(m, n, k) for m, n in ((2, 1), (2, 2), (4, 2), (4, 4)) for k in ("chil", "chil-fast", "lut")}
     for x in data["records"]:
-        assert set(x) >= {"rows", "cols", "method", "bits", "true_bits", "iterations_to_9bit",
-                          "iterations_to_9bit_mean_rmse"}
+        assert set(x) >= {
+            "rows",
+            "cols",
+            "method",
+            "bits",
+            "true_bits",
+            "iterations_to_9bit",
+            "iterations_to_9bit_mean_rmse",
+        }
     assert recs[(4, 4, "chil")]["bits"] > 8.5
     # both convergence statistics, for the paper's rule and the default method
     fast, paper = recs[(4, 4, "chil-fast")], recs[(4, 4, "chil")]

@@ -66,6 +66,7 @@ class NetworkHead:
     @classmethod
     def from_net(cls, net) -> NetworkHead:
         """From the Supplementary 9 ``torch.nn.Sequential`` (layers 3 and 5 are the linear ones)."""
+
         def arr(t):
             return t.detach().cpu().numpy().astype(float)
 
@@ -133,8 +134,19 @@ def _linear_part(coef, p, states, var_s, sig2_out, gain, kappa):
     return pick(tot), pick(static), pick(vs), vp
 
 
-def logit_bounds(head: NetworkHead, conv_out, patches, *, gain: float, states, state_average, sigma_ring,
-                 n_products, kappa: float = 5.0, chunk: int = 64) -> Certificate:
+def logit_bounds(
+    head: NetworkHead,
+    conv_out,
+    patches,
+    *,
+    gain: float,
+    states,
+    state_average,
+    sigma_ring,
+    n_products,
+    kappa: float = 5.0,
+    chunk: int = 64,
+) -> Certificate:
     """Certify N photonic inputs (see the module docstring for the propagation).
 
     conv_out : (N, R, Q) photonic pre-activations (bias included); patches : (N, Q, J) pixels in [0, 1];
@@ -163,8 +175,9 @@ def logit_bounds(head: NetworkHead, conv_out, patches, *, gain: float, states, s
     amb_dz = np.where(ambiguous, dz, 0.0)
     for sl in _chunks(n, chunk):
         coef = w1r[None] * active[sl, None]
-        dh[sl] = (_linear_part(coef, p[sl], e[sl], var_s[sl], sig2_out[sl], gain, kappa)[0]
-                  + np.einsum("hd,nd->nh", np.abs(head.w1), amb_dz[sl].reshape(len(coef), -1)))
+        dh[sl] = _linear_part(coef, p[sl], e[sl], var_s[sl], sig2_out[sl], gain, kappa)[0] + np.einsum(
+            "hd,nd->nh", np.abs(head.w1), amb_dz[sl].reshape(len(coef), -1)
+        )
     h_active, h_amb = h - dh > 0, (h + dh > 0) & ~(h - dh > 0)
     logits = np.maximum(h, 0) @ head.w2.T + head.b2
     c = np.argmax(logits, axis=1)
@@ -184,12 +197,20 @@ def logit_bounds(head: NetworkHead, conv_out, patches, *, gain: float, states, s
     worst = np.argmin(slack_all, axis=1)[:, None]
     runner = np.argmax(np.where(rival, -np.inf, logits), axis=1)[:, None]
     pick = lambda a, at=worst: np.take_along_axis(a, at, 1)[:, 0]  # noqa: E731
-    parts = {"static": pick(out["static"]), "gaussian": pick(out["total"] - out["static"]),
-             "conv_relu": pick(out["conv"]), "hidden_relu": pick(out["hidden"]), "var_state": pick(out["var_state"]),
-             "var_products": pick(out["var_products"]), "margin_worst": pick(margins), "rival": worst[:, 0],
-             "kappa": kappa}
-    return Certificate(predicted=c, margin=pick(margins, runner), bound=pick(bound, runner),
-                       slack=pick(slack_all), parts=parts)
+    parts = {
+        "static": pick(out["static"]),
+        "gaussian": pick(out["total"] - out["static"]),
+        "conv_relu": pick(out["conv"]),
+        "hidden_relu": pick(out["hidden"]),
+        "var_state": pick(out["var_state"]),
+        "var_products": pick(out["var_products"]),
+        "margin_worst": pick(margins),
+        "rival": worst[:, 0],
+        "kappa": kappa,
+    }
+    return Certificate(
+        predicted=c, margin=pick(margins, runner), bound=pick(bound, runner), slack=pick(slack_all), parts=parts
+    )
 
 
 def predicted_slack(cert: Certificate, *, n_now, n_new, state_factor: float = 1.0) -> np.ndarray:

@@ -49,9 +49,13 @@ class Round:
     certified: int
 
     def as_dict(self) -> dict:
-        return {"images": len(self.images), "certified_after": self.certified, "bank_corrections": self.corrected,
-                "n_average_histogram": _histogram(self.n_average),
-                "cost": self.cost.as_dict()}
+        return {
+            "images": len(self.images),
+            "certified_after": self.certified,
+            "bank_corrections": self.corrected,
+            "n_average_histogram": _histogram(self.n_average),
+            "cost": self.cost.as_dict(),
+        }
 
 
 @dataclass(frozen=True)
@@ -78,8 +82,12 @@ class CertifiedRun:
     def extra_cost(self) -> Counters:
         c = self.noise_cost.snapshot()
         for r in self.rounds:
-            c = Counters(c.readings + r.cost.readings, c.spectra + r.cost.spectra,
-                         c.control_updates + r.cost.control_updates, c.bench_time_s + r.cost.bench_time_s)
+            c = Counters(
+                c.readings + r.cost.readings,
+                c.spectra + r.cost.spectra,
+                c.control_updates + r.cost.control_updates,
+                c.bench_time_s + r.cost.bench_time_s,
+            )
         return c
 
     def summary(self) -> dict:
@@ -93,7 +101,8 @@ class CertifiedRun:
             "remeasured_images": int(np.sum(self.remeasured > 0)),
             "remeasurements": int(np.sum(self.remeasured)),
             "rounds": [r.as_dict() for r in self.rounds],
-            "base_cost": base.as_dict(), "extra_cost": extra.as_dict(),
+            "base_cost": base.as_dict(),
+            "extra_cost": extra.as_dict(),
             "noise_calibration_cost": self.noise_cost.as_dict(),
             "extra_readings_fraction": extra.readings / max(base.readings, 1),
             "extra_bench_time_fraction": extra.bench_time_s / max(base.bench_time_s, 1e-12),
@@ -105,8 +114,17 @@ class CertifiedRun:
 
 
 def _certify(conv: PhotonicConv, head: NetworkHead, z, p, states, s_avg, sigma, n_avg, kappa) -> Certificate:
-    return logit_bounds(head, z.reshape(len(z), z.shape[1], -1), p, gain=conv.gain, states=states,
-                        state_average=s_avg, sigma_ring=sigma, n_products=n_avg, kappa=kappa)
+    return logit_bounds(
+        head,
+        z.reshape(len(z), z.shape[1], -1),
+        p,
+        gain=conv.gain,
+        states=states,
+        state_average=s_avg,
+        sigma_ring=sigma,
+        n_products=n_avg,
+        kappa=kappa,
+    )
 
 
 def _merge(cert: Certificate, sub: Certificate, idx) -> Certificate:
@@ -116,13 +134,23 @@ def _merge(cert: Certificate, sub: Certificate, idx) -> Certificate:
         return a
 
     parts = {k: (v if np.ndim(v) == 0 else put(v, sub.parts[k])) for k, v in cert.parts.items()}
-    return Certificate(put(cert.predicted, sub.predicted), put(cert.margin, sub.margin), put(cert.bound, sub.bound),
-                       put(cert.slack, sub.slack), parts)
+    return Certificate(
+        put(cert.predicted, sub.predicted),
+        put(cert.margin, sub.margin),
+        put(cert.bound, sub.bound),
+        put(cert.slack, sub.slack),
+        parts,
+    )
 
 
 def _subset(cert: Certificate, sel) -> Certificate:
-    return Certificate(cert.predicted[sel], cert.margin[sel], cert.bound[sel], cert.slack[sel],
-                       {k: (v if np.ndim(v) == 0 else v[sel]) for k, v in cert.parts.items()})
+    return Certificate(
+        cert.predicted[sel],
+        cert.margin[sel],
+        cert.bound[sel],
+        cert.slack[sel],
+        {k: (v if np.ndim(v) == 0 else v[sel]) for k, v in cert.parts.items()},
+    )
 
 
 def _plan(cert: Certificate, idx, n_now, state_avg, *, ladder, reference_average, plan_margin) -> np.ndarray:
@@ -132,8 +160,12 @@ def _plan(cert: Certificate, idx, n_now, state_avg, *, ladder, reference_average
     decided = np.zeros(len(idx), bool)
     for rung in ladder:
         ok = (rung > n_now[idx]) & ~decided
-        slack = predicted_slack(sub, n_now=n_now[idx], n_new=rung,
-                                state_factor=np.min(state_avg[idx], axis=1) / _bracket_average(rung, reference_average))
+        slack = predicted_slack(
+            sub,
+            n_now=n_now[idx],
+            n_new=rung,
+            state_factor=np.min(state_avg[idx], axis=1) / _bracket_average(rung, reference_average),
+        )
         take = ok & (slack > plan_margin * np.abs(sub.parts["margin_worst"]))
         choice, decided = np.where(take, rung, choice), decided | take
     return choice
@@ -184,10 +216,19 @@ def _rung_cap(rate: float, t_sample_s: float, lit, *, ladder, reference_average:
     return cap
 
 
-def certified_inference(conv: PhotonicConv, images14, head: NetworkHead, *, kappa: float = 5.0,
-                        ladder=(4, 16, 64), max_rounds: int = 3, reference_average: int = 32,
-                        noise_repeats: int = 32, plan_margin: float = 0.0,
-                        max_drift: float | None = None) -> CertifiedRun:
+def certified_inference(
+    conv: PhotonicConv,
+    images14,
+    head: NetworkHead,
+    *,
+    kappa: float = 5.0,
+    ladder=(4, 16, 64),
+    max_rounds: int = 3,
+    reference_average: int = 32,
+    noise_repeats: int = 32,
+    plan_margin: float = 0.0,
+    max_drift: float | None = None,
+) -> CertifiedRun:
     """Run the photonic network on ``images14`` (N, 14, 14) and re-measure until every prediction is certified.
 
     kappa : Gaussian multiple of the bound (:func:`chil.apps.bounds.logit_bounds`).
@@ -229,13 +270,16 @@ def certified_inference(conv: PhotonicConv, images14, head: NetworkHead, *, kapp
         if not len(idx):
             break
         r0 = chip.counters.snapshot()
-        plan = np.minimum(_plan(cert, idx, rung, s_avg, ladder=ladder, reference_average=reference_average,
-                                plan_margin=plan_margin), cap[idx])
+        plan = np.minimum(
+            _plan(cert, idx, rung, s_avg, ladder=ladder, reference_average=reference_average, plan_margin=plan_margin),
+            cap[idx],
+        )
         order = np.argsort(plan, kind="stable")  # ascending averaging: one bracket serves two neighbours
         idx, plan = idx[order], plan[order]
         # open the round: correct when drifted (always from the second round on), then the first bracket
-        _, _, _, _, corr = conv.read_state(n_average=reference_average,
-                                           correct_below=conv.min_bits if k == 0 else np.inf)
+        _, _, _, _, corr = conv.read_state(
+            n_average=reference_average, correct_below=conv.min_bits if k == 0 else np.inf
+        )
         corrections = int(corr)
         z_new, st_new, sa_new, n_new = z[idx].copy(), states[idx].copy(), s_avg[idx].copy(), n_avg[idx].copy()
         for m, (i, n_i) in enumerate(zip(idx, plan, strict=True)):
@@ -266,6 +310,16 @@ def certified_inference(conv: PhotonicConv, images14, head: NetworkHead, *, kapp
         pred = np.array(cert.predicted, copy=True)
         pred[left] = np.argmax(head.logits(z[left]), axis=1)
         cert = Certificate(pred, cert.margin, cert.bound, cert.slack, cert.parts)
-    return CertifiedRun(outputs=z, certificate=cert, first_pass=first, base=base, noise_cost=noise_cost,
-                        sigma_ring=sigma, rounds=rounds, remeasured=remeasured, n_average=rung, drift_rate=rate,
-                        rung_cap=cap)
+    return CertifiedRun(
+        outputs=z,
+        certificate=cert,
+        first_pass=first,
+        base=base,
+        noise_cost=noise_cost,
+        sigma_ring=sigma,
+        rounds=rounds,
+        remeasured=remeasured,
+        n_average=rung,
+        drift_rate=rate,
+        rung_cap=cap,
+    )

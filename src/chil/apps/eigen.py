@@ -23,9 +23,22 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Status", "Averaging", "PowerState", "PowerResult", "PowerIteration", "power_iterate", "rayleigh_quotient",
-           "Decomposition", "eigen_decompose", "reference_eigh", "eigvec_error", "eigval_error",
-           "decomposition_error", "random_symmetric"]
+__all__ = [
+    "Status",
+    "Averaging",
+    "PowerState",
+    "PowerResult",
+    "PowerIteration",
+    "power_iterate",
+    "rayleigh_quotient",
+    "Decomposition",
+    "eigen_decompose",
+    "reference_eigh",
+    "eigvec_error",
+    "eigval_error",
+    "decomposition_error",
+    "random_symmetric",
+]
 
 
 class Status(enum.Enum):
@@ -95,8 +108,15 @@ class PowerIteration:
         with a schedule the products are ``matvec(v, n_average=n)``.
     """
 
-    def __init__(self, matvec: Callable[..., np.ndarray], *, tolerance: float = 1e-7,
-                 max_iterations: int = 200, min_iterations: int = 3, averaging: Averaging | None = None):
+    def __init__(
+        self,
+        matvec: Callable[..., np.ndarray],
+        *,
+        tolerance: float = 1e-7,
+        max_iterations: int = 200,
+        min_iterations: int = 3,
+        averaging: Averaging | None = None,
+    ):
         if not tolerance > 0:
             raise ValueError(f"tolerance must be > 0, got {tolerance}")
         if max_iterations < 1:
@@ -112,8 +132,15 @@ class PowerIteration:
         if v0.ndim < 1 or not np.all(np.isfinite(v0)) or np.any(np.linalg.norm(v0, axis=-1) == 0):
             raise ValueError("start vector must be finite and non-zero, shape (..., n)")
         trials = v0.shape[:-1]
-        return PowerState(0, _unit(v0), np.full(trials, np.inf), np.ones(trials, bool), np.zeros(trials, int),
-                          np.zeros(trials, int), np.zeros(trials, int))
+        return PowerState(
+            0,
+            _unit(v0),
+            np.full(trials, np.inf),
+            np.ones(trials, bool),
+            np.zeros(trials, int),
+            np.zeros(trials, int),
+            np.zeros(trials, int),
+        )
 
     def done(self, s: PowerState) -> bool:
         return not np.any(s.active)
@@ -138,15 +165,26 @@ class PowerIteration:
             stalled = (k >= 2) & (change > self.averaging.plateau * s.change)
             level = np.where(s.active & stalled, np.minimum(s.level + 1, len(self.averaging.levels) - 1), s.level)
         act = s.active[..., None]
-        return PowerState(k=k, v=np.where(act, v_new, s.v), change=np.where(s.active, change, s.change),
-                          active=s.active & ~stop, iterations=np.where(s.active, k, s.iterations), level=level,
-                          averaged=s.averaged + np.where(s.active, n_avg or 1, 0))
+        return PowerState(
+            k=k,
+            v=np.where(act, v_new, s.v),
+            change=np.where(s.active, change, s.change),
+            active=s.active & ~stop,
+            iterations=np.where(s.active, k, s.iterations),
+            level=level,
+            averaged=s.averaged + np.where(s.active, n_avg or 1, 0),
+        )
 
     def result(self, s: PowerState, *, value: np.ndarray, rayleigh_average: int = 0) -> PowerResult:
-        status = tuple(Status.CONVERGED if c < self.tolerance else Status.MAX_ITERATIONS
-                       for c in np.ravel(s.change))
-        return PowerResult(vector=s.v, value=value, iterations=s.iterations, status=status, change=s.change,
-                           averaged=s.averaged + rayleigh_average)
+        status = tuple(Status.CONVERGED if c < self.tolerance else Status.MAX_ITERATIONS for c in np.ravel(s.change))
+        return PowerResult(
+            vector=s.v,
+            value=value,
+            iterations=s.iterations,
+            status=status,
+            change=s.change,
+            averaged=s.averaged + rayleigh_average,
+        )
 
 
 def rayleigh_quotient(v, av) -> np.ndarray:
@@ -189,9 +227,16 @@ class Decomposition:
         return np.einsum("...ik,...k,...jk->...ij", self.vectors, self.values, self.vectors)
 
 
-def eigen_decompose(make_operator: Callable[[np.ndarray], Any], matrix, *, rng: np.random.Generator,
-                    n_pairs: int | None = None, rayleigh: str = "chip",
-                    before_rayleigh: Callable[[Any], None] | None = None, **options) -> Decomposition:
+def eigen_decompose(
+    make_operator: Callable[[np.ndarray], Any],
+    matrix,
+    *,
+    rng: np.random.Generator,
+    n_pairs: int | None = None,
+    rayleigh: str = "chip",
+    before_rayleigh: Callable[[Any], None] | None = None,
+    **options,
+) -> Decomposition:
     """All eigenpairs by power iteration and deflation A <- A - lambda v v^T.
 
     ``make_operator(A)`` returns an object with ``matvec`` (e.g. programs A on the chip and

@@ -40,8 +40,16 @@ from chil.control.result import ProgramResult
 from chil.control.weights import read_weights
 from chil.metrics import bit_precision
 
-__all__ = ["TransmissionRange", "linear_scaling", "to_transmission", "stretch", "split_signed",
-           "measure_range", "PhotonicMatrix", "tile_slices"]
+__all__ = [
+    "TransmissionRange",
+    "linear_scaling",
+    "to_transmission",
+    "stretch",
+    "split_signed",
+    "measure_range",
+    "PhotonicMatrix",
+    "tile_slices",
+]
 
 
 # ---------------------------------------------------------------------------------------------- algebra
@@ -79,8 +87,9 @@ def split_signed(x) -> tuple[np.ndarray, np.ndarray]:
 def tile_slices(shape, *, rows: int, cols: int) -> list[tuple[slice, slice]]:
     """Row/column slices that cut a (m, n) matrix into tiles of at most rows x cols."""
     m, n = shape
-    return [(slice(i, min(i + rows, m)), slice(j, min(j + cols, n)))
-            for i in range(0, m, rows) for j in range(0, n, cols)]
+    return [
+        (slice(i, min(i + rows, m)), slice(j, min(j + cols, n))) for i in range(0, m, rows) for j in range(0, n, cols)
+    ]
 
 
 # ---------------------------------------------------------------------------------------------- range
@@ -107,9 +116,19 @@ class TransmissionRange:
         return linear_scaling(t_min=self.t_min, t_max=self.t_max)[1]
 
 
-def measure_range(chip: Chip, model: OneRingModel, *, p0_mA2, low: float = 0.05, high: float = 0.95,
-                  tolerance: float = 0.01, shrink: float = 0.02, max_shrinks: int = 5, method: str = DEFAULT_METHOD,
-                  **options) -> TransmissionRange:
+def measure_range(
+    chip: Chip,
+    model: OneRingModel,
+    *,
+    p0_mA2,
+    low: float = 0.05,
+    high: float = 0.95,
+    tolerance: float = 0.01,
+    shrink: float = 0.02,
+    max_shrinks: int = 5,
+    method: str = DEFAULT_METHOD,
+    **options,
+) -> TransmissionRange:
     """Find [t_min, t_max] on the chip: program every ring to ``low`` and to ``high`` (``method``,
     default :data:`chil.control.DEFAULT_METHOD`; ``options`` such as ``n_average`` go to
     :func:`chil.control.program`).
@@ -128,8 +147,9 @@ def measure_range(chip: Chip, model: OneRingModel, *, p0_mA2, low: float = 0.05,
             if name in worst and worst[name] <= tolerance:
                 continue
             target = np.full(chip.control_shape, level)
-            res = program(chip, target, model, method=method, p0_mA2=np.broadcast_to(p0_mA2, chip.control_shape),
-                          **options)
+            res = program(
+                chip, target, model, method=method, p0_mA2=np.broadcast_to(p0_mA2, chip.control_shape), **options
+            )
             errs[name] = float(np.max(np.abs(res.weights - level)))
         worst.update(errs)
         if worst["low"] <= tolerance and worst["high"] <= tolerance:
@@ -138,8 +158,13 @@ def measure_range(chip: Chip, model: OneRingModel, *, p0_mA2, low: float = 0.05,
         high = high - shrink if worst["high"] > tolerance else high
     chip.set_controls(np.broadcast_to(p0_mA2, chip.control_shape))
     ok = worst["low"] <= tolerance and worst["high"] <= tolerance
-    return TransmissionRange(t_min=float(low), t_max=float(high), worst_error=max(worst.values()), verified=ok,
-                             counters=chip.counters.since(start))
+    return TransmissionRange(
+        t_min=float(low),
+        t_max=float(high),
+        worst_error=max(worst.values()),
+        verified=ok,
+        counters=chip.counters.since(start),
+    )
 
 
 # ---------------------------------------------------------------------------------------------- matrix
@@ -189,9 +214,19 @@ class PhotonicMatrix:
     ``digital(x)`` gives the numpy result for comparison.
     """
 
-    def __init__(self, chip: Chip, matrix: np.ndarray, *, scaling: str, t_range: TransmissionRange,
-                 tiles: list, n_average: int | None, programming: Counters, program_average: int | None = None,
-                 method: str = DEFAULT_METHOD):
+    def __init__(
+        self,
+        chip: Chip,
+        matrix: np.ndarray,
+        *,
+        scaling: str,
+        t_range: TransmissionRange,
+        tiles: list,
+        n_average: int | None,
+        programming: Counters,
+        program_average: int | None = None,
+        method: str = DEFAULT_METHOD,
+    ):
         self.chip = chip
         self.matrix = matrix
         self.scaling = scaling
@@ -205,10 +240,22 @@ class PhotonicMatrix:
 
     # .............................................................................. construction
     @classmethod
-    def program(cls, chip: Chip, matrix, *, model: OneRingModel, p0_mA2, t_range: TransmissionRange,
-                n_average: int | None = None, program_average: int | None = None, min_bits: float | None = None,
-                retries: int = 0, scaling: str = "fit", method: str = DEFAULT_METHOD,
-                **options) -> PhotonicMatrix:
+    def program(
+        cls,
+        chip: Chip,
+        matrix,
+        *,
+        model: OneRingModel,
+        p0_mA2,
+        t_range: TransmissionRange,
+        n_average: int | None = None,
+        program_average: int | None = None,
+        min_bits: float | None = None,
+        retries: int = 0,
+        scaling: str = "fit",
+        method: str = DEFAULT_METHOD,
+        **options,
+    ) -> PhotonicMatrix:
         """Program ``matrix`` (real, any size) on ``chip`` tile by tile with ``method`` (default
         :data:`chil.control.DEFAULT_METHOD`; ``options`` such as ``target_bits`` or ``max_iterations``
         go to :func:`chil.control.program`).
@@ -238,19 +285,36 @@ class PhotonicMatrix:
             target = np.full(bshape + (chip.rows, chip.cols), mid)  # padding: mid-range transmission
             tt = (a[..., rs, cs] - offset[..., None, None]) / gain[..., None, None]
             target[..., : rs.stop - rs.start, : cs.stop - cs.start] = np.clip(tt, t_range.t_min, t_range.t_max)
-            res = program(chip, target, model, method=method, p0_mA2=np.broadcast_to(p0_mA2, target.shape),
-                          n_average=program_average, **options)
+            res = program(
+                chip,
+                target,
+                model,
+                method=method,
+                p0_mA2=np.broadcast_to(p0_mA2, target.shape),
+                n_average=program_average,
+                **options,
+            )
             for _ in range(retries):
                 if min_bits is None:
                     break
                 bits = bit_precision(read_weights(chip, n_average=program_average), target)
                 if np.all(bits >= min_bits):
                     break
-                res = program(chip, target, model, method=method, p0_mA2=res.p_mA2, n_average=program_average,
-                              **options)
+                res = program(
+                    chip, target, model, method=method, p0_mA2=res.p_mA2, n_average=program_average, **options
+                )
             tiles.append(_Tile(rs, cs, np.asarray(res.p_mA2).copy(), res, target, gain, offset))
-        return cls(chip, a, scaling=scaling, t_range=t_range, tiles=tiles, n_average=n_average,
-                   program_average=program_average, programming=chip.counters.since(start), method=method)
+        return cls(
+            chip,
+            a,
+            scaling=scaling,
+            t_range=t_range,
+            tiles=tiles,
+            n_average=n_average,
+            program_average=program_average,
+            programming=chip.counters.since(start),
+            method=method,
+        )
 
     # .............................................................................. monitoring
     def monitor(self, *, model: OneRingModel, min_bits: float, n_average: int | None = None, **options) -> dict:
@@ -274,15 +338,27 @@ class PhotonicMatrix:
             weights.append(w)
             after.append(w)
             if np.any(b < min_bits):
-                res = program(self.chip, tile.target, model, method=self.method, p0_mA2=self.chip.controls(),
-                              n_average=n_average, **options)
+                res = program(
+                    self.chip,
+                    tile.target,
+                    model,
+                    method=self.method,
+                    p0_mA2=self.chip.controls(),
+                    n_average=n_average,
+                    **options,
+                )
                 tile.p_mA2 = np.asarray(res.p_mA2).copy()
                 tile.result = res
                 self.chip.set_controls(tile.p_mA2)
                 after[-1] = np.asarray(res.weights)
                 corrected.append(i)
-        return {"bits": bits, "weights": weights, "weights_after": after, "corrected": corrected,
-                "cost": self.chip.counters.since(start)}
+        return {
+            "bits": bits,
+            "weights": weights,
+            "weights_after": after,
+            "corrected": corrected,
+            "cost": self.chip.counters.since(start),
+        }
 
     def correct(self, *, model: OneRingModel, max_steps: int = 3, n_average: int | None = None) -> Counters:
         """A few steps of ``self.method`` on every tile from where it is (no identity reading first, no threshold).
@@ -297,8 +373,15 @@ class PhotonicMatrix:
         n_avg = self.program_average if n_average is None else n_average
         for i, tile in enumerate(self.tiles):
             self._use_tile(i)
-            c = tracking.correct(self.chip, tile.target, model, method=self.method, max_steps=max_steps,
-                                 n_average=n_avg, patience=max_steps)
+            c = tracking.correct(
+                self.chip,
+                tile.target,
+                model,
+                method=self.method,
+                max_steps=max_steps,
+                n_average=n_avg,
+                patience=max_steps,
+            )
             tile.p_mA2 = np.asarray(self.chip.controls()).copy()
             tile.result = c.result
         return self.chip.counters.since(start)
@@ -343,8 +426,9 @@ class PhotonicMatrix:
         bshape = tuple(self.chip.batch_shape)
         x = np.broadcast_to(x, bshape + x.shape[-2:]) if x.shape[:-2] != bshape else x
         out = np.zeros(bshape + (m, x.shape[-1]))
-        n_col = np.broadcast_to(np.asarray(self.n_average if n_average is None else n_average, dtype=object),
-                                (x.shape[-1],))
+        n_col = np.broadcast_to(
+            np.asarray(self.n_average if n_average is None else n_average, dtype=object), (x.shape[-1],)
+        )
         for i, tile in enumerate(self.tiles):
             self._use_tile(i)
             k, b = tile.gain[..., None], tile.offset[..., None]  # A x = gain T x + offset sum(x), per trial

@@ -26,8 +26,18 @@ from chil.control import DEFAULT_METHOD
 
 from .mvm import PhotonicMatrix
 
-__all__ = ["build_network", "train", "patches", "kernel_matrix", "digital_conv", "head_logits", "predict_digital",
-           "PhotonicConv", "ConvRun", "confusion_matrix"]
+__all__ = [
+    "build_network",
+    "train",
+    "patches",
+    "kernel_matrix",
+    "digital_conv",
+    "head_logits",
+    "predict_digital",
+    "PhotonicConv",
+    "ConvRun",
+    "confusion_matrix",
+]
 
 KERNEL = 2
 IMAGE = 14
@@ -47,12 +57,14 @@ def build_network(*, seed: int = 0):
     torch = _torch()
     nn = torch.nn
     torch.manual_seed(seed)
-    return nn.Sequential(nn.Conv2d(1, 4, KERNEL), nn.ReLU(), nn.Flatten(), nn.Linear(4 * OUT * OUT, 100), nn.ReLU(),
-                         nn.Linear(100, 10))
+    return nn.Sequential(
+        nn.Conv2d(1, 4, KERNEL), nn.ReLU(), nn.Flatten(), nn.Linear(4 * OUT * OUT, 100), nn.ReLU(), nn.Linear(100, 10)
+    )
 
 
-def train(net, images14, labels, *, epochs: int = 10, batch_size: int = 128, lr: float = 0.01, seed: int = 0,
-          threads: int = 2) -> list[float]:
+def train(
+    net, images14, labels, *, epochs: int = 10, batch_size: int = 128, lr: float = 0.01, seed: int = 0, threads: int = 2
+) -> list[float]:
     """Adam + cross-entropy on (N, 14, 14) images in [0, 1]; returns the mean loss per epoch."""
     torch = _torch()
     torch.set_num_threads(threads)
@@ -67,7 +79,7 @@ def train(net, images14, labels, *, epochs: int = 10, batch_size: int = 128, lr:
         order = torch.randperm(len(y), generator=gen)
         total = 0.0
         for i in range(0, len(y), batch_size):
-            idx = order[i: i + batch_size]
+            idx = order[i : i + batch_size]
             opt.zero_grad()
             loss = loss_fn(net(x[idx]), y[idx])
             loss.backward()
@@ -88,7 +100,7 @@ def kernel_matrix(net) -> tuple[np.ndarray, np.ndarray]:
 def patches(images14) -> np.ndarray:
     """All 2 x 2 patches, (N, 169, 4): patch (i, j) at index 13 i + j, pixels row-major."""
     x = np.asarray(images14, dtype=float)
-    parts = [x[:, di: di + OUT, dj: dj + OUT] for di in range(KERNEL) for dj in range(KERNEL)]
+    parts = [x[:, di : di + OUT, dj : dj + OUT] for di in range(KERNEL) for dj in range(KERNEL)]
     return np.stack(parts, axis=-1).reshape(len(x), OUT * OUT, KERNEL * KERNEL)
 
 
@@ -149,8 +161,16 @@ class PhotonicConv:
     monitor_average : readings averaged per monitoring column.
     """
 
-    def __init__(self, matrix: PhotonicMatrix, bias, *, model, monitor_every: int = 10, min_bits: float = 10.0,
-                 monitor_average: int | None = 10):
+    def __init__(
+        self,
+        matrix: PhotonicMatrix,
+        bias,
+        *,
+        model,
+        monitor_every: int = 10,
+        min_bits: float = 10.0,
+        monitor_average: int | None = 10,
+    ):
         if monitor_every < 1:
             raise ValueError(f"monitor_every must be >= 1 image, got {monitor_every}")
         if len(matrix.tiles) != 1:
@@ -163,20 +183,43 @@ class PhotonicConv:
         self.monitor_average = monitor_average
         tile = matrix.tiles[0]
         # the bank's last measured state (error, averaging, bench time): the programming's final reading
-        self.state = (np.asarray(tile.result.weights) - tile.target, matrix.program_average or 1,
-                      matrix.chip.counters.bench_time_s)
+        self.state = (
+            np.asarray(tile.result.weights) - tile.target,
+            matrix.program_average or 1,
+            matrix.chip.counters.bench_time_s,
+        )
 
     @classmethod
-    def program(cls, chip, net, *, model, p0_mA2, t_range, n_average: int | None = None,
-                program_average: int | None = None, method: str = DEFAULT_METHOD, scaling: str = "fit",
-                **kw) -> PhotonicConv:
+    def program(
+        cls,
+        chip,
+        net,
+        *,
+        model,
+        p0_mA2,
+        t_range,
+        n_average: int | None = None,
+        program_average: int | None = None,
+        method: str = DEFAULT_METHOD,
+        scaling: str = "fit",
+        **kw,
+    ) -> PhotonicConv:
         """Program the network's four kernels on ``chip`` (a 4 x 4 bank) with ``method``.
 
         n_average : readings averaged per patch product; program_average : per programming reading.
         """
         w, bias = kernel_matrix(net)
-        pm = PhotonicMatrix.program(chip, w, model=model, p0_mA2=p0_mA2, t_range=t_range, n_average=n_average,
-                                    program_average=program_average, method=method, scaling=scaling)
+        pm = PhotonicMatrix.program(
+            chip,
+            w,
+            model=model,
+            p0_mA2=p0_mA2,
+            t_range=t_range,
+            n_average=n_average,
+            program_average=program_average,
+            method=method,
+            scaling=scaling,
+        )
         return cls(pm, bias, model=model, **kw)
 
     @property
@@ -198,8 +241,9 @@ class PhotonicConv:
         measured precision is below this; the state after is then the correction's last reading.
         """
         n_avg = self.monitor_average if n_average is None else n_average
-        rep = self.matrix.monitor(model=self.model, min_bits=-np.inf if correct_below is None else correct_below,
-                                  n_average=n_avg)
+        rep = self.matrix.monitor(
+            model=self.model, min_bits=-np.inf if correct_below is None else correct_below, n_average=n_avg
+        )
         before, after = rep["weights"][0] - self.target, rep["weights_after"][0] - self.target
         self.state = (after, n_avg or 1, self.matrix.chip.counters.bench_time_s)
         return before, after, n_avg or 1, float(np.min(rep["bits"][0])), bool(rep["corrected"])
@@ -231,5 +275,13 @@ class PhotonicConv:
                 end, _, n_end, _, _ = self.read_state()
             states[block], s_avg[block], s_time[block] = np.stack([before, end]), (n_before, n_end), (t_before, t_end)
         outputs = out.reshape(n, -1, OUT, OUT)
-        return ConvRun(outputs, chip.counters.since(start), bits, corrections, states, s_avg,
-                       np.full(n, self.matrix.n_average or 1), s_time)
+        return ConvRun(
+            outputs,
+            chip.counters.since(start),
+            bits,
+            corrections,
+            states,
+            s_avg,
+            np.full(n, self.matrix.n_average or 1),
+            s_time,
+        )

@@ -13,19 +13,36 @@
 from .chip import BenchChip
 from .config import BenchConfig, ChannelRef, load_bench, parse_bench, with_wavelengths
 from .drivers import (
-                      N7776C,
-                      Keithley2400Heater,
-                      Keithley2600B,
-                      Keysight816x,
-                      KeysightB2900,
-                      KeysightN77xx,
-                      KeysightN776x,
-                      QontrolQ8,
-                      ThorlabsPM100,
+    N7776C,
+    Keithley2400Heater,
+    Keithley2600B,
+    Keysight816x,
+    KeysightB2900,
+    KeysightN77xx,
+    KeysightN776x,
+    QontrolQ8,
+    ThorlabsPM100,
 )
 from .errors import BenchInterrupted, HeaterFault, InstrumentError, OverRangeError
 
-__all__ = ["BenchChip", "BenchConfig", "ChannelRef", "load_bench", "parse_bench", "with_wavelengths",
-           "InstrumentError", "HeaterFault", "OverRangeError", "BenchInterrupted", "KeysightB2900", "QontrolQ8",
-           "Keithley2600B", "Keithley2400Heater", "KeysightN77xx", "Keysight816x", "ThorlabsPM100", "N7776C",
-           "KeysightN776x"]
+__all__ = [
+    "BenchChip",
+    "BenchConfig",
+    "ChannelRef",
+    "load_bench",
+    "parse_bench",
+    "with_wavelengths",
+    "InstrumentError",
+    "HeaterFault",
+    "OverRangeError",
+    "BenchInterrupted",
+    "KeysightB2900",
+    "QontrolQ8",
+    "Keithley2600B",
+    "Keithley2400Heater",
+    "KeysightN77xx",
+    "Keysight816x",
+    "ThorlabsPM100",
+    "N7776C",
+    "KeysightN776x",
+]

@@ -25,8 +25,16 @@ import numpy as np
 from pymeasure.adapters import Adapter, VISAAdapter
 from pyvisa.util import from_ieee_block
 
-__all__ = ["MessageStats", "EmulatorAdapter", "CountingVISAAdapter", "open_visa_adapter", "query_block",
-           "ensure_timeout", "root_instrument", "message_stats"]
+__all__ = [
+    "MessageStats",
+    "EmulatorAdapter",
+    "CountingVISAAdapter",
+    "open_visa_adapter",
+    "query_block",
+    "ensure_timeout",
+    "root_instrument",
+    "message_stats",
+]
 
 
 @dataclass
@@ -74,8 +82,10 @@ class EmulatorAdapter(Adapter):
 
     def _take(self, count: int) -> bytes:
         if not self._pending:
-            raise TimeoutError(f"{self.name}: no reply (the instrument treated the last message as a command, "
-                               "or refused it: read its error queue)")
+            raise TimeoutError(
+                f"{self.name}: no reply (the instrument treated the last message as a command, "
+                "or refused it: read its error queue)"
+            )
         count = len(self._pending) if count < 0 else count
         out = bytes(self._pending[:count])
         del self._pending[:count]
@@ -118,11 +128,18 @@ class CountingVISAAdapter(VISAAdapter):
         return super()._read(**kwargs)
 
 
-def open_visa_adapter(address: str, *, timeout_s: float = 5.0, visa_library: str = "@py",
-                      serial: dict | None = None) -> CountingVISAAdapter:
+def open_visa_adapter(
+    address: str, *, timeout_s: float = 5.0, visa_library: str = "@py", serial: dict | None = None
+) -> CountingVISAAdapter:
     """Open ``address`` with PyVISA: '\\n' terminations, ``timeout_s``, ``serial`` settings for ASRL resources."""
-    adapter = CountingVISAAdapter(address, visa_library=visa_library, read_termination="\n",
-                                  write_termination="\n", timeout=int(timeout_s * 1000), asrl=dict(serial or {}))
+    adapter = CountingVISAAdapter(
+        address,
+        visa_library=visa_library,
+        read_termination="\n",
+        write_termination="\n",
+        timeout=int(timeout_s * 1000),
+        asrl=dict(serial or {}),
+    )
     if address.upper().endswith("::SOCKET"):
         _set_nodelay(adapter.connection)
     return adapter

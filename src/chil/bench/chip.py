@@ -53,8 +53,11 @@ def _tuning(config: BenchConfig) -> LaserTuning | None:
     if all(i.tuning_range_nm is None for i in ins):
         return None
     rng = [i.tuning_range_nm or (i.wavelength_nm, i.wavelength_nm) for i in ins]
-    return LaserTuning(min_nm=np.array([r[0] for r in rng]), max_nm=np.array([r[1] for r in rng]),
-                       step_nm=max(i.tuning_step_nm or 0.0 for i in ins))
+    return LaserTuning(
+        min_nm=np.array([r[0] for r in rng]),
+        max_nm=np.array([r[1] for r in rng]),
+        step_nm=max(i.tuning_step_nm or 0.0 for i in ins),
+    )
 
 
 class BenchChip(Chip):
@@ -66,15 +69,25 @@ class BenchChip(Chip):
     sleep : function used for settle and dwell times (s).
     """
 
-    def __init__(self, config: BenchConfig, *, open_adapter=None, instruments: dict | None = None,
-                 record_path=None, sleep=time.sleep):
+    def __init__(
+        self,
+        config: BenchConfig,
+        *,
+        open_adapter=None,
+        instruments: dict | None = None,
+        record_path=None,
+        sleep=time.sleep,
+    ):
         self.config = config
         self.rows, self.cols = config.rows, config.cols
         self.batch_shape = ()
         self.channel_wavelengths_nm = config.wavelengths_nm.copy()
         self.laser_tuning = _tuning(config)
-        self.limits = ChipLimits(p_max_mA2=config.i_max_mA**2, heater_resistance_ohm=config.heater_resistance_ohm,
-                                 total_power_mW=config.total_power_mW)
+        self.limits = ChipLimits(
+            p_max_mA2=config.i_max_mA**2,
+            heater_resistance_ohm=config.heater_resistance_ohm,
+            total_power_mW=config.total_power_mW,
+        )
         self.counters = Counters()
         self.record_path = record_path if record_path is not None else config.record
         self.record_extra: dict = {}
@@ -84,8 +97,9 @@ class BenchChip(Chip):
         self._given = dict(instruments or {})
         unknown = set(self._given) - set(config.instruments)
         if unknown:
-            raise ValueError(f"instruments {sorted(unknown)} are not in the bench file "
-                             f"({', '.join(config.instruments)})")
+            raise ValueError(
+                f"instruments {sorted(unknown)} are not in the bench file ({', '.join(config.instruments)})"
+            )
         self._open_adapter = open_adapter
         self._owned: list = []
         self._connected = False
@@ -112,8 +126,13 @@ class BenchChip(Chip):
 
         vb = bench if bench is not None else VirtualBench(config, virtual_twin(config))
         kwargs.setdefault("sleep", lambda seconds: None)
-        chip = cls(config, open_adapter=lambda spec: EmulatorAdapter(vb.responder(spec.name), name=spec.name,
-                                                                      echo=echo, stream=stream), **kwargs)
+        chip = cls(
+            config,
+            open_adapter=lambda spec: EmulatorAdapter(
+                vb.responder(spec.name), name=spec.name, echo=echo, stream=stream
+            ),
+            **kwargs,
+        )
         chip.virtual_bench = vb  # type: ignore[attr-defined]
         return chip
 
@@ -125,8 +144,9 @@ class BenchChip(Chip):
         if self._open_adapter is not None:
             adapter = self._open_adapter(spec)
         else:
-            adapter = open_visa_adapter(spec.address, timeout_s=spec.timeout_s,
-                                        serial=getattr(spec.info.cls, "serial_settings", None))
+            adapter = open_visa_adapter(
+                spec.address, timeout_s=spec.timeout_s, serial=getattr(spec.info.cls, "serial_settings", None)
+            )
         self._owned.append(adapter)
         return spec.build(adapter)
 
@@ -159,8 +179,10 @@ class BenchChip(Chip):
     def source(self):
         """The heater source driver, when the bank has one source (``chip.source.channel(1).current_mA``)."""
         if len(self.config.heater_sources) != 1:
-            raise AttributeError(f"this bench has {len(self.config.heater_sources)} heater sources "
-                                 f"({', '.join(self.config.heater_sources)}): use chip.instruments[name]")
+            raise AttributeError(
+                f"this bench has {len(self.config.heater_sources)} heater sources "
+                f"({', '.join(self.config.heater_sources)}): use chip.instruments[name]"
+            )
         self._require()
         return self.instruments[self.config.heater_source]
 
@@ -296,6 +318,8 @@ class BenchChip(Chip):
         (pymeasure ``flush_read_buffer``) so that the safe state reads its own replies."""
         for name in self.config.heater_sources:
             inst = self.instruments.get(name)
+            if inst is None:
+                continue
             try:
                 inst.adapter.flush_read_buffer()
             except Exception as e:  # an adapter that cannot flush: the safe state still reads back
@@ -308,8 +332,10 @@ class BenchChip(Chip):
             s = message_stats(d)
             if s is not None:
                 out[name] = {"writes": s.writes, "queries": s.queries}
-        out["total"] = {"writes": sum(v["writes"] for v in out.values()),
-                        "queries": sum(v["queries"] for v in out.values())}
+        out["total"] = {
+            "writes": sum(v["writes"] for v in out.values()),
+            "queries": sum(v["queries"] for v in out.values()),
+        }
         return out
 
     def _close_actions(self, status: str) -> str:
@@ -354,12 +380,23 @@ class BenchChip(Chip):
 
     def run_record(self, status: str = "running", error: str | None = None, stats: dict | None = None) -> dict:
         i_mA = self.heater_currents_mA()
-        return {"schema": RECORD_SCHEMA, "bench": self.config.name, "bench_file": self.config.source,
-                "status": status, "error": error, "started_utc": self._started, "ended_utc": now_utc(),
-                "counters": self.counters.as_dict(), "messages": stats, "refused_setpoints": self._refused,
-                "heater_currents_mA": i_mA.tolist(), "p_mA2": (i_mA**2).tolist(),
-                "channel_wavelengths_nm": self.channel_wavelengths_nm.tolist(), "events": self.events,
-                **self.record_extra}
+        return {
+            "schema": RECORD_SCHEMA,
+            "bench": self.config.name,
+            "bench_file": self.config.source,
+            "status": status,
+            "error": error,
+            "started_utc": self._started,
+            "ended_utc": now_utc(),
+            "counters": self.counters.as_dict(),
+            "messages": stats,
+            "refused_setpoints": self._refused,
+            "heater_currents_mA": i_mA.tolist(),
+            "p_mA2": (i_mA**2).tolist(),
+            "channel_wavelengths_nm": self.channel_wavelengths_nm.tolist(),
+            "events": self.events,
+            **self.record_extra,
+        }
 
     def _write_record(self, status, error, stats):
         if self.record_path:

@@ -30,8 +30,16 @@ import numpy as np
 
 from .drivers import DRIVERS, DriverInfo
 
-__all__ = ["BenchConfig", "InstrumentSpec", "InputSpec", "ChannelRef", "load_bench", "parse_bench",
-           "with_wavelengths", "DRIVERS"]
+__all__ = [
+    "BenchConfig",
+    "InstrumentSpec",
+    "InputSpec",
+    "ChannelRef",
+    "load_bench",
+    "parse_bench",
+    "with_wavelengths",
+    "DRIVERS",
+]
 
 
 @dataclass(frozen=True)

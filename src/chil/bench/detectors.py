@@ -45,8 +45,9 @@ class Detectors:
     def configure(self) -> None:
         c = self.config
         for meter, _, ids in self.meters():
-            meter.configure_meter(ids, range_dBm=c.range_dBm, wavelength_nm=c.meter_wavelength_nm,
-                                  averaging_time_s=c.averaging_time_s)
+            meter.configure_meter(
+                ids, range_dBm=c.range_dBm, wavelength_nm=c.meter_wavelength_nm, averaging_time_s=c.averaging_time_s
+            )
             ensure_timeout(meter, 2 * c.averaging_time_s + 2.0)
             raise_errors(meter)
         self.averaging_s = c.averaging_time_s
@@ -71,8 +72,10 @@ class Detectors:
         if last is not None and state is not None and last[0] != state:
             nonzero = out != 0
             if np.any(nonzero) and np.array_equal(last[1][nonzero], out[nonzero]):
-                raise InstrumentError("stale reading: the bench changed but every power meter channel returned "
-                                      f"exactly its previous value ({out.tolist()} W); is the meter re-triggered?")
+                raise InstrumentError(
+                    "stale reading: the bench changed but every power meter channel returned "
+                    f"exactly its previous value ({out.tolist()} W); is the meter re-triggered?"
+                )
         return out
 
     # ------------------------------------------------------------------ logging

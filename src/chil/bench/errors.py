@@ -27,8 +27,7 @@ class HeaterFault(InstrumentError):
     ring : (row, column) of the ring; channel : "instrument:channel"; set_mA, measured_mA : currents.
     """
 
-    def __init__(self, message: str, *, ring: tuple, channel: str, set_mA: float, measured_mA: float,
-                 tripped: bool):
+    def __init__(self, message: str, *, ring: tuple, channel: str, set_mA: float, measured_mA: float, tripped: bool):
         super().__init__(message)
         self.ring, self.channel = tuple(int(v) for v in ring), channel
         self.set_mA, self.measured_mA, self.tripped = float(set_mA), float(measured_mA), bool(tripped)

@@ -89,8 +89,9 @@ class HeaterBank:
 
     def present_mA(self) -> np.ndarray:
         """What every channel last read back or was set to through its driver, by anyone (rows, cols), mA."""
-        return np.array([[self.channel((i, j)).limit.present_mA for j in range(self.shape[1])]
-                         for i in range(self.shape[0])])
+        return np.array(
+            [[self.channel((i, j)).limit.present_mA for j in range(self.shape[1])] for i in range(self.shape[0])]
+        )
 
     def ramp(self, target_mA, *, start_mA=None) -> None:
         """Ramp to ``target_mA`` from ``start_mA`` (default: what every channel's driver last read back or
@@ -119,8 +120,13 @@ class HeaterBank:
         over = np.maximum(np.abs(found), np.abs(self.i_mA)) > self.config.i_max_mA * (1 + 1e-9)
         if np.any(over):
             rings = [tuple(int(v) for v in k) for k in np.argwhere(over)]
-            self.events.append({"event": "heaters above their limits at connect; ramping every heater to zero",
-                                "rings": rings, "currents_mA": found[over].tolist()})
+            self.events.append(
+                {
+                    "event": "heaters above their limits at connect; ramping every heater to zero",
+                    "rings": rings,
+                    "currents_mA": found[over].tolist(),
+                }
+            )
             self.zero()
         self.check_errors()
         return found
@@ -134,10 +140,15 @@ class HeaterBank:
             k = tuple(int(v) for v in np.argwhere(bad)[0])
             ref = self.config.heater_refs[k[0]][k[1]]
             why = "is in compliance (open or high-resistance heater?)" if tripped[k] else "does not carry its setpoint"
-            raise HeaterFault(f"heater of ring {k} on {ref} {why}: set {self.i_mA[k]:.4g} mA, measured "
-                              f"{measured[k]:.4g} mA (tolerance {tol[k]:.3g} mA); check its wiring",
-                              ring=k, channel=str(ref), set_mA=self.i_mA[k], measured_mA=measured[k],
-                              tripped=bool(tripped[k]))
+            raise HeaterFault(
+                f"heater of ring {k} on {ref} {why}: set {self.i_mA[k]:.4g} mA, measured "
+                f"{measured[k]:.4g} mA (tolerance {tol[k]:.3g} mA); check its wiring",
+                ring=k,
+                channel=str(ref),
+                set_mA=self.i_mA[k],
+                measured_mA=measured[k],
+                tripped=bool(tripped[k]),
+            )
 
     def zero(self) -> np.ndarray:
         """Safe state: read back, ramp from there to zero, confirm by reading back; returns the read-back (mA)."""
@@ -151,8 +162,10 @@ class HeaterBank:
         if np.any(np.abs(after) > self.config.current_tolerance_mA):
             k = tuple(int(v) for v in np.argwhere(np.abs(after) > self.config.current_tolerance_mA)[0])
             ref = self.config.heater_refs[k[0]][k[1]]
-            raise InstrumentError(f"safe state not confirmed: heater of ring {k} on {ref} reads back {after[k]:.4g} mA "
-                                  "after the ramp to zero")
+            raise InstrumentError(
+                f"safe state not confirmed: heater of ring {k} on {ref} reads back {after[k]:.4g} mA "
+                "after the ramp to zero"
+            )
         self.i_mA = after.copy()
         return after
 

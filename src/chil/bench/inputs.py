@@ -59,14 +59,18 @@ class Inputs:
         att = round(-10 * math.log10(xj) + (inp.power_dBm - self.config.reference_power_dBm), 3)
         top = self.instruments[inp.voa].max_attenuation_dB
         if att > top:
-            raise ValueError(f"x[{j}] = {xj:.3g} needs {att:.1f} dB of attenuation; VOA {inp.voa} reaches {top:g} dB; "
-                             "use 0 (shutter) or a larger value")
+            raise ValueError(
+                f"x[{j}] = {xj:.3g} needs {att:.1f} dB of attenuation; VOA {inp.voa} reaches {top:g} dB; "
+                "use 0 (shutter) or a larger value"
+            )
         return att
 
     def set_x(self, x) -> None:
         """Relative input powers x (cols,) in [0, 1]; waits until every changed VOA has settled."""
-        want = {j: (False, self._state[j][1]) if x[j] == 0 else (True, self.attenuation_dB(j, x[j]))
-                for j in range(self.config.cols)}
+        want = {
+            j: (False, self._state[j][1]) if x[j] == 0 else (True, self.attenuation_dB(j, x[j]))
+            for j in range(self.config.cols)
+        }
         touched = set()
         for j, (open_, att) in want.items():
             have = self._state[j]

@@ -33,15 +33,23 @@ def _option(w: Where, t: dict, key: str, spec: tuple, where: str):
     if kind == "int":
         return w.number(t, key, where, low=allowed[0], high=allowed[1], integer=True)
     if kind == "int-list":
-        if not (isinstance(v, list) and v and all(isinstance(n, int) and not isinstance(n, bool) for n in v)
-                and all(allowed[0] <= n <= allowed[1] for n in v) and len(set(v)) == len(v)):
-            raise w.error(f"{where} {key}", f"must be a list of distinct integers in {allowed[0]}..{allowed[1]}, "
-                          f"got {v!r}")
+        if not (
+            isinstance(v, list)
+            and v
+            and all(isinstance(n, int) and not isinstance(n, bool) for n in v)
+            and all(allowed[0] <= n <= allowed[1] for n in v)
+            and len(set(v)) == len(v)
+        ):
+            raise w.error(
+                f"{where} {key}", f"must be a list of distinct integers in {allowed[0]}..{allowed[1]}, got {v!r}"
+            )
         return list(v)
     if kind == "slots":
         if not (isinstance(v, dict) and v and all(str(s).isdigit() and m in allowed for s, m in v.items())):
-            raise w.error(f"{where} {key}", f'must map slot numbers to modules, e.g. {{1 = "81635A"}}; modules: '
-                          f"{', '.join(allowed)}; got {v!r}")
+            raise w.error(
+                f"{where} {key}",
+                f'must map slot numbers to modules, e.g. {{1 = "81635A"}}; modules: {", ".join(allowed)}; got {v!r}',
+            )
         return {int(s): m for s, m in v.items()}
     raise AssertionError(kind)
 
@@ -102,14 +110,31 @@ def _ref(w, value, names, instruments, where) -> ChannelRef:
 
 
 def _heaters(w: Where, data: dict, instruments: dict) -> dict:
-    h = w.table(data, "heaters", {"source", "channels", "i_max_mA", "resistance_ohm", "total_power_mW", "compliance_V",
-                                  "ramp_step_mA", "ramp_dwell_s", "settle_time_s", "current_tolerance_mA"})
+    h = w.table(
+        data,
+        "heaters",
+        {
+            "source",
+            "channels",
+            "i_max_mA",
+            "resistance_ohm",
+            "total_power_mW",
+            "compliance_V",
+            "ramp_step_mA",
+            "ramp_dwell_s",
+            "settle_time_s",
+            "current_tolerance_mA",
+        },
+    )
     sources = _names(w, h, "source", "[heaters]", instruments, "source")
     ch = h.get("channels")
-    if not (isinstance(ch, list) and ch and all(isinstance(r, list) and r for r in ch)
-            and len({len(r) for r in ch}) == 1):
-        raise w.error("[heaters] channels", "must be a rows x cols array of channels, e.g. [[1, 2], [3, 4]] or "
-                      '[["smu:1a", "smu:1b"]]')
+    if not (
+        isinstance(ch, list) and ch and all(isinstance(r, list) and r for r in ch) and len({len(r) for r in ch}) == 1
+    ):
+        raise w.error(
+            "[heaters] channels",
+            'must be a rows x cols array of channels, e.g. [[1, 2], [3, 4]] or [["smu:1a", "smu:1b"]]',
+        )
     refs = tuple(tuple(_ref(w, v, sources, instruments, "[heaters] channels") for v in row) for row in ch)
     flat = [r for row in refs for r in row]
     if len(set(flat)) != len(flat):
@@ -120,27 +145,37 @@ def _heaters(w: Where, data: dict, instruments: dict) -> dict:
     i_max = w.per(h.get("i_max_mA"), shape, "[heaters] i_max_mA", low=0.0, high=float(range_mA.max()))
     if np.any(i_max > range_mA):
         k = tuple(int(v) for v in np.argwhere(i_max > range_mA)[0])
-        raise w.error("[heaters] i_max_mA", f"ring {k}: {i_max[k]} mA exceeds the range of {refs[k[0]][k[1]]} "
-                      f"({range_mA[k]:g} mA)")
+        raise w.error(
+            "[heaters] i_max_mA",
+            f"ring {k}: {i_max[k]} mA exceeds the range of {refs[k[0]][k[1]]} ({range_mA[k]:g} mA)",
+        )
     r_ohm = w.per(h.get("resistance_ohm"), shape, "[heaters] resistance_ohm", low=1e-3, high=1e7)
     v_max = min(limits[n][1] for n in sources)
     compliance = float(w.number(h, "compliance_V", "[heaters]", low=0.0, high=v_max))
     need_v = float(np.max(i_max * 1e-3 * r_ohm))
     if compliance < need_v * 1.05:
-        raise w.error("[heaters] compliance_V", f"= {compliance} V cannot drive i_max_mA through resistance_ohm: "
-                      f"needs at least {need_v * 1.05:.3g} V (I_max R + 5 %)")
+        raise w.error(
+            "[heaters] compliance_V",
+            f"= {compliance} V cannot drive i_max_mA through resistance_ohm: "
+            f"needs at least {need_v * 1.05:.3g} V (I_max R + 5 %)",
+        )
     return dict(
-        heater_refs=refs, i_max_mA=i_max, heater_resistance_ohm=r_ohm, compliance_V=compliance,
+        heater_refs=refs,
+        i_max_mA=i_max,
+        heater_resistance_ohm=r_ohm,
+        compliance_V=compliance,
         total_power_mW=float(w.number(h, "total_power_mW", "[heaters]", low=0.0, high=1e7)),
         ramp_step_mA=float(w.number(h, "ramp_step_mA", "[heaters]", low=1e-3, high=1e5)),
         ramp_dwell_s=float(w.number(h, "ramp_dwell_s", "[heaters]", low=0.0, high=60.0, default=0.0)),
         settle_time_s=float(w.number(h, "settle_time_s", "[heaters]", low=0.0, high=600.0)),
-        current_tolerance_mA=float(w.number(h, "current_tolerance_mA", "[heaters]", low=1e-4, high=1e3, default=0.1)))
+        current_tolerance_mA=float(w.number(h, "current_tolerance_mA", "[heaters]", low=1e-4, high=1e3, default=0.1)),
+    )
 
 
 def _detector(w: Where, data: dict, instruments: dict, rows: int) -> dict:
-    d = w.table(data, "detector", {"meter", "channels", "averaging_time_s", "range_dBm", "wavelength_nm",
-                                   "insertion_loss_dB"})
+    d = w.table(
+        data, "detector", {"meter", "channels", "averaging_time_s", "range_dBm", "wavelength_nm", "insertion_loss_dB"}
+    )
     meters = _names(w, d, "meter", "[detector]", instruments, "meter")
     ch = d.get("channels")
     if not (isinstance(ch, list) and len(ch) == rows):
@@ -152,11 +187,14 @@ def _detector(w: Where, data: dict, instruments: dict, rows: int) -> dict:
     if rng not in RANGES_DBM:
         raise w.error("[detector] range_dBm", f"= {rng} must be one of {RANGES_DBM}")
     return dict(
-        row_refs=refs, range_dBm=int(rng),
+        row_refs=refs,
+        range_dBm=int(rng),
         averaging_time_s=float(w.number(d, "averaging_time_s", "[detector]", low=1e-6, high=10.0)),
         meter_wavelength_nm=float(w.number(d, "wavelength_nm", "[detector]", low=1250.0, high=1650.0)),
-        insertion_loss_dB=w.per(d.get("insertion_loss_dB"), (rows,), "[detector] insertion_loss_dB", low=0.0,
-                                high=80.0))
+        insertion_loss_dB=w.per(
+            d.get("insertion_loss_dB"), (rows,), "[detector] insertion_loss_dB", low=0.0, high=80.0
+        ),
+    )
 
 
 def _tuning(w, t, where, laser) -> tuple:
@@ -169,14 +207,22 @@ def _tuning(w, t, where, laser) -> tuple:
     v = t["tuning_range_nm"]
     if v == "laser":
         rng = (float(lo), float(hi))
-    elif (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                       for x in v) and lo <= v[0] < v[1] <= hi):
+    elif (
+        isinstance(v, list)
+        and len(v) == 2
+        and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        and lo <= v[0] < v[1] <= hi
+    ):
         rng = (float(v[0]), float(v[1]))
     else:
-        raise w.error(f"{where} tuning_range_nm", f"must be [min, max] nm within {laser.driver}'s range [{lo}, {hi}] "
-                      f'nm, or "laser" for all of it; got {v!r}')
-    step = float(w.number(t, "tuning_step_nm", where, low=cls.wavelength_step_nm, high=10.0,
-                          default=cls.wavelength_step_nm))
+        raise w.error(
+            f"{where} tuning_range_nm",
+            f"must be [min, max] nm within {laser.driver}'s range [{lo}, {hi}] "
+            f'nm, or "laser" for all of it; got {v!r}',
+        )
+    step = float(
+        w.number(t, "tuning_step_nm", where, low=cls.wavelength_step_nm, high=10.0, default=cls.wavelength_step_nm)
+    )
     return rng, step
 
 
@@ -187,8 +233,9 @@ def _inputs(w: Where, data: dict, instruments: dict, cols: int) -> tuple:
     inputs, voa_used = [], set()
     for j, t in enumerate(inputs_t):
         where = f"[[inputs]] #{j}"
-        w.no_unknown(t, {"laser", "wavelength_nm", "power_dBm", "voa", "voa_channel", "tuning_range_nm",
-                         "tuning_step_nm"}, where)
+        w.no_unknown(
+            t, {"laser", "wavelength_nm", "power_dBm", "voa", "voa_channel", "tuning_range_nm", "tuning_step_nm"}, where
+        )
         laser = _instrument_of(w, instruments, w.string(t, "laser", where), "laser", f"{where} laser")
         voa = _instrument_of(w, instruments, w.string(t, "voa", where), "attenuator", f"{where} voa")
         vch = _ref(w, t.get("voa_channel"), [voa.name], instruments, f"{where} voa_channel").id
@@ -200,8 +247,11 @@ def _inputs(w: Where, data: dict, instruments: dict, cols: int) -> tuple:
         rng, step = _tuning(w, t, where, laser)
         if rng is not None and not rng[0] <= wl <= rng[1]:
             raise w.error(f"{where} wavelength_nm", f"= {wl} nm is outside its tuning_range_nm {list(rng)}")
-        inputs.append(InputSpec(laser.name, wl, float(w.number(t, "power_dBm", where, low=-20.0, high=13.0)),
-                                voa.name, vch, rng, step))
+        inputs.append(
+            InputSpec(
+                laser.name, wl, float(w.number(t, "power_dBm", where, low=-20.0, high=13.0)), voa.name, vch, rng, step
+            )
+        )
     if len({i.laser for i in inputs}) != len(inputs):
         raise w.error("[[inputs]] laser", "each input needs its own laser")
     if np.any(np.diff([i.wavelength_nm for i in inputs]) <= 0):
@@ -216,14 +266,16 @@ def _spectrum(w: Where, data: dict, instruments: dict, row_refs, cols: int) -> d
     method = w.string(s, "method", "[spectrum]", choices=("laser-sweep", "stepped"), default=default)
     if method == "laser-sweep" and not all(can_log.values()):
         bad = [n for n, ok in can_log.items() if not ok]
-        raise w.error("[spectrum] method", f'"laser-sweep" needs meters that log on a trigger; {", ".join(bad)} '
-                      'cannot: use method = "stepped"')
-    return dict(spectrum_method=method,
-                sweep_input=int(w.number(s, "input", "[spectrum]", low=0, high=cols - 1, integer=True, default=0)),
-                sweep_averaging_time_s=float(w.number(s, "averaging_time_s", "[spectrum]", low=1e-6, high=1.0,
-                                                      default=1e-4)),
-                sweep_max_speed_nm_s=float(w.number(s, "max_speed_nm_s", "[spectrum]", low=0.5, high=200.0,
-                                                    default=50.0)))
+        raise w.error(
+            "[spectrum] method",
+            f'"laser-sweep" needs meters that log on a trigger; {", ".join(bad)} cannot: use method = "stepped"',
+        )
+    return dict(
+        spectrum_method=method,
+        sweep_input=int(w.number(s, "input", "[spectrum]", low=0, high=cols - 1, integer=True, default=0)),
+        sweep_averaging_time_s=float(w.number(s, "averaging_time_s", "[spectrum]", low=1e-6, high=1.0, default=1e-4)),
+        sweep_max_speed_nm_s=float(w.number(s, "max_speed_nm_s", "[spectrum]", low=0.5, high=200.0, default=50.0)),
+    )
 
 
 def _safety(w: Where, data: dict) -> dict:
@@ -234,11 +286,17 @@ def _safety(w: Where, data: dict) -> dict:
     on_close = w.string(sf, "on_close", "[safety]", choices=("zero", "hold"), default="zero")
     outputs_off = w.boolean(sf, "outputs_off", "[safety]", default=False)
     if outputs_off and on_close != "zero":
-        raise w.error("[safety] outputs_off", 'needs on_close = "zero": outputs are switched off only after the '
-                      "heaters have been ramped to zero")
-    return dict(on_error=w.string(sf, "on_error", "[safety]", choices=("zero", "hold"), default="zero"),
-                on_close=on_close, outputs_off=outputs_off,
-                lasers_off=w.boolean(sf, "lasers_off", "[safety]", default=False), record=record)
+        raise w.error(
+            "[safety] outputs_off",
+            'needs on_close = "zero": outputs are switched off only after the heaters have been ramped to zero',
+        )
+    return dict(
+        on_error=w.string(sf, "on_error", "[safety]", choices=("zero", "hold"), default="zero"),
+        on_close=on_close,
+        outputs_off=outputs_off,
+        lasers_off=w.boolean(sf, "lasers_off", "[safety]", default=False),
+        record=record,
+    )
 
 
 def _virtual(w: Where, data: dict) -> dict:
@@ -267,5 +325,14 @@ def parse(data: dict, *, source: str = "<bench>") -> BenchConfig:
     detector = _detector(w, data, instruments, rows)
     inputs = _inputs(w, data, instruments, cols)
     spectrum = _spectrum(w, data, instruments, detector["row_refs"], cols)
-    return BenchConfig(source=source, name=str(data.get("name", Path(source).stem)), instruments=instruments,
-                       inputs=inputs, virtual=_virtual(w, data), **heaters, **detector, **spectrum, **_safety(w, data))
+    return BenchConfig(
+        source=source,
+        name=str(data.get("name", Path(source).stem)),
+        instruments=instruments,
+        inputs=inputs,
+        virtual=_virtual(w, data),
+        **heaters,
+        **detector,
+        **spectrum,
+        **_safety(w, data),
+    )

@@ -36,14 +36,17 @@ TRIGGER_MARGIN = 1.25
 
 def sweep_speed(laser, *, step_nm: float, averaging_time_s: float, max_speed_nm_s: float) -> float:
     """The fastest speed the laser accepts (nm/s) with step/speed >= 1.25 x averaging time; ValueError if none."""
-    ok = [s for s in laser.sweep_speeds_nm_s
-          if s <= max_speed_nm_s and step_nm / s >= TRIGGER_MARGIN * averaging_time_s]
+    ok = [
+        s for s in laser.sweep_speeds_nm_s if s <= max_speed_nm_s and step_nm / s >= TRIGGER_MARGIN * averaging_time_s
+    ]
     if not ok:
         slowest = min(laser.sweep_speeds_nm_s)
-        raise ValueError(f"sweep step {step_nm * 1e3:.3g} pm is too fine for [spectrum] averaging_time_s = "
-                         f"{averaging_time_s} s even at the laser's slowest speed {slowest:g} nm/s (needs step >= "
-                         f"{TRIGGER_MARGIN * averaging_time_s * slowest * 1e3:.3g} pm); lower averaging_time_s or "
-                         "coarsen the grid")
+        raise ValueError(
+            f"sweep step {step_nm * 1e3:.3g} pm is too fine for [spectrum] averaging_time_s = "
+            f"{averaging_time_s} s even at the laser's slowest speed {slowest:g} nm/s (needs step >= "
+            f"{TRIGGER_MARGIN * averaging_time_s * slowest * 1e3:.3g} pm); lower averaging_time_s or "
+            "coarsen the grid"
+        )
     return max(ok)
 
 
@@ -62,12 +65,15 @@ def check_grid(chip, wavelengths_nm) -> None:
     start, stop, step, n = _grid(wavelengths_nm)
     laser_cls = chip.config.instruments[chip.config.inputs[chip.config.sweep_input].laser].info.cls
     if n > laser_cls.max_sweep_triggers:
-        raise ValueError(f"a spectrum of {n} points exceeds the sweep laser's {laser_cls.max_sweep_triggers} "
-                         "triggers per sweep; coarsen the grid or shorten it")
+        raise ValueError(
+            f"a spectrum of {n} points exceeds the sweep laser's {laser_cls.max_sweep_triggers} "
+            "triggers per sweep; coarsen the grid or shorten it"
+        )
     lo, hi = laser_cls.wavelength_range_nm
     if start < lo or stop > hi:
-        raise ValueError(f"spectrum grid [{start:.3f}, {stop:.3f}] nm is outside the sweep laser's range "
-                         f"[{lo}, {hi}] nm")
+        raise ValueError(
+            f"spectrum grid [{start:.3f}, {stop:.3f}] nm is outside the sweep laser's range [{lo}, {hi}] nm"
+        )
 
 
 def _wait(predicate, *, timeout_s: float, sleep, what: str) -> None:
@@ -97,8 +103,12 @@ def laser_sweep(chip, wavelengths_nm) -> np.ndarray:
         duration = (stop - start) / speed
         ensure_timeout(laser, duration + 5.0)
         laser.sweep_state = 1
-        _wait(lambda: int(laser.sweep_state) == 0, timeout_s=2 * duration + 10.0, sleep=chip.sleep,
-              what=f"{laser.name}'s sweep")
+        _wait(
+            lambda: int(laser.sweep_state) == 0,
+            timeout_s=2 * duration + 10.0,
+            sleep=chip.sleep,
+            what=f"{laser.name}'s sweep",
+        )
         _wait(det.logging_done, timeout_s=10.0, sleep=chip.sleep, what="meter logging")
         wl_log = laser.lambda_log_nm()
         powers = det.logged_W()
@@ -107,9 +117,11 @@ def laser_sweep(chip, wavelengths_nm) -> np.ndarray:
         raise
     _cleanup(chip, j, quiet=False)
     if powers.shape[1] != n_trig or len(wl_log) != n_trig:
-        raise InstrumentError(f"sweep logged {powers.shape[1]} samples and {len(wl_log)} wavelengths, expected "
-                              f"{n_trig}: check the trigger cable from {laser.name} to the meters and the averaging "
-                              "time")
+        raise InstrumentError(
+            f"sweep logged {powers.shape[1]} samples and {len(wl_log)} wavelengths, expected "
+            f"{n_trig}: check the trigger cable from {laser.name} to the meters and the averaging "
+            "time"
+        )
     grid = start + step * np.arange(n)
     return np.stack([np.interp(grid, wl_log, row) for row in powers])
 

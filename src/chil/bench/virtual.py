@@ -70,11 +70,15 @@ class VirtualBench:
 
     def __init__(self, config: BenchConfig, twin, *, faults=None):
         if (twin.rows, twin.cols) != (config.rows, config.cols) or twin.batch_shape != ():
-            raise ValueError(f"the twin is {twin.rows} x {twin.cols}; the bench file maps {config.rows} x "
-                             f"{config.cols} rings (and the twin must be unbatched)")
+            raise ValueError(
+                f"the twin is {twin.rows} x {twin.cols}; the bench file maps {config.rows} x "
+                f"{config.cols} rings (and the twin must be unbatched)"
+            )
         if not np.allclose(twin.channel_wavelengths_nm, config.wavelengths_nm, atol=1e-6):
-            raise ValueError(f"bench file input wavelengths {config.wavelengths_nm.tolist()} nm differ from the "
-                             f"twin's channels {twin.channel_wavelengths_nm.tolist()} nm")
+            raise ValueError(
+                f"bench file input wavelengths {config.wavelengths_nm.tolist()} nm differ from the "
+                f"twin's channels {twin.channel_wavelengths_nm.tolist()} nm"
+            )
         self.config, self.twin = config, twin
         self.faults = list(config.virtual.get("faults", [])) if faults is None else list(faults)
         self.lock = threading.RLock()
@@ -87,8 +91,9 @@ class VirtualBench:
         self._powers: tuple | None = None  # (state, rows mW, meters served): one optical state read by every meter
         self._wiring()
         limit = config.virtual.get("current_limit_mA")
-        self.instruments: dict[str, Any] = {name: EMULATORS[spec.driver](self, spec)
-                                            for name, spec in config.instruments.items()}
+        self.instruments: dict[str, Any] = {
+            name: EMULATORS[spec.driver](self, spec) for name, spec in config.instruments.items()
+        }
         if limit is not None:
             for o in self.outputs():
                 o.range_A = min(o.range_A, float(limit) * 1e-3)
@@ -177,8 +182,9 @@ class VirtualBench:
         if ring is not None:
             limit = float(self.config.i_max_mA[ring])
             if abs(new_mA) > limit * (1 + 1e-9) and abs(new_mA) > abs(old_mA) + 1e-9:
-                self.violation(f"{output.name}:{output.id} (ring {ring}): {new_mA:.4g} mA, above its limit "
-                               f"{limit:.4g} mA")
+                self.violation(
+                    f"{output.name}:{output.id} (ring {ring}): {new_mA:.4g} mA, above its limit {limit:.4g} mA"
+                )
             if setpoint:
                 self.max_step_mA = max(self.max_step_mA, abs(new_mA - old_mA))
         self._heaters_dirty = True
@@ -262,8 +268,12 @@ class VirtualBench:
 
     def sweep(self, laser: str, wavelengths_m: np.ndarray, *, spacing_s: float) -> None:
         """A laser sweep, one trigger per wavelength every ``spacing_s``: armed meter channels log a sample each."""
-        armed = [(em, k, self.row_of.get(ChannelRef(em.spec.name, k)))
-                 for em in self.instruments.values() if hasattr(em, "armed") for k in em.armed()]
+        armed = [
+            (em, k, self.row_of.get(ChannelRef(em.spec.name, k)))
+            for em in self.instruments.values()
+            if hasattr(em, "armed")
+            for k in em.armed()
+        ]
         if not armed:
             return
         x, on_grid, wl = self._inputs()

@@ -58,25 +58,33 @@ class WiringReport:
         out = []
         for i, seen in self.row_channels.items():
             if seen is not None and seen != i:
-                out.append(f"meter channel {config.row_refs[i]} (row {i}) sees the light of row {seen}: swap the "
-                           "fibres or fix [detector] channels")
+                out.append(
+                    f"meter channel {config.row_refs[i]} (row {i}) sees the light of row {seen}: swap the "
+                    "fibres or fix [detector] channels"
+                )
         moved_rows = {i for i, seen in self.row_channels.items() if seen is not None and seen != i}
         for r in self.responses:
             ref = config.heater_refs[r.ring[0]][r.ring[1]]
             if r.row is None:
-                out.append(f"heater channel {ref} (ring {r.ring}): no row responded - open heater, unconnected "
-                           "channel or no light")
+                out.append(
+                    f"heater channel {ref} (ring {r.ring}): no row responded - open heater, unconnected "
+                    "channel or no light"
+                )
             elif not r.ok and not (r.ring[0] in moved_rows and r.column == r.ring[1]):
-                out.append(f"heater channel {ref} (ring {r.ring}) heats ring ({r.row}, {r.column}): fix the heater "
-                           "wiring or [heaters] channels")
+                out.append(
+                    f"heater channel {ref} (ring {r.ring}) heats ring ({r.row}, {r.column}): fix the heater "
+                    "wiring or [heaters] channels"
+                )
         return out
 
     def table(self) -> list[str]:
         lines = ["ring     acts on    dip shift   change"]
         for r in self.responses:
             where = "-" if r.row is None else f"({r.row}, {r.column})"
-            lines.append(f"{str(r.ring):8s} {where:10s} {r.shift_nm:+8.3f} nm  {r.change:.3f}"
-                         + ("" if r.ok else "   <- differs from the bench file"))
+            lines.append(
+                f"{str(r.ring):8s} {where:10s} {r.shift_nm:+8.3f} nm  {r.change:.3f}"
+                + ("" if r.ok else "   <- differs from the bench file")
+            )
         return lines
 
 
@@ -120,6 +128,9 @@ def _moved_dip(grid, cold, hot, cold_dips) -> tuple[int | None, float]:
     diff = np.abs(hot - cold)
     k = int(np.argmin(np.abs(cold_dips - grid[int(np.argmax(diff))])))
     hot_dips = _dips(grid, hot)
-    shift = float(np.min(hot_dips - cold_dips[k], initial=np.inf, where=hot_dips >= cold_dips[k] - 0.01)) \
-        if len(hot_dips) else 0.0
+    shift = (
+        float(np.min(hot_dips - cold_dips[k], initial=np.inf, where=hot_dips >= cold_dips[k] - 0.01))
+        if len(hot_dips)
+        else 0.0
+    )
     return k, shift if np.isfinite(shift) else 0.0

@@ -74,14 +74,28 @@ def _ports(config) -> dict:
 
 
 @click.command("virtual-bench")
-@click.option("--config", "config_path", required=True, type=click.Path(dir_okay=False),
-              help="bench file (its [virtual] table names the twin and any fault modes)")
+@click.option(
+    "--config",
+    "config_path",
+    required=True,
+    type=click.Path(dir_okay=False),
+    help="bench file (its [virtual] table names the twin and any fault modes)",
+)
 @click.option("--seed", type=int, default=None, help="override [virtual] seed")
-@click.option("--fault", "faults", multiple=True, metavar="KIND:ARGS",
-              help="add a fault mode (repeatable), e.g. open-heater:heaters:3 or swap:heaters:0,heaters:1; "
-                   "see docs/bench.md")
-@click.option("--write-bench", type=click.Path(dir_okay=False), default="virtual-bench.toml", show_default=True,
-              help="write a copy of the bench file that points at the virtual instruments")
+@click.option(
+    "--fault",
+    "faults",
+    multiple=True,
+    metavar="KIND:ARGS",
+    help="add a fault mode (repeatable), e.g. open-heater:heaters:3 or swap:heaters:0,heaters:1; see docs/bench.md",
+)
+@click.option(
+    "--write-bench",
+    type=click.Path(dir_okay=False),
+    default="virtual-bench.toml",
+    show_default=True,
+    help="write a copy of the bench file that points at the virtual instruments",
+)
 @click.option("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
 @handle_errors
 def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
@@ -107,8 +121,9 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
     for f in faults:
         if f.split(":", 1)[0] not in FAULT_KINDS:
             raise ValueError(f"--fault {f!r}: unknown kind; kinds: {', '.join(FAULT_KINDS)}")
-    vb = VirtualBench(config, virtual_twin(config, seed=seed),
-                      faults=list(config.virtual.get("faults", [])) + list(faults))
+    vb = VirtualBench(
+        config, virtual_twin(config, seed=seed), faults=list(config.virtual.get("faults", [])) + list(faults)
+    )
     server = VirtualBenchServer(vb, ports=_ports(config))
     try:
         server.start()
@@ -127,9 +142,11 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
         pass
     finally:
         server.stop()
-    click.echo(f"served {vb.messages} SCPI messages; largest heater current {vb.max_current_mA:.3f} mA, "
-               f"largest step {vb.max_step_mA:.3f} mA, largest total heater power {vb.max_total_power_mW:.1f} mW; "
-               f"limit violations: {len(vb.violations)}")
+    click.echo(
+        f"served {vb.messages} SCPI messages; largest heater current {vb.max_current_mA:.3f} mA, "
+        f"largest step {vb.max_step_mA:.3f} mA, largest total heater power {vb.max_total_power_mW:.1f} mW; "
+        f"limit violations: {len(vb.violations)}"
+    )
     for v in vb.violations:
         click.echo(f"  violation: {v}")
 
@@ -137,10 +154,21 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
 @click.command("bench-check")
 @click.option("--bench", "bench_path", required=True, type=click.Path(dir_okay=False), help="bench file")
 @click.option("--dry-run", is_flag=True, help="print the SCPI instead of sending it (virtual instruments reply)")
-@click.option("--map/--no-map", "do_map", default=True, show_default=True,
-              help="heat every ring a little and check which ring and meter channel respond")
-@click.option("--heat", "heat_fraction", type=click.FloatRange(0.01, 0.5), default=0.1, show_default=True,
-              help="with --map: heat each ring to this fraction of its P_max")
+@click.option(
+    "--map/--no-map",
+    "do_map",
+    default=True,
+    show_default=True,
+    help="heat every ring a little and check which ring and meter channel respond",
+)
+@click.option(
+    "--heat",
+    "heat_fraction",
+    type=click.FloatRange(0.01, 0.5),
+    default=0.1,
+    show_default=True,
+    help="with --map: heat each ring to this fraction of its P_max",
+)
 @handle_errors
 def bench_check_cmd(bench_path, dry_run, do_map, heat_fraction):
     """Connect to every instrument of a bench file, configure it, map the wiring, close.
@@ -161,8 +189,11 @@ def bench_check_cmd(bench_path, dry_run, do_map, heat_fraction):
         click.echo(f"heater currents found: max {np.max(np.abs(found)):.3f} mA; no instrument errors")
         if do_map:
             report = map_wiring(chip, heat_fraction=heat_fraction)
-            chip.record_extra["wiring"] = {"ok": report.ok, "problems": report.problems(chip.config),
-                                           "table": report.table()}
+            chip.record_extra["wiring"] = {
+                "ok": report.ok,
+                "problems": report.problems(chip.config),
+                "table": report.table(),
+            }
         stats = chip.message_stats()["total"]
     click.echo(f"{stats['writes']} writes, {stats['queries']} queries")
     if report is None:
@@ -174,5 +205,6 @@ def bench_check_cmd(bench_path, dry_run, do_map, heat_fraction):
         for p in problems:
             click.echo(f"miswired: {p}", err=True)
         sys.exit(EXIT_HARDWARE)
-    click.echo(f"wiring: every heater heats its ring and every meter channel sees its row ({len(report.responses)} "
-               "rings)")
+    click.echo(
+        f"wiring: every heater heats its ring and every meter channel sees its row ({len(report.responses)} rings)"
+    )

@@ -12,8 +12,16 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .common import (EXIT_HARDWARE, bench_options, chip_options, echo_json, exit_code_for, handle_errors, load_target,
-                     method_option)
+from .common import (
+    EXIT_HARDWARE,
+    bench_options,
+    chip_options,
+    echo_json,
+    exit_code_for,
+    handle_errors,
+    load_target,
+    method_option,
+)
 from .session import cpu_timer, open_chip, program_report
 
 
@@ -50,14 +58,17 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
     """Build the one-ring model (Supplementary 4) and save it as JSON."""
     from chil.control import build_model
 
-    with open_chip(bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed,
-                   params=params) as chip:
+    with open_chip(
+        bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
+    ) as chip:
         model = build_model(chip, ring=_ring(ring))
         model.save(out)
-    click.echo(f"model of ring {model.ring}: gamma = {model.gamma_nm_per_mA2:.5f} nm/mA^2, "
-               f"|dW/dP| in [{model.g_min_per_mA2:.4f}, {model.g_max_per_mA2:.4f}] /mA^2 -> {out} "
-               f"({chip.counters.measurements} measurements, {chip.counters.bench_time_s:.1f} s bench time)",
-               err=dry_run)
+    click.echo(
+        f"model of ring {model.ring}: gamma = {model.gamma_nm_per_mA2:.5f} nm/mA^2, "
+        f"|dW/dP| in [{model.g_min_per_mA2:.4f}, {model.g_max_per_mA2:.4f}] /mA^2 -> {out} "
+        f"({chip.counters.measurements} measurements, {chip.counters.bench_time_s:.1f} s bench time)",
+        err=dry_run,
+    )
 
 
 @click.command("program")
@@ -65,50 +76,121 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
 @bench_options
 @click.option("--target", default="random", show_default=True, help="'random' or a .npy/.csv/.json (rows, cols) file")
 @method_option
-@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
-              help="one-ring model JSON (default: characterise one ring first)")
-@click.option("--target-bits", type=float, default=None,
-              help="stop when the measured precision reaches this (bit); it is also the precision required for "
-                   "exit code 0 (default: run to the noise floor, require 9 bits)")
-@click.option("--max-iterations", type=click.IntRange(0, 10_000), default=None,
-              help="control updates at most (default: the method's)")
+@click.option(
+    "--model",
+    "model_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="one-ring model JSON (default: characterise one ring first)",
+)
+@click.option(
+    "--target-bits",
+    type=float,
+    default=None,
+    help="stop when the measured precision reaches this (bit); it is also the precision required for "
+    "exit code 0 (default: run to the noise floor, require 9 bits)",
+)
+@click.option(
+    "--max-iterations",
+    type=click.IntRange(0, 10_000),
+    default=None,
+    help="control updates at most (default: the method's)",
+)
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
-@click.option("--record", "record_dir", type=click.Path(file_okay=False), default=None,
-              help="write a run record (run.json + result.npz with the full history) to this folder")
-@click.option("--plan", "plan", default="none", show_default=True, metavar="none|auto|fixed|FILE",
-              help="bring-up before programming: 'auto' identifies every ring and sets the lasers to a channel "
-                   "plan, 'fixed' plans at the present lasers, FILE applies a plan written by `chil plan`; the "
-                   "rings a plan rules out are reported in the result ('plan')")
-@click.option("--check-wiring", is_flag=True,
-              help="with --bench: map the wiring first (chil bench-check --map) and stop with exit code 4 if a "
-                   "heater or meter channel is miswired")
+@click.option(
+    "--record",
+    "record_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="write a run record (run.json + result.npz with the full history) to this folder",
+)
+@click.option(
+    "--plan",
+    "plan",
+    default="none",
+    show_default=True,
+    metavar="none|auto|fixed|FILE",
+    help="bring-up before programming: 'auto' identifies every ring and sets the lasers to a channel "
+    "plan, 'fixed' plans at the present lasers, FILE applies a plan written by `chil plan`; the "
+    "rings a plan rules out are reported in the result ('plan')",
+)
+@click.option(
+    "--check-wiring",
+    is_flag=True,
+    help="with --bench: map the wiring first (chil bench-check --map) and stop with exit code 4 if a "
+    "heater or meter channel is miswired",
+)
 @handle_errors
-def program_cmd(preset, rows, cols, seed, params, bench_path, dry_run, target, method, model_path, target_bits,
-                max_iterations, as_json, record_dir, plan, check_wiring):
+def program_cmd(
+    preset,
+    rows,
+    cols,
+    seed,
+    params,
+    bench_path,
+    dry_run,
+    target,
+    method,
+    model_path,
+    target_bits,
+    max_iterations,
+    as_json,
+    record_dir,
+    plan,
+    check_wiring,
+):
     """Program one target: one-ring model (unless given), initialisation from a cold chip, then the method."""
     from chil.control import program
     from chil.experiments.pipeline import prepare_on
 
     options = {k: v for k, v in (("target_bits", target_bits), ("max_iterations", max_iterations)) if v is not None}
-    with open_chip(bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed,
-                   params=params) as chip, cpu_timer() as cpu:
+    with (
+        open_chip(
+            bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
+        ) as chip,
+        cpu_timer() as cpu,
+    ):
         if check_wiring:
             _check_wiring(chip, bench_path)
         prep = prepare_on(chip, model=_load_model(model_path), plan=plan)
         t = load_target(target, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
-        res = program(chip, t, prep.model, method=method, p0_mA2=prep.init.p_mA2, calibration=prep.calibration,
-                      plan=prep.plan, **options)
+        res = program(
+            chip,
+            t,
+            prep.model,
+            method=method,
+            p0_mA2=prep.init.p_mA2,
+            calibration=prep.calibration,
+            plan=prep.plan,
+            **options,
+        )
         if hasattr(chip, "record_extra"):
             chip.record_extra["result"] = res.summary()
     out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips)
     if record_dir is not None:
         from chil.records import record_program
 
-        record_program(record_dir, res, command="program", seed=seed, model=prep.model,
-                       config={"bench": bench_path, "preset": preset, "rows": rows, "cols": cols, "params": list(params),
-                               "target": target, "method": method, "model": model_path, "plan": plan, "target_bits": target_bits,
-                               "max_iterations": max_iterations})
+        record_program(
+            record_dir,
+            res,
+            command="program",
+            seed=seed,
+            model=prep.model,
+            config={
+                "bench": bench_path,
+                "preset": preset,
+                "rows": rows,
+                "cols": cols,
+                "params": list(params),
+                "target": target,
+                "method": method,
+                "model": model_path,
+                "plan": plan,
+                "target_bits": target_bits,
+                "max_iterations": max_iterations,
+            },
+        )
     if as_json:
         echo_json(out)
     else:
@@ -136,16 +218,26 @@ def _check_wiring(chip, bench_path) -> None:
 
 @click.command("demo")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--out", type=click.Path(file_okay=False), default="chil-demo", show_default=True,
-              help="folder for the figure and the JSON record")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="chil-demo",
+    show_default=True,
+    help="folder for the figure and the JSON record",
+)
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
 @bench_options
 @handle_errors
 def demo_cmd(seed, out, params, bench_path, dry_run):
-    """The main job: the default method, the paper's rule and the lookup table on the paper's 4x4 bank, from a cold chip."""
+    """The main job: the default method, the paper's rule and the LUT on the paper's 4x4 bank, from a cold chip."""
     from chil.experiments.demo import run_demo
 
     out = Path(out)
-    with open_chip(bench_path=bench_path, dry_run=dry_run, record=str(out / "bench-run.json") if bench_path else None,
-                   seed=seed, params=params) as chip:
+    with open_chip(
+        bench_path=bench_path,
+        dry_run=dry_run,
+        record=str(out / "bench-run.json") if bench_path else None,
+        seed=seed,
+        params=params,
+    ) as chip:
         run_demo(chip, seed=seed, out=out, quiet=dry_run)

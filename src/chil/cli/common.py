@@ -24,21 +24,34 @@ EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_HARDWARE, EXIT_INTERRUPTED = 2, 3, 4, 1
 
 def chip_options(f):
     """--preset/--rows/--cols/--seed/--param options shared by commands that build a twin."""
-    f = click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
-                     help="override a physical parameter (repeatable); `chil params` lists them")(f)
+    f = click.option(
+        "--param",
+        "params",
+        multiple=True,
+        metavar="NAME=VALUE",
+        help="override a physical parameter (repeatable); `chil params` lists them",
+    )(f)
     f = click.option("--seed", type=int, default=0, show_default=True, help="fabrication and noise seed")(f)
     f = click.option("--cols", type=click.IntRange(1, 4096), default=None, help="columns of a generated bank")(f)
     f = click.option("--rows", type=click.IntRange(1, 4096), default=None, help="rows of a generated bank")(f)
-    f = click.option("--preset", default="paper-4x4", show_default=True, help="chip preset (see `chil params --presets`)")(f)
+    f = click.option(
+        "--preset", default="paper-4x4", show_default=True, help="chip preset (see `chil params --presets`)"
+    )(f)
     return f
 
 
 def bench_options(f):
     """--bench FILE / --dry-run: run on the lab bench of a bench file instead of the twin."""
-    f = click.option("--dry-run", is_flag=True, help="with --bench: print the SCPI instead of sending it "
-                     "(the virtual bench answers)")(f)
-    f = click.option("--bench", "bench_path", type=click.Path(dir_okay=False), default=None,
-                     help="run on the lab bench of this bench file (TOML) instead of the twin")(f)
+    f = click.option(
+        "--dry-run", is_flag=True, help="with --bench: print the SCPI instead of sending it (the virtual bench answers)"
+    )(f)
+    f = click.option(
+        "--bench",
+        "bench_path",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help="run on the lab bench of this bench file (TOML) instead of the twin",
+    )(f)
     return f
 
 
@@ -47,13 +60,19 @@ def method_option(f):
     from chil.control import DEFAULT_METHOD, METHODS
 
     text = "; ".join(f"{name}: {spec.summary}" for name, spec in METHODS.items())
-    return click.option("--method", type=click.Choice(list(METHODS)), default=DEFAULT_METHOD, show_default=True,
-                        help=f"programming method ({text})")(f)
+    return click.option(
+        "--method",
+        type=click.Choice(list(METHODS)),
+        default=DEFAULT_METHOD,
+        show_default=True,
+        help=f"programming method ({text})",
+    )(f)
 
 
 def build_params(preset: str, rows, cols, params):
     """BankParams from a preset, or a generated bank when --rows/--cols are given, plus --param overrides."""
-    from chil.twin.params import generated_bank, parse_param, preset as get_preset
+    from chil.twin.params import generated_bank, parse_param
+    from chil.twin.params import preset as get_preset
 
     overrides: dict = dict(parse_param(p) for p in params)
     if rows is not None or cols is not None:
@@ -154,4 +173,6 @@ def load_target(spec: str, shape, rng: np.random.Generator) -> np.ndarray:
     except ValueError as e:
         if str(spec) in str(e):
             raise
-        raise ValueError(f"target file {spec}: {e}; expected a {shape[0]} x {shape[1]} array of numbers in [0, 1]") from None
+        raise ValueError(
+            f"target file {spec}: {e}; expected a {shape[0]} x {shape[1]} array of numbers in [0, 1]"
+        ) from None

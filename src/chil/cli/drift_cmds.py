@@ -21,8 +21,7 @@ def register(cli):
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for the panels and fig3.json")
 @click.option("--quick", is_flag=True, help="fewer offsets, targets and seeds (about a minute)")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--no-fault-detection", is_flag=True,
-              help="diagnostic: run the ChiL sweeps with the health monitor off")
+@click.option("--no-fault-detection", is_flag=True, help="diagnostic: run the ChiL sweeps with the health monitor off")
 @handle_errors
 def fig3_cmd(out, quick, seed, no_fault_detection):
     """Fig. 3: tuning curves, precision vs temperature (ChiL, LUT), +-5 degC sweep, recovery."""
@@ -33,8 +32,12 @@ def fig3_cmd(out, quick, seed, no_fault_detection):
     cfg = Fig3Config.quick(seed=seed, chil_options=opts) if quick else Fig3Config(seed=seed, chil_options=opts)
     rec = run_fig3(cfg, log=click.echo)
     out = Path(out)
-    cmd = (f"chil reproduce fig3 --out {out}" + (" --quick" if quick else "") + f" --seed {seed}"
-           + (" --no-fault-detection" if no_fault_detection else ""))
+    cmd = (
+        f"chil reproduce fig3 --out {out}"
+        + (" --quick" if quick else "")
+        + f" --seed {seed}"
+        + (" --no-fault-detection" if no_fault_detection else "")
+    )
     rec["command"] = cmd
     paths = plot_fig3(rec, out, command=cmd)
     atomic_write_json(out / "fig3.json", rec)
@@ -58,31 +61,64 @@ def figs3_cmd(out, seed, delta_T, target):
     out.mkdir(parents=True, exist_ok=True)
     plot_figs3(rec, out / "figs3.png")
     atomic_write_json(out / "figs3.json", rec)
-    click.echo(f"status {rec['status']}, switched to the right branch: {rec['switched']}, target {target:.4f}, "
-               f"final measured weight {rec['final_weight']:.4f} after {rec['iterations']} iterations "
-               f"-> {out / 'figs3.png'}, {out / 'figs3.json'}")
+    click.echo(
+        f"status {rec['status']}, switched to the right branch: {rec['switched']}, target {target:.4f}, "
+        f"final measured weight {rec['final_weight']:.4f} after {rec['iterations']} iterations "
+        f"-> {out / 'figs3.png'}, {out / 'figs3.json'}"
+    )
 
 
 @click.command("track")
 @chip_options
 @bench_options
-@click.option("--profile", default=None,
-              help="twin only: temperature profile of bench time after programming: constant:K | step:K@S | "
-                   "ramp:K_PER_MIN/min[@START_K] | walk:SIGMA_K_PER_SQRT_S  [default: ramp:-1/min]")
-@click.option("--duration", "duration_s", type=click.FloatRange(min=0.001), default=600.0, show_default=True,
-              help="bench time to track (s)")
-@click.option("--duty-cycle", type=click.FloatRange(0.0, 1.0, min_open=True), default=0.1, show_default=True,
-              help="fraction of bench time spent monitoring (identity inputs)")
+@click.option(
+    "--profile",
+    default=None,
+    help="twin only: temperature profile of bench time after programming: constant:K | step:K@S | "
+    "ramp:K_PER_MIN/min[@START_K] | walk:SIGMA_K_PER_SQRT_S  [default: ramp:-1/min]",
+)
+@click.option(
+    "--duration",
+    "duration_s",
+    type=click.FloatRange(min=0.001),
+    default=600.0,
+    show_default=True,
+    help="bench time to track (s)",
+)
+@click.option(
+    "--duty-cycle",
+    type=click.FloatRange(0.0, 1.0, min_open=True),
+    default=0.1,
+    show_default=True,
+    help="fraction of bench time spent monitoring (identity inputs)",
+)
 @click.option("--threshold-bits", type=float, default=9.0, show_default=True, help="correct below this precision")
 @click.option("--stop-bits", type=float, default=9.0, show_default=True, help="a correction stops at this precision")
 @click.option("--max-steps", type=click.IntRange(1, 100), default=5, show_default=True)
 @method_option
-@click.option("--seeds", type=click.IntRange(1, 100), default=1, show_default=True,
-              help="twin only: chips (seed, seed+1, ...)")
+@click.option(
+    "--seeds", type=click.IntRange(1, 100), default=1, show_default=True, help="twin only: chips (seed, seed+1, ...)"
+)
 @click.option("--out", type=click.Path(file_okay=False), default="chil-track", show_default=True)
 @handle_errors
-def track_cmd(preset, rows, cols, seed, params, bench_path, dry_run, profile, duration_s, duty_cycle, threshold_bits,
-              stop_bits, max_steps, method, seeds, out):
+def track_cmd(
+    preset,
+    rows,
+    cols,
+    seed,
+    params,
+    bench_path,
+    dry_run,
+    profile,
+    duration_s,
+    duty_cycle,
+    threshold_bits,
+    stop_bits,
+    max_steps,
+    method,
+    seeds,
+    out,
+):
     """Keep a programmed bank on target while its temperature drifts; plot precision (and, on the twin,
     the true precision and temperature) against bench time."""
     from chil.control.tracking import TrackingConfig
@@ -93,33 +129,51 @@ def track_cmd(preset, rows, cols, seed, params, bench_path, dry_run, profile, du
     if bench_path is not None and (profile is not None or seeds != 1):
         raise click.UsageError("--profile and --seeds are for the twin; on a bench the temperature drift is real")
     profile = "ramp:-1/min" if profile is None and bench_path is None else profile
-    cfg = TrackingConfig(duty_cycle=duty_cycle, threshold_bits=threshold_bits, stop_bits=stop_bits, max_steps=max_steps,
-                         method=method)
+    cfg = TrackingConfig(
+        duty_cycle=duty_cycle, threshold_bits=threshold_bits, stop_bits=stop_bits, max_steps=max_steps, method=method
+    )
     runs = []
     for s in range(seed, seed + seeds):
-        prof = None if profile is None else parse_profile(profile, rng=np.random.default_rng([s, 17]),
-                                                           duration_s=duration_s)
-        with open_chip(bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=s,
-                       params=params) as chip:
+        prof = (
+            None
+            if profile is None
+            else parse_profile(profile, rng=np.random.default_rng([s, 17]), duration_s=duration_s)
+        )
+        with open_chip(
+            bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=s, params=params
+        ) as chip:
             run = run_tracking(chip, profile=prof, duration_s=duration_s, config=cfg, seed=s)
         runs.append(run)
         m = run["summary"]
-        truth = (f"median true precision {m['median_true_bits_before_correction']:.2f} bit (before correction), "
-                 if "median_true_bits_before_correction" in m else "")
-        click.echo(f"seed {s}: {truth}median monitored {m['median_monitored_bits']:.2f} bit, overhead "
-                   f"{100 * m['overhead_fraction']:.1f} % of bench time ({m['corrections']} corrections, "
-                   f"{m['correction_steps']} {method} steps)", err=dry_run)
+        truth = (
+            f"median true precision {m['median_true_bits_before_correction']:.2f} bit (before correction), "
+            if "median_true_bits_before_correction" in m
+            else ""
+        )
+        click.echo(
+            f"seed {s}: {truth}median monitored {m['median_monitored_bits']:.2f} bit, overhead "
+            f"{100 * m['overhead_fraction']:.1f} % of bench time ({m['corrections']} corrections, "
+            f"{m['correction_steps']} {method} steps)",
+            err=dry_run,
+        )
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     extra = "".join(f" --param {x}" for x in params)
     where = f"--bench {bench_path}" if bench_path else f"--preset {preset} --profile {profile}"
-    cmd = (f"chil track {where} --duration {duration_s:g} --duty-cycle {duty_cycle:g} --threshold-bits "
-           f"{threshold_bits:g} --stop-bits {stop_bits:g} --max-steps {max_steps} --method {method} --seed {seed} "
-           f"--seeds {seeds}{extra} --out {out}")
+    cmd = (
+        f"chil track {where} --duration {duration_s:g} --duty-cycle {duty_cycle:g} --threshold-bits "
+        f"{threshold_bits:g} --stop-bits {stop_bits:g} --max-steps {max_steps} --method {method} --seed {seed} "
+        f"--seeds {seeds}{extra} --out {out}"
+    )
     plot_tracking(runs, out / "tracking.png", title=f"regenerate: {cmd}")
     summaries = [r["summary"] for r in runs]
-    agg = {k: float(np.median([m[k] for m in summaries])) for k in
-           ("median_true_bits_before_correction", "median_monitored_bits", "overhead_fraction") if k in summaries[0]}
-    atomic_write_json(out / "tracking.json", {"command": cmd, "profile": profile, "summary": agg, "runs": summaries,
-                                              "series": [r["series"] for r in runs]})
+    agg = {
+        k: float(np.median([m[k] for m in summaries]))
+        for k in ("median_true_bits_before_correction", "median_monitored_bits", "overhead_fraction")
+        if k in summaries[0]
+    }
+    atomic_write_json(
+        out / "tracking.json",
+        {"command": cmd, "profile": profile, "summary": agg, "runs": summaries, "series": [r["series"] for r in runs]},
+    )
     click.echo(f"-> {out / 'tracking.png'}, {out / 'tracking.json'}", err=dry_run)

@@ -15,13 +15,28 @@ import click
 from . import common
 
 #: Modules under chil.cli that add commands; each defines register(cli).
-COMMAND_MODULES = ["params_cmds", "chip_cmds", "reproduce_fig2", "perf_cmds", "apps_cmds", "records_cmds", "reliability_cmds", "bench_cmds", "drift_cmds", "sweep_cmds", "study_cmds", "plan_cmds"]
+COMMAND_MODULES = [
+    "params_cmds",
+    "chip_cmds",
+    "reproduce_fig2",
+    "perf_cmds",
+    "apps_cmds",
+    "records_cmds",
+    "reliability_cmds",
+    "bench_cmds",
+    "drift_cmds",
+    "sweep_cmds",
+    "study_cmds",
+    "plan_cmds",
+]
 
 EXIT_CODES = common.EXIT_CODES
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]},
-             epilog="Exit codes: " + "; ".join(f"{k} {v}" for k, v in common.EXIT_CODES.items()))
+@click.group(
+    context_settings={"help_option_names": ["-h", "--help"]},
+    epilog="Exit codes: " + "; ".join(f"{k} {v}" for k, v in common.EXIT_CODES.items()),
+)
 @click.version_option(package_name="chil")
 def cli():
     """chil: program microring weight banks by chip-in-the-loop optimisation."""

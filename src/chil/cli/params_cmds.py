@@ -29,7 +29,9 @@ def params_cmd(presets, markdown, preset, rows, cols, seed, params):
     if markdown:
         click.echo("| name | value | unit | description | source | allowed range |\n|---|---|---|---|---|---|")
         for r in table:
-            click.echo(f"| `{r['name']}` | {r['value']} | {r['unit']} | {r['description']} | {r['source']} | {r['range']} |")
+            click.echo(
+                f"| `{r['name']}` | {r['value']} | {r['unit']} | {r['description']} | {r['source']} | {r['range']} |"
+            )
         click.echo("\nSources:\n")
         for k, v in SOURCES.items():
             click.echo(f"- **{k}**: {v}")

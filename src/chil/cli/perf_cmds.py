@@ -43,8 +43,12 @@ def _methods(text: str) -> tuple:
 @click.option("--methods", default="", help="comma-separated subset of methods (default: all)")
 @click.option("--trials", type=click.IntRange(1, 1000), default=10, show_default=True, help="targets per size")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--temperatures", default="0.5,1,2,4", show_default=True,
-              help="chip-temperature offsets (K) tried for robustness; empty string: skip")
+@click.option(
+    "--temperatures",
+    default="0.5,1,2,4",
+    show_default=True,
+    help="chip-temperature offsets (K) tried for robustness; empty string: skip",
+)
 @handle_errors
 def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
     """Every programming method side by side on the same twin; writes DIR/compare.json.
@@ -62,28 +66,43 @@ def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
     try:
         offsets = tuple(float(v) for v in temperatures.split(",") if v.strip())
     except ValueError:
-        raise click.BadParameter(f"--temperatures {temperatures!r}: expected comma-separated kelvin, "
-                                 "e.g. 0.5,1,2") from None
+        raise click.BadParameter(
+            f"--temperatures {temperatures!r}: expected comma-separated kelvin, e.g. 0.5,1,2"
+        ) from None
     chosen = _methods(methods)
     sizes_n = _sizes(sizes)
     records = []
 
     def show(rec):
         it = "-" if rec["iterations_to_9bit"] is None else f"{rec['iterations_to_9bit']:g}"
-        click.echo(f"{rec['rows'] * rec['cols']:5d} rings  {rec['method']:18s} {rec['bits']:6.2f} bit  "
-                   f"true {rec['true_bits']:6.2f}  {it:>4s} it. to 9 bit  {rec['readings']:6d} readings "
-                   f"({rec['readings_with_calibration']:7d} with calib.)  {rec['bench_time_s']:9.1f} s bench  "
-                   f"{rec['cpu_time_s']:7.2f} s CPU", err=True)
+        click.echo(
+            f"{rec['rows'] * rec['cols']:5d} rings  {rec['method']:18s} {rec['bits']:6.2f} bit  "
+            f"true {rec['true_bits']:6.2f}  {it:>4s} it. to 9 bit  {rec['readings']:6d} readings "
+            f"({rec['readings_with_calibration']:7d} with calib.)  {rec['bench_time_s']:9.1f} s bench  "
+            f"{rec['cpu_time_s']:7.2f} s CPU",
+            err=True,
+        )
 
     for n in sizes_n:
         rows, cols = SIZES[n]
-        records += compare_size(rows, cols, trials=trials, seed=seed, methods=chosen,
-                                temperature_offsets_K=offsets, progress=show)
+        records += compare_size(
+            rows, cols, trials=trials, seed=seed, methods=chosen, temperature_offsets_K=offsets, progress=show
+        )
     path = Path(out_dir) / "compare.json"
     command = "chil " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["compare"] else None
-    atomic_write_json(path, {"schema": "chil.compare/2", "trials": trials, "seed": seed, "sizes": sizes_n,
-                             "methods": list(chosen), "temperature_offsets_K": list(offsets), "command": command,
-                             "records": records})
+    atomic_write_json(
+        path,
+        {
+            "schema": "chil.compare/2",
+            "trials": trials,
+            "seed": seed,
+            "sizes": sizes_n,
+            "methods": list(chosen),
+            "temperature_offsets_K": list(offsets),
+            "command": command,
+            "records": records,
+        },
+    )
     click.echo(str(path))
 
 
@@ -97,12 +116,16 @@ def table1_cmd(trials, seed, out_dir):
     from chil.experiments.table1 import table1_rows
 
     rows = table1_rows(trials=trials, seed=seed)
-    click.echo(f"{'Method':20s} {'Precision x Scale':>18s} {'Calibration (meas.)':>20s} {'Programming (meas.)':>20s} "
-               f"{'Temp. robustness':>17s}")
+    click.echo(
+        f"{'Method':20s} {'Precision x Scale':>18s} {'Calibration (meas.)':>20s} {'Programming (meas.)':>20s} "
+        f"{'Temp. robustness':>17s}"
+    )
     for r in rows:
         dt = "N/A" if r["delta_T_C"] is None else f"{r['delta_T_C']:g} C"
-        click.echo(f"{r['method']:20s} {r['precision_x_scale']:>18s} {r['calibration_measurements']:>20d} "
-                   f"{r['programming_measurements']:>20d} {dt:>17s}")
+        click.echo(
+            f"{r['method']:20s} {r['precision_x_scale']:>18s} {r['calibration_measurements']:>20d} "
+            f"{r['programming_measurements']:>20d} {dt:>17s}"
+        )
     if out_dir:
         from chil.records import atomic_write_json
 

@@ -24,8 +24,11 @@ def _model(chip, model_path):
     try:
         return build_model(chip), "characterised"
     except (RuntimeError, ValueError) as e:
-        click.echo(f"note: the one-ring model could not be characterised ({e}); the paper's model sizes the "
-                   "identification probes", err=True)
+        click.echo(
+            f"note: the one-ring model could not be characterised ({e}); the paper's model sizes the "
+            "identification probes",
+            err=True,
+        )
         return OneRingModel.paper(), "paper"
 
 
@@ -40,21 +43,55 @@ def _target_range(text: str) -> tuple:
 @click.command("plan")
 @chip_options
 @bench_options
-@click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
-              help="one-ring model JSON (default: characterise one ring first)")
+@click.option(
+    "--model",
+    "model_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="one-ring model JSON (default: characterise one ring first)",
+)
 @click.option("--fixed-lasers", is_flag=True, help="keep the present channel wavelengths; only identify and evaluate")
 @click.option("--target-range", default="0.05,0.9", show_default=True, help="weights every ring must reach")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False), default="plan.json", show_default=True,
-              help="write the plan (JSON) here")
-@click.option("--write-bench", type=click.Path(dir_okay=False), default=None,
-              help="with --bench: write a copy of the bench file with the lasers set to the plan "
-              "(default: <bench file>-planned.toml next to it)")
-@click.option("--report", "report_path", type=click.Path(dir_okay=False), default=None,
-              help="also write the readable report to this file")
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False),
+    default="plan.json",
+    show_default=True,
+    help="write the plan (JSON) here",
+)
+@click.option(
+    "--write-bench",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="with --bench: write a copy of the bench file with the lasers set to the plan "
+    "(default: <bench file>-planned.toml next to it)",
+)
+@click.option(
+    "--report",
+    "report_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="also write the readable report to this file",
+)
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object instead of the report")
 @handle_errors
-def plan_cmd(preset, rows, cols, seed, params, bench_path, dry_run, model_path, fixed_lasers, target_range, out_path,
-             write_bench, report_path, as_json):
+def plan_cmd(
+    preset,
+    rows,
+    cols,
+    seed,
+    params,
+    bench_path,
+    dry_run,
+    model_path,
+    fixed_lasers,
+    target_range,
+    out_path,
+    write_bench,
+    report_path,
+    as_json,
+):
     """Identify which dip belongs to which heater and choose the laser wavelengths (issue 13).
 
     Coded heater patterns (2 B + 1 multi-row sweeps, B ~ log2(cols) + 1) give every ring's cold
@@ -70,8 +107,12 @@ def plan_cmd(preset, rows, cols, seed, params, bench_path, dry_run, model_path, 
     from .session import open_chip
 
     target = _target_range(target_range)
-    with hardware_errors(), open_chip(bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols,
-                                      seed=seed, params=params) as chip:
+    with (
+        hardware_errors(),
+        open_chip(
+            bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
+        ) as chip,
+    ):
         model, source = _model(chip, model_path)
         plan = make_plan(chip, model, tune=not fixed_lasers, target_range=target)
         chip.safe_state()
@@ -82,15 +123,25 @@ def plan_cmd(preset, rows, cols, seed, params, bench_path, dry_run, model_path, 
     if bench_path is not None:
         from chil.bench.config import with_wavelengths
 
-        bench_out = Path(write_bench) if write_bench else Path(bench_path).with_name(Path(bench_path).stem
-                                                                                     + "-planned.toml")
+        bench_out = (
+            Path(write_bench) if write_bench else Path(bench_path).with_name(Path(bench_path).stem + "-planned.toml")
+        )
         atomic_write_text(bench_out, with_wavelengths(Path(bench_path).read_text(), plan.wavelengths_nm))
     feas = plan.feasibility()
     if as_json:
-        echo_json({"feasible": plan.feasible, "wavelengths_nm": plan.wavelengths_nm, "nominal_nm": plan.nominal_nm,
-                   "tuned": plan.tunable, "unreachable": [r.as_dict() for r in feas.unreachable],
-                   "identification": plan.ring_map.counters.as_dict(), "model": source, "plan_file": out_path,
-                   "bench_file": None if bench_out is None else str(bench_out)})
+        echo_json(
+            {
+                "feasible": plan.feasible,
+                "wavelengths_nm": plan.wavelengths_nm,
+                "nominal_nm": plan.nominal_nm,
+                "tuned": plan.tunable,
+                "unreachable": [r.as_dict() for r in feas.unreachable],
+                "identification": plan.ring_map.counters.as_dict(),
+                "model": source,
+                "plan_file": out_path,
+                "bench_file": None if bench_out is None else str(bench_out),
+            }
+        )
     else:
         click.echo(plan.report())
         where = f"; bench file with the planned lasers -> {bench_out}" if bench_out else ""

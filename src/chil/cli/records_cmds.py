@@ -40,8 +40,10 @@ def resume_cmd(record):
     meta = rec.meta
     command = meta["command"]
     if command not in RESUMERS:
-        raise ValueError(f"{rec.path}: field 'command' is {command!r}, which cannot be resumed; "
-                         f"resumable commands: {', '.join(RESUMERS)}")
+        raise ValueError(
+            f"{rec.path}: field 'command' is {command!r}, which cannot be resumed; "
+            f"resumable commands: {', '.join(RESUMERS)}"
+        )
     if meta.get("complete"):
         click.echo(f"{rec.folder}: '{command}' already complete; re-checking its blocks")
     try:

@@ -12,11 +12,22 @@ def register(cli):
 
 
 @click.command("faults")
-@click.option("--out", type=click.Path(file_okay=False), default="chil-faults", show_default=True,
-              help="output folder (run.json, blocks/, fault_matrix.json, fault_matrix.md)")
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False),
+    default="chil-faults",
+    show_default=True,
+    help="output folder (run.json, blocks/, fault_matrix.json, fault_matrix.md)",
+)
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--targets", "n_targets", type=click.IntRange(1, 10_000), default=50, show_default=True,
-              help="random targets per scenario")
+@click.option(
+    "--targets",
+    "n_targets",
+    type=click.IntRange(1, 10_000),
+    default=50,
+    show_default=True,
+    help="random targets per scenario",
+)
 @click.option("--resume", is_flag=True, help="skip scenarios already completed in --out")
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
 @method_option

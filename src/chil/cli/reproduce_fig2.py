@@ -37,8 +37,13 @@ def fig2_cmd(out, quick, seed, resume, params, as_json):
     for c in ("bank", "method", "bits", "true bits", "median iterations to 9 bit"):
         table.add_column(c, justify="right")
     for r in res["records"]:
-        table.add_row(f"{r['rows']}x{r['cols']}", r["method"], f"{r['bits']:.2f}", f"{r['true_bits']:.2f}",
-                      "-" if r["iterations_to_9bit"] is None else f"{r['iterations_to_9bit']:.0f}")
+        table.add_row(
+            f"{r['rows']}x{r['cols']}",
+            r["method"],
+            f"{r['bits']:.2f}",
+            f"{r['true_bits']:.2f}",
+            "-" if r["iterations_to_9bit"] is None else f"{r['iterations_to_9bit']:.0f}",
+        )
     console.print(table)
     tr = res["two_ring"]
     console.print(f"Fig. 2c-d two rings: ChiL {tr['chil']['bits']:.2f} bit, LUT {tr['lut']['bits']:.2f} bit")

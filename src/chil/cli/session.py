@@ -18,14 +18,43 @@ from .common import build_params
 __all__ = ["open_chip", "is_twin", "program_report", "REPORT_KEYS"]
 
 #: The keys of ``chil program --json``, on the twin and on the bench.
-REPORT_KEYS = ("method", "status", "reached", "requested_bits", "bits", "true_bits", "iterations",
-               "iterations_to_9bit", "measurements", "bench_time_s", "calibration", "cpu_time_s", "rows", "cols",
-               "message", "flagged_rings", "infeasible_rings", "plan", "common_mode", "scpi_round_trips", "p_mA2")
+REPORT_KEYS = (
+    "method",
+    "status",
+    "reached",
+    "requested_bits",
+    "bits",
+    "true_bits",
+    "iterations",
+    "iterations_to_9bit",
+    "measurements",
+    "bench_time_s",
+    "calibration",
+    "cpu_time_s",
+    "rows",
+    "cols",
+    "message",
+    "flagged_rings",
+    "infeasible_rings",
+    "plan",
+    "common_mode",
+    "scpi_round_trips",
+    "p_mA2",
+)
 
 
 @contextlib.contextmanager
-def open_chip(*, bench_path=None, dry_run: bool = False, record=None, preset: str = "paper-4x4", rows=None, cols=None,
-              seed: int = 0, params=()):
+def open_chip(
+    *,
+    bench_path=None,
+    dry_run: bool = False,
+    record=None,
+    preset: str = "paper-4x4",
+    rows=None,
+    cols=None,
+    seed: int = 0,
+    params=(),
+):
     """The chip a command runs on: the lab bench of ``bench_path`` (connected inside the block, left in its
     safe state on any error) or a twin fabricated from the preset / generated bank with ``seed``."""
     import click
@@ -58,9 +87,14 @@ def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> 
     trips = _round_trips(chip)
     out.update(
         true_bits=(float(_true_bits(chip, res)) if is_twin(chip) else None),
-        iterations=int(np.max(res.iterations)), calibration=res.calibration.as_dict(), cpu_time_s=cpu_time_s,
-        rows=chip.rows, cols=chip.cols, p_mA2=res.p_mA2,
-        scpi_round_trips=None if trips is None else trips - (round_trips_before or 0))
+        iterations=int(np.max(res.iterations)),
+        calibration=res.calibration.as_dict(),
+        cpu_time_s=cpu_time_s,
+        rows=chip.rows,
+        cols=chip.cols,
+        p_mA2=res.p_mA2,
+        scpi_round_trips=None if trips is None else trips - (round_trips_before or 0),
+    )
     return {k: out.get(k) for k in REPORT_KEYS}
 
 

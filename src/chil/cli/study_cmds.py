@@ -16,8 +16,14 @@ def register(cli):
 
 @click.command("study")
 @click.argument("name", required=False)
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), default="docs/data/studies", show_default=True,
-              help="folder for NAME.json")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default="docs/data/studies",
+    show_default=True,
+    help="folder for NAME.json",
+)
 @click.option("--set", "settings", multiple=True, metavar="KEY=VALUE", help="a study option (repeatable)")
 @click.option("--table", is_flag=True, help="print the Markdown table of the record written")
 @handle_errors
@@ -32,8 +38,11 @@ def study_cmd(name, out_dir, settings, table):
             click.echo(f"{s:22s} {study.summary}\n{'':22s} options: {opts}")
         return
     options = parse_options(get_study(name), settings)
-    command = "chil " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:2] == ["study"] else (
-        f"chil study {name} --out {out_dir}" + "".join(f" --set {s}" for s in settings))
+    command = (
+        "chil " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+        if sys.argv[1:2] == ["study"]
+        else (f"chil study {name} --out {out_dir}" + "".join(f" --set {s}" for s in settings))
+    )
     record = run_study(name, out_dir, command=command, **options)
     click.echo(f"{out_dir}/{name}.json ({len(record['records'])} records)", err=table)
     if table:

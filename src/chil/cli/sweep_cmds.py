@@ -22,21 +22,41 @@ def _fixed(pairs) -> dict:
 
 
 @click.command("sweep")
-@click.option("--param", "name", required=True, help="parameter to sweep (fab_resonance_sigma_nm, fab_tilt_nm_per_mm, "
-              "crosstalk_scale, ambient_offset_K, total_power_budget_mW)")
+@click.option(
+    "--param",
+    "name",
+    required=True,
+    help="parameter to sweep (fab_resonance_sigma_nm, fab_tilt_nm_per_mm, "
+    "crosstalk_scale, ambient_offset_K, total_power_budget_mW)",
+)
 @click.option("--values", required=True, help="comma-separated values")
-@click.option("--plan", "plan", type=click.Choice(["none", "fixed", "auto"]), default="none", show_default=True,
-              help="bring-up: none (dips assigned by order, lasers as they are), fixed (rings identified, plan "
-              "evaluated at the present lasers), auto (rings identified, lasers tuned to the channel plan)")
-@click.option("--set", "fixed", multiple=True, metavar="NAME=VALUE",
-              help="hold another parameter at VALUE for every chip (repeatable), e.g. --set fab_tilt_nm_per_mm=0.1")
+@click.option(
+    "--plan",
+    "plan",
+    type=click.Choice(["none", "fixed", "auto"]),
+    default="none",
+    show_default=True,
+    help="bring-up: none (dips assigned by order, lasers as they are), fixed (rings identified, plan "
+    "evaluated at the present lasers), auto (rings identified, lasers tuned to the channel plan)",
+)
+@click.option(
+    "--set",
+    "fixed",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="hold another parameter at VALUE for every chip (repeatable), e.g. --set fab_tilt_nm_per_mm=0.1",
+)
 @click.option("--chips", type=click.IntRange(1, 100000), default=8, show_default=True, help="chips per value")
 @click.option("--trials", type=click.IntRange(1, 1000), default=8, show_default=True, help="targets per chip")
 @click.option("--rows", type=click.IntRange(1, 4096), default=4, show_default=True)
 @click.option("--cols", type=click.IntRange(1, 4096), default=4, show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--scheduler", default="local", show_default=True,
-              help="'local' (embedded LocalCluster), 'serial' (no Dask) or a Dask scheduler ADDRESS (tcp://HOST:PORT)")
+@click.option(
+    "--scheduler",
+    default="local",
+    show_default=True,
+    help="'local' (embedded LocalCluster), 'serial' (no Dask) or a Dask scheduler ADDRESS (tcp://HOST:PORT)",
+)
 @click.option("--workers", type=click.IntRange(1, 256), default=2, show_default=True, help="local cluster workers")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True)
 @handle_errors
@@ -53,8 +73,17 @@ def sweep_cmd(name, values, plan, fixed, chips, trials, rows, cols, seed, schedu
         vals = [float(v) for v in values.split(",") if v.strip()]
     except ValueError:
         raise click.BadParameter(f"--values {values!r}: expected comma-separated numbers") from None
-    tasks = sweep_tasks(name=name, values=vals, chips=chips, seed=seed, rows=rows, cols=cols, trials=trials,
-                        plan=plan, fixed=_fixed(fixed))
+    tasks = sweep_tasks(
+        name=name,
+        values=vals,
+        chips=chips,
+        seed=seed,
+        rows=rows,
+        cols=cols,
+        trials=trials,
+        plan=plan,
+        fixed=_fixed(fixed),
+    )
     with click.progressbar(length=len(tasks), label="chips", file=sys.stderr) as bar:
         last = [0]
 
@@ -62,8 +91,9 @@ def sweep_cmd(name, values, plan, fixed, chips, trials, rows, cols, seed, schedu
             bar.update(done - last[0])
             last[0] = done
 
-        df = run_sweep(tasks, scheduler=None if scheduler == "serial" else scheduler, n_workers=workers,
-                       progress=progress)
+        df = run_sweep(
+            tasks, scheduler=None if scheduler == "serial" else scheduler, n_workers=workers, progress=progress
+        )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     from chil.files import atomic_write_text
@@ -73,22 +103,45 @@ def sweep_cmd(name, values, plan, fixed, chips, trials, rows, cols, seed, schedu
         df.to_parquet(out / "sweep.parquet", index=False)
     except ImportError:
         click.echo("pyarrow not installed: wrote CSV only", err=True)
-    cmd = (f"chil sweep --param {name} --values {values} --plan {plan} "
-           + "".join(f"--set {f} " for f in fixed)
-           + f"--chips {chips} --trials {trials} --rows {rows} --cols {cols} --seed {seed} --out {out_dir}")
+    cmd = (
+        f"chil sweep --param {name} --values {values} --plan {plan} "
+        + "".join(f"--set {f} " for f in fixed)
+        + f"--chips {chips} --trials {trials} --rows {rows} --cols {cols} --seed {seed} --out {out_dir}"
+    )
     plot_yield(df, out / "yield.png", command=cmd)
     click.echo(yield_table(df).to_string(index=False))
 
 
 @click.command("sweep-table")
-@click.option("--records", "records", multiple=True, required=True, metavar="LABEL=DIR",
-              help="a sweep's output folder and its label in the table (repeatable, in column order)")
-@click.option("--markdown", "md_path", type=click.Path(dir_okay=False), default=None,
-              help="write the table as Markdown to this file (default: print it)")
-@click.option("--figure", "png_path", type=click.Path(dir_okay=False), default=None,
-              help="write the yield curves of every record set to this PNG")
-@click.option("--into", "into", default=None, metavar="PAGE:NAME",
-              help="rewrite the table between <!-- sweep-table NAME --> and <!-- /sweep-table NAME --> in PAGE")
+@click.option(
+    "--records",
+    "records",
+    multiple=True,
+    required=True,
+    metavar="LABEL=DIR",
+    help="a sweep's output folder and its label in the table (repeatable, in column order)",
+)
+@click.option(
+    "--markdown",
+    "md_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="write the table as Markdown to this file (default: print it)",
+)
+@click.option(
+    "--figure",
+    "png_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="write the yield curves of every record set to this PNG",
+)
+@click.option(
+    "--into",
+    "into",
+    default=None,
+    metavar="PAGE:NAME",
+    help="rewrite the table between <!-- sweep-table NAME --> and <!-- /sweep-table NAME --> in PAGE",
+)
 @click.option("--yield-bits", type=float, default=9.0, show_default=True)
 @handle_errors
 def sweep_table_cmd(records, md_path, png_path, into, yield_bits):
@@ -128,16 +181,22 @@ def sweep_table_cmd(records, md_path, png_path, into, yield_bits):
         if not sep or not Path(page).is_file():
             raise ValueError(f"--into {into!r}: expected PAGE:NAME with an existing Markdown page")
         body = Path(page).read_text()
-        pattern = re.compile(rf"(<!-- sweep-table {re.escape(name)} -->\n).*?(<!-- /sweep-table {re.escape(name)} -->)",
-                             re.DOTALL)
+        pattern = re.compile(
+            rf"(<!-- sweep-table {re.escape(name)} -->\n).*?(<!-- /sweep-table {re.escape(name)} -->)", re.DOTALL
+        )
         if not pattern.search(body):
-            raise ValueError(f"--into {into!r}: {page} has no <!-- sweep-table {name} --> ... "
-                             f"<!-- /sweep-table {name} --> markers")
+            raise ValueError(
+                f"--into {into!r}: {page} has no <!-- sweep-table {name} --> ... <!-- /sweep-table {name} --> markers"
+            )
         atomic_write_text(page, pattern.sub(lambda m: m.group(1) + text + m.group(2), body))
     click.echo(text, nl=False)
     if png_path:
-        plot_comparison(frames, png_path, yield_bits=yield_bits,
-                        command="chil sweep-table " + " ".join(f"--records {r}" for r in records))
+        plot_comparison(
+            frames,
+            png_path,
+            yield_bits=yield_bits,
+            command="chil sweep-table " + " ".join(f"--records {r}" for r in records),
+        )
 
 
 def _cell(column: str, value) -> str:

@@ -18,7 +18,30 @@ from .result import History, ProgramResult, Status
 from .stop import StopRule
 from .weights import read_weights
 
-__all__ = ["ChilOptimizer", "ChilState", "FastChil", "RunState", "drive", "safe_on_error", "InitResult", "initialise",
-           "LookupTable", "build_lut", "Ask", "StartHint", "OneRingModel", "build_model", "HealthConfig", "program",
-           "checked_target", "DEFAULT_METHOD", "METHODS", "get_method", "History", "ProgramResult", "Status",
-           "StopRule", "read_weights"]
+__all__ = [
+    "ChilOptimizer",
+    "ChilState",
+    "FastChil",
+    "RunState",
+    "drive",
+    "safe_on_error",
+    "InitResult",
+    "initialise",
+    "LookupTable",
+    "build_lut",
+    "Ask",
+    "StartHint",
+    "OneRingModel",
+    "build_model",
+    "HealthConfig",
+    "program",
+    "checked_target",
+    "DEFAULT_METHOD",
+    "METHODS",
+    "get_method",
+    "History",
+    "ProgramResult",
+    "Status",
+    "StopRule",
+    "read_weights",
+]

@@ -17,8 +17,9 @@ import numpy as np
 __all__ = ["fit_merged_rings"]
 
 
-def fit_merged_rings(grid, ell_row, heated, shifts_nm, mu_row_nm, positions, depths, members, *, fwhm_nm: float,
-                     ell_floor: float) -> np.ndarray:
+def fit_merged_rings(
+    grid, ell_row, heated, shifts_nm, mu_row_nm, positions, depths, members, *, fwhm_nm: float, ell_floor: float
+) -> np.ndarray:
     """Refined cold resonances (nm) of the rings ``members`` (column indices) of one row.
 
     ``ell_row`` (1 + 2 B, L): -ln T of the row in the cold and coded patterns; ``heated`` (2 B, cols);
@@ -34,8 +35,12 @@ def fit_merged_rings(grid, ell_row, heated, shifts_nm, mu_row_nm, positions, dep
     members = [int(m) for m in members if np.isfinite(pos[m])]
     if not members:
         return pos
-    shift = np.vstack([np.zeros(len(pos)), np.asarray(heated, float) * np.asarray(shifts_nm)[:, None]
-                       + np.asarray(mu_row_nm)[:, None]])  # (1 + 2 B, cols): each ring's shift per pattern
+    shift = np.vstack(
+        [
+            np.zeros(len(pos)),
+            np.asarray(heated, float) * np.asarray(shifts_nm)[:, None] + np.asarray(mu_row_nm)[:, None],
+        ]
+    )  # (1 + 2 B, cols): each ring's shift per pattern
     # the data: near every member, where it sits in each pattern
     half = 2.5 * fwhm_nm
     p_parts, k_parts = [], []
@@ -56,7 +61,7 @@ def fit_merged_rings(grid, ell_row, heated, shifts_nm, mu_row_nm, positions, dep
 
     def residual(x):
         c, a = pos[ring].copy(), dep[ring].copy()
-        c[free], a[free] = x[: len(members)], x[len(members):]
+        c[free], a[free] = x[: len(members)], x[len(members) :]
         u = 2.0 * (wl[None, :] - (c[:, None] + ring_shift)) / fwhm_nm
         model = -np.sum(np.log(np.clip(1.0 - a[:, None] / (1.0 + u**2), 1e-6, None)), axis=0)
         return np.minimum(model, ell_floor) - data
@@ -67,8 +72,13 @@ def fit_merged_rings(grid, ell_row, heated, shifts_nm, mu_row_nm, positions, dep
     x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
     del fixed
     try:
-        sol = least_squares(residual, x0, bounds=(lo, hi), max_nfev=60,
-                            x_scale=np.r_[np.full(len(members), fwhm_nm), np.full(len(members), 0.1)])
+        sol = least_squares(
+            residual,
+            x0,
+            bounds=(lo, hi),
+            max_nfev=60,
+            x_scale=np.r_[np.full(len(members), fwhm_nm), np.full(len(members), 0.1)],
+        )
     except ValueError:
         return pos
     if sol.status > 0 or sol.nfev >= 60:
@@ -86,8 +96,11 @@ def row_model_ell(grid, centres, depths, shifts, fsr_nm, fwhm_nm: float, ell_flo
         return out
     k = np.arange(-2, 3)
     fsr = np.nan_to_num(np.asarray(fsr_nm, float)[ok], nan=1e9)
-    pos = (np.asarray(centres)[ok][None, :, None] + np.asarray(shifts)[:, ok][:, :, None]
-           + k[None, None, :] * fsr[None, :, None])  # (P, n, k)
+    pos = (
+        np.asarray(centres)[ok][None, :, None]
+        + np.asarray(shifts)[:, ok][:, :, None]
+        + k[None, None, :] * fsr[None, :, None]
+    )  # (P, n, k)
     for p in range(len(shifts)):
         u = 2.0 * (grid[None, :] - pos[p].reshape(-1, 1)) / fwhm_nm
         a = np.repeat(np.asarray(depths)[ok], len(k))[:, None]
@@ -95,8 +108,9 @@ def row_model_ell(grid, centres, depths, shifts, fsr_nm, fwhm_nm: float, ell_flo
     return np.minimum(out, ell_floor)
 
 
-def find_missing_ring(grid, ell_row, shifts, centres, depths, fsr_nm, col: int, *, fwhm_nm: float,
-                      ell_floor: float) -> float:
+def find_missing_ring(
+    grid, ell_row, shifts, centres, depths, fsr_nm, col: int, *, fwhm_nm: float, ell_floor: float
+) -> float:
     """Where ring ``col`` of a row sits (nm, NaN if nowhere), from what its row's found rings leave
     unexplained: a ring at lambda0 adds absorption at lambda0 + ``shifts[p, col]`` in every pattern p,
     so the lower quartile over patterns of the unexplained -ln T at those places peaks at its cold resonance
@@ -104,8 +118,9 @@ def find_missing_ring(grid, ell_row, shifts, centres, depths, fsr_nm, col: int, 
     step = float(grid[1] - grid[0])
     known = np.array(centres, dtype=float)
     known[col] = np.nan
-    left = np.clip(np.asarray(ell_row) - row_model_ell(grid, known, depths, shifts, fsr_nm, fwhm_nm, ell_floor),
-                   0.0, None)  # (P, L)
+    left = np.clip(
+        np.asarray(ell_row) - row_model_ell(grid, known, depths, shifts, fsr_nm, fwhm_nm, ell_floor), 0.0, None
+    )  # (P, L)
     n = grid.size
     idx = np.arange(n)[None, :] + np.rint(np.asarray(shifts)[:, col] / step)[:, None].astype(int)
     inside = (idx >= 0) & (idx < n)

@@ -58,18 +58,23 @@ def model_rings_from_plan(plan: ChannelPlan, n: int = 4) -> list:
         dips = dips[np.isfinite(dips)]
         if dips.size:
             room[i, j] = float(np.min(np.abs(dips - plan.wavelengths_nm[j])))
-    ok = (plan.reachable & (rmap.confidence >= 0.5) & np.isfinite(plan.margin_nm) & (room > 3 * rmap.fwhm_nm)
-          & (plan.heat_nm > 0.3))
+    ok = (
+        plan.reachable
+        & (rmap.confidence >= 0.5)
+        & np.isfinite(plan.margin_nm)
+        & (room > 3 * rmap.fwhm_nm)
+        & (plan.heat_nm > 0.3)
+    )
     if not np.any(ok):
         return []
-    score = np.where(ok, np.minimum(plan.margin_nm, 0.5) + 0.2 * np.minimum(room, 1.0) + 0.2 * rmap.confidence,
-                     -np.inf)
+    score = np.where(ok, np.minimum(plan.margin_nm, 0.5) + 0.2 * np.minimum(room, 1.0) + 0.2 * rmap.confidence, -np.inf)
     order = np.argsort(score.ravel())[::-1][: int(np.sum(ok))][:n]
     return [tuple(int(v) for v in np.unravel_index(k, plan.shape)) for k in order]
 
 
-def model_from_identification(rmap: RingMap, *, depth: float | None = None, w_high: float = 0.9,
-                              p_switch_mA2: float = 20.0) -> OneRingModel:
+def model_from_identification(
+    rmap: RingMap, *, depth: float | None = None, w_high: float = 0.9, p_switch_mA2: float = 20.0
+) -> OneRingModel:
     """A one-ring model from what the identification measured (no ring of its own could be characterised):
     gamma = the median shift per mA^2, and the gradient range of a Lorentzian dip of the measured line
     width -- G_max = 2 x 0.6495 x A gamma / FWHM, G_min the slope where the left branch crosses ``w_high``."""
@@ -81,8 +86,13 @@ def model_from_identification(rmap: RingMap, *, depth: float | None = None, w_hi
     g_max = 2.0 * LORENTZ_MAX_SLOPE * a * gamma / rmap.fwhm_nm
     shape = LineShape(depth=a, fwhm_nm=rmap.fwhm_nm, gamma_nm_per_mA2=gamma)
     g_min = float(abs(shape.slope_per_mA2(w_high)))
-    return OneRingModel(gamma_nm_per_mA2=gamma, g_min_per_mA2=min(g_min, 0.5 * g_max), g_max_per_mA2=g_max,
-                        p_switch_mA2=p_switch_mA2, ring=(0, 0))
+    return OneRingModel(
+        gamma_nm_per_mA2=gamma,
+        g_min_per_mA2=min(g_min, 0.5 * g_max),
+        g_max_per_mA2=g_max,
+        p_switch_mA2=p_switch_mA2,
+        ring=(0, 0),
+    )
 
 
 def _consistent(model: OneRingModel, rmap: RingMap, tolerance: float) -> bool:
@@ -98,8 +108,9 @@ def _consistent(model: OneRingModel, rmap: RingMap, tolerance: float) -> bool:
     return not (np.isfinite(cold) and not 0.7 * cold <= width <= 1.3 * cold)
 
 
-def model_for_plan(chip: Chip, plan: ChannelPlan, prior: OneRingModel | None = None, *,
-                   tolerance: float = 0.15) -> tuple[OneRingModel, bool]:
+def model_for_plan(
+    chip: Chip, plan: ChannelPlan, prior: OneRingModel | None = None, *, tolerance: float = 0.15
+) -> tuple[OneRingModel, bool]:
     """The one-ring model to program with under ``plan`` (applied), and whether it was made here.
 
     ``prior`` is kept if it agrees with the identification (:func:`_consistent`); otherwise the rings
@@ -119,8 +130,9 @@ def model_for_plan(chip: Chip, plan: ChannelPlan, prior: OneRingModel | None = N
     return model_from_identification(rmap), True
 
 
-def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True, model_tolerance: float = 0.15,
-             **plan_options) -> BringUp:
+def bring_up(
+    chip: Chip, *, model: OneRingModel | None = None, tune: bool = True, model_tolerance: float = 0.15, **plan_options
+) -> BringUp:
     """Model, identification, plan and initialisation of ``chip`` (see the module docstring)."""
     start = chip.counters.snapshot()
     given = model is not None
@@ -131,8 +143,9 @@ def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True
         except (RuntimeError, ValueError):
             prior = None
     rmap = identify(chip, prior if prior is not None else OneRingModel.paper())
-    plan = make_plan(chip, prior if prior is not None else OneRingModel.paper(), ring_map=rmap, tune=tune,
-                     **plan_options)
+    plan = make_plan(
+        chip, prior if prior is not None else OneRingModel.paper(), ring_map=rmap, tune=tune, **plan_options
+    )
     if not plan.feasible:  # one misplaced ring can make a plan look impossible: check the doubtful ones
         from .verify import verify_rings
 
@@ -140,8 +153,9 @@ def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True
         cols = {j for _, j in bad}
         doubtful = bad + [tuple(int(v) for v in ij) for ij in np.argwhere(rmap.confidence < 0.5) if ij[1] in cols]
         checked = verify_rings(chip, rmap, doubtful)
-        again = make_plan(chip, prior if prior is not None else OneRingModel.paper(), ring_map=checked, tune=tune,
-                          **plan_options)
+        again = make_plan(
+            chip, prior if prior is not None else OneRingModel.paper(), ring_map=checked, tune=tune, **plan_options
+        )
         if len(again.unreachable_rings()) < len(bad):
             rmap, plan = checked, again
     apply_plan(chip, plan)
@@ -151,5 +165,6 @@ def bring_up(chip: Chip, *, model: OneRingModel | None = None, tune: bool = True
     if prior is None:  # only when a model was given, which it was not: keep mypy informed
         raise RuntimeError("no one-ring model")
     init = initialise(chip, prior, plan=plan)
-    return BringUp(model=prior, ring_map=rmap, plan=plan, init=init, calibration=chip.counters.since(start),
-                   model_rebuilt=rebuilt)
+    return BringUp(
+        model=prior, ring_map=rmap, plan=plan, init=init, calibration=chip.counters.since(start), model_rebuilt=rebuilt
+    )

@@ -69,14 +69,23 @@ class ChilOptimizer:
     name = "chil"
     one_shot = False
 
-    def __init__(self, model: OneRingModel, target, limits: ChipLimits, *, eta: float = 0.5,
-                 max_step_mA2: float | str | None = "linewidth"):
+    def __init__(
+        self,
+        model: OneRingModel,
+        target,
+        limits: ChipLimits,
+        *,
+        eta: float = 0.5,
+        max_step_mA2: float | str | None = "linewidth",
+    ):
         if not 0 < eta <= 1:
             raise ValueError(f"eta must be in (0, 1], got {eta}")
         if max_step_mA2 == "linewidth":  # one resonance linewidth in P, from the model's steepest slope
             max_step_mA2 = model.linewidth_mA2
         if max_step_mA2 is not None and not (np.isfinite(max_step_mA2) and float(max_step_mA2) > 0):
-            raise ValueError(f"max_step_mA2 must be a positive number of mA^2, 'linewidth' or None, got {max_step_mA2!r}")
+            raise ValueError(
+                f"max_step_mA2 must be a positive number of mA^2, 'linewidth' or None, got {max_step_mA2!r}"
+            )
         self.model, self.limits = model, limits
         self.target = np.asarray(target, dtype=float)
         self.eta = float(eta)
@@ -98,8 +107,15 @@ class ChilOptimizer:
         elif hint is not None and hint.slope_sign is not None:
             sign = np.broadcast_to(np.asarray(hint.slope_sign, dtype=float), p0.shape)
         right = np.zeros(p0.shape, bool) if sign is None else sign > 0
-        return ChilState(p_mA2=p0, p_prev=None, w_prev=None, grad=grad, right_branch=right,
-                         just_switched=np.zeros(p0.shape, bool), warm_sign=sign)
+        return ChilState(
+            p_mA2=p0,
+            p_prev=None,
+            w_prev=None,
+            grad=grad,
+            right_branch=right,
+            just_switched=np.zeros(p0.shape, bool),
+            warm_sign=sign,
+        )
 
     def ask(self, s: ChilState) -> Ask:
         expected = None if s.w_prev is None else s.w_prev + s.grad * (s.p_mA2 - s.p_prev)
@@ -110,8 +126,13 @@ class ChilOptimizer:
         usable = np.isfinite(w)
         err = np.where(usable, w - self.target, 0.0)
         if s.warm_sign is not None and s.p_prev is None:
-            grad = np.where(usable, self.shape.slope_per_mA2(w, sign=s.warm_sign, g_min_per_mA2=self.model.g_min_per_mA2,
-                                                             g_max_per_mA2=self.model.g_max_per_mA2), s.grad)
+            grad = np.where(
+                usable,
+                self.shape.slope_per_mA2(
+                    w, sign=s.warm_sign, g_min_per_mA2=self.model.g_min_per_mA2, g_max_per_mA2=self.model.g_max_per_mA2
+                ),
+                s.grad,
+            )
         else:
             grad = self._gradient(s, p, w, usable)
         p_next, right, switched = self._update(s, p, err, grad)

@@ -119,10 +119,24 @@ class CoupledChil:
     name = "chil-fast"
     one_shot = False
 
-    def __init__(self, model: OneRingModel, target, limits, *, eta: float = 1.0, floor_average: int = 16,
-                 average_from_bits: float = 0.0, first_margin_nm: float = 0.01, flip_min_nm: float = 0.005,
-                 coupling: str = "learned", gain_prior_linewidths: float = 0.15, gain_forget: float = 0.5,
-                 switch_margin_linewidths: float = 0.1, channels_nm=None, prior_coupling: Coupling | None = None):
+    def __init__(
+        self,
+        model: OneRingModel,
+        target,
+        limits,
+        *,
+        eta: float = 1.0,
+        floor_average: int = 16,
+        average_from_bits: float = 0.0,
+        first_margin_nm: float = 0.01,
+        flip_min_nm: float = 0.005,
+        coupling: str = "learned",
+        gain_prior_linewidths: float = 0.15,
+        gain_forget: float = 0.5,
+        switch_margin_linewidths: float = 0.1,
+        channels_nm=None,
+        prior_coupling: Coupling | None = None,
+    ):
         if not 0 < eta <= 1:
             raise ValueError(f"eta must be in (0, 1], got {eta}")
         if int(floor_average) < 1:
@@ -144,20 +158,29 @@ class CoupledChil:
         self.switch_margin_mA2 = float(switch_margin_linewidths) * self.shape.fwhm_mA2
         channels = None if channels_nm is None else np.asarray(channels_nm, dtype=float)
         if channels is not None and channels.shape != self.target.shape[-1:]:
-            raise ValueError(f"channels_nm has shape {channels.shape}; give one wavelength (nm) per column "
-                             f"({self.target.shape[-1]})")
+            raise ValueError(
+                f"channels_nm has shape {channels.shape}; give one wavelength (nm) per column ({self.target.shape[-1]})"
+            )
         self.channels_nm = channels
         rows, cols = self.target.shape[-2:]
         expected = Coupling.none((), (rows, cols), 1.0).coef.size
         if prior_coupling is not None and prior_coupling.coef.shape[-1] != expected:
-            raise ValueError(f"prior_coupling has {prior_coupling.coef.shape[-1]} coefficients; a {rows} x {cols} bank "
-                             "needs the operator of chil.control.coupling for its shape")
+            raise ValueError(
+                f"prior_coupling has {prior_coupling.coef.shape[-1]} coefficients; a {rows} x {cols} bank "
+                "needs the operator of chil.control.coupling for its shape"
+            )
         self.prior_coupling = prior_coupling
 
     @property
     def options(self) -> dict:
-        return {"eta": self.eta, "floor_average": self.floor_average, "average_from_bits": self.average_from_bits,
-                "coupling": self.coupling_mode, "fwhm_nm": self.shape.fwhm_nm, "tails": self.channels_nm is not None}
+        return {
+            "eta": self.eta,
+            "floor_average": self.floor_average,
+            "average_from_bits": self.average_from_bits,
+            "coupling": self.coupling_mode,
+            "fwhm_nm": self.shape.fwhm_nm,
+            "tails": self.channels_nm is not None,
+        }
 
     def row_shape(self, depth) -> RowShape:
         return RowShape.of(self.shape, depth, self.channels_nm)
@@ -174,12 +197,23 @@ class CoupledChil:
         g = self.model.gamma_nm_per_mA2
         hist = np.zeros(trials + (MEMORY,) + p0.shape[-2:])
         m1 = n_features(*p0.shape[-2:], coarse=is_coarse(*p0.shape[-2:])) + 1
-        return CoupledState(p_mA2=p0, hist_p=hist, hist_d=hist.copy(), hist_var=np.full(hist.shape, np.inf),
-                            n_hist=np.zeros(trials, int), depth=np.full(p0.shape, self.shape.depth), branch=branch,
-                            aim=branch.copy(), coupling=self._prior(trials, g),
-                            gains=np.full(p0.shape, g), gain_num=np.zeros(p0.shape), gain_den=np.zeros(p0.shape),
-                            normal_g=np.zeros(trials + (m1, m1)), normal_h=np.zeros(trials + (m1,)),
-                            branch_known=known)
+        return CoupledState(
+            p_mA2=p0,
+            hist_p=hist,
+            hist_d=hist.copy(),
+            hist_var=np.full(hist.shape, np.inf),
+            n_hist=np.zeros(trials, int),
+            depth=np.full(p0.shape, self.shape.depth),
+            branch=branch,
+            aim=branch.copy(),
+            coupling=self._prior(trials, g),
+            gains=np.full(p0.shape, g),
+            gain_num=np.zeros(p0.shape),
+            gain_den=np.zeros(p0.shape),
+            normal_g=np.zeros(trials + (m1, m1)),
+            normal_h=np.zeros(trials + (m1,)),
+            branch_known=known,
+        )
 
     def _prior(self, trials: tuple, gain: float) -> Coupling:
         none = Coupling.none(trials, self.target.shape[-2:], gain)
@@ -220,9 +254,19 @@ class CoupledChil:
         switched = aim != s.aim
         hist_var = s.hist_var.copy()
         hist_var[..., -1, :, :] = np.where(switched, np.inf, hist_var[..., -1, :, :])  # a switch is not a linear step
-        return dataclasses.replace(s, p_mA2=p + dp, hist_var=hist_var, branch=branch, aim=aim, coupling=coupling,
-                                   gains=gains, planned=planned, n_average=n_avg, expected=shape.weight(d_plan),
-                                   jump=np.any(switched, axis=(-2, -1)))
+        return dataclasses.replace(
+            s,
+            p_mA2=p + dp,
+            hist_var=hist_var,
+            branch=branch,
+            aim=aim,
+            coupling=coupling,
+            gains=gains,
+            planned=planned,
+            n_average=n_avg,
+            expected=shape.weight(d_plan),
+            jump=np.any(switched, axis=(-2, -1)),
+        )
 
     # ------------------------------------------------------------------ readings
     def _start(self, s: CoupledState, w, usable, first):
@@ -250,8 +294,13 @@ class CoupledChil:
         def push(h, x):
             return np.concatenate([h[..., 1:, :, :], x[..., None, :, :]], axis=-3)
 
-        return dataclasses.replace(s, hist_p=push(s.hist_p, p), hist_d=push(s.hist_d, d),
-                                   hist_var=push(s.hist_var, var), n_hist=np.minimum(s.n_hist + 1, MEMORY))
+        return dataclasses.replace(
+            s,
+            hist_p=push(s.hist_p, p),
+            hist_d=push(s.hist_d, d),
+            hist_var=push(s.hist_var, var),
+            n_hist=np.minimum(s.n_hist + 1, MEMORY),
+        )
 
     def _newest_pair(self, s: CoupledState) -> tuple:
         """(dP, dd, weight) of the last two iterates: dd the decrease of detuning (nm), weight 1 / its variance."""
@@ -276,11 +325,17 @@ class CoupledChil:
         if self.coupling_mode == "learned":
             ng, nh = normal_equations(*pair, coarse=coupling.coarse)
             s = dataclasses.replace(s, normal_g=s.normal_g + ng, normal_h=s.normal_h + nh)
-            coupling = solve_normal_equations(s.normal_g, s.normal_h, prior_gain=self.model.gamma_nm_per_mA2,
-                                              coarse=coupling.coarse, prior_coef=self._prior((), 1.0).coef)
+            coupling = solve_normal_equations(
+                s.normal_g,
+                s.normal_h,
+                prior_gain=self.model.gamma_nm_per_mA2,
+                coarse=coupling.coarse,
+                prior_coef=self._prior((), 1.0).coef,
+            )
         num, den = gain_sums(pair[0], pair[1], pair[2], coupling)
-        s = dataclasses.replace(s, gain_num=self.gain_forget * s.gain_num + num,
-                                gain_den=self.gain_forget * s.gain_den + den)
+        s = dataclasses.replace(
+            s, gain_num=self.gain_forget * s.gain_num + num, gain_den=self.gain_forget * s.gain_den + den
+        )
         return s, coupling, ring_gains(s.gain_num, s.gain_den, coupling, prior_mA2=self.gain_prior_mA2)
 
     @staticmethod
@@ -353,8 +408,10 @@ class CoupledChil:
         misfit = [np.abs(a * prev - b * d - planned) for a, b in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
         best = np.argmin(np.stack(misfit), axis=0)
         best_misfit = np.min(np.stack(misfit), axis=0)
-        sigma = np.sqrt(np.where(np.isfinite(var), var, 0.0) + np.where(np.isfinite(s.hist_var[..., -1, :, :]),
-                                                                        s.hist_var[..., -1, :, :], 0.0))
+        sigma = np.sqrt(
+            np.where(np.isfinite(var), var, 0.0)
+            + np.where(np.isfinite(s.hist_var[..., -1, :, :]), s.hist_var[..., -1, :, :], 0.0)
+        )
         has = (s.n_hist > 0)[..., None, None] & usable & np.isfinite(s.hist_var[..., -1, :, :])
         change = has & (misfit[0] - best_misfit > np.maximum(self.flip_min_nm, 3.0 * sigma))
         best = np.where(change, best, 0)
@@ -362,8 +419,9 @@ class CoupledChil:
         flip_prev = best >= 2
         hist_d = s.hist_d.copy()
         hist_d[..., -1, :, :] = np.where(flip_prev, -prev, prev)
-        hist_var = np.where(flip_prev[..., None, :, :] & (np.arange(MEMORY) < MEMORY - 1)[:, None, None],
-                            np.inf, s.hist_var)
+        hist_var = np.where(
+            flip_prev[..., None, :, :] & (np.arange(MEMORY) < MEMORY - 1)[:, None, None], np.inf, s.hist_var
+        )
         return dataclasses.replace(s, hist_d=hist_d, hist_var=hist_var), np.where(flip_now, -d, d)
 
     def _first_margin(self, d, d_target, first) -> np.ndarray:
@@ -377,5 +435,3 @@ class CoupledChil:
         """Rings held at P = 0 that need still more blue detuning aim at the right branch instead."""
         switch = (aim > 0) & (p <= 1e-9) & (d < d_target)
         return np.where(switch, -1.0, aim), np.where(switch, -np.abs(d_target), d_target)
-
-

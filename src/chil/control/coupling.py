@@ -37,8 +37,21 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft
 
-__all__ = ["NEAR_OFFSETS", "shell_radii", "n_features", "is_coarse", "coupling_features", "kernel_image", "Coupling",
-           "normal_equations", "solve_normal_equations", "fit_coupling", "gain_sums", "ring_gains", "solve_coupled"]
+__all__ = [
+    "NEAR_OFFSETS",
+    "shell_radii",
+    "n_features",
+    "is_coarse",
+    "coupling_features",
+    "kernel_image",
+    "Coupling",
+    "normal_equations",
+    "solve_normal_equations",
+    "fit_coupling",
+    "gain_sums",
+    "ring_gains",
+    "solve_coupled",
+]
 
 #: Symmetric nearest-neighbour offsets (row, col) on the grid, each with its own coefficient.
 NEAR_OFFSETS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -180,8 +193,11 @@ class Coupling:
     def none(cls, trials: tuple, shape: tuple, gain: float) -> Coupling:
         """No crosstalk known yet, for a bank of ``shape`` = (rows, cols)."""
         coarse = is_coarse(*shape)
-        return cls(coef=np.zeros(trials + (n_features(*shape, coarse=coarse),)), gain=np.full(trials, float(gain)),
-                   coarse=coarse)
+        return cls(
+            coef=np.zeros(trials + (n_features(*shape, coarse=coarse),)),
+            gain=np.full(trials, float(gain)),
+            coarse=coarse,
+        )
 
 
 def normal_equations(dp, dd, weight, *, coarse: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -195,8 +211,17 @@ def normal_equations(dp, dd, weight, *, coarse: bool) -> tuple[np.ndarray, np.nd
     return g, h
 
 
-def solve_normal_equations(g, h, *, prior_gain: float, coarse: bool, gain_sigma: float = 0.2,
-                           coef_sigma: float = 0.05, coef_max: float = 0.25, prior_coef=None) -> Coupling:
+def solve_normal_equations(
+    g,
+    h,
+    *,
+    prior_gain: float,
+    coarse: bool,
+    gain_sigma: float = 0.2,
+    coef_sigma: float = 0.05,
+    coef_max: float = 0.25,
+    prior_coef=None,
+) -> Coupling:
     """The coupling from summed normal equations and a Gaussian prior (see :func:`fit_coupling`);
     ``prior_coef`` (M,) centres the prior on a crosstalk known before (default 0)."""
     m1 = g.shape[-1]
@@ -254,8 +279,9 @@ def ring_gains(num, den, coupling: Coupling, *, prior_mA2: float, clip: tuple[fl
     return np.clip((num + prior_mA2**2 * a0) / (den + prior_mA2**2), clip[0] * a0, clip[1] * a0)
 
 
-def solve_coupled(rhs_nm, gains, coupling: Coupling, *, fixed=None, fixed_step=None, start=None, tol: float = 1e-2,
-                  max_iter: int = 40) -> np.ndarray:
+def solve_coupled(
+    rhs_nm, gains, coupling: Coupling, *, fixed=None, fixed_step=None, start=None, tol: float = 1e-2, max_iter: int = 40
+) -> np.ndarray:
     """The step x (mA^2) with gains * (x + K x) = ``rhs_nm`` on the free rings.
 
     ``fixed`` (mask) rings take ``fixed_step`` (default 0) and are left out of the equations; their

@@ -44,8 +44,9 @@ def lag_of_peak(a0, ab, lags) -> np.ndarray:
 
     n = a0.shape[-1]
     size = scipy.fft.next_fast_len(2 * n, real=True)
-    corr = scipy.fft.irfft(np.conj(scipy.fft.rfft(a0, size, axis=-1)) * scipy.fft.rfft(ab, size, axis=-1), size,
-                           axis=-1)
+    corr = scipy.fft.irfft(
+        np.conj(scipy.fft.rfft(a0, size, axis=-1)) * scipy.fft.rfft(ab, size, axis=-1), size, axis=-1
+    )
     lags = np.asarray(lags, dtype=int)
     score = corr[:, lags]
     i = np.argmax(score, axis=-1)
@@ -101,8 +102,9 @@ def measured_gain(ell, shifts_nm, step, *, low: float = 0.2, high: float = 6.0, 
         mu = lag_of_peak(l0, ell[1 + b], np.arange(0, max(3, int(mu_max[b] / step))))
         diff = ell[1 + b] - np.nan_to_num(_shifted(l0, -mu), nan=0.0)
         dep, arr = np.maximum(-diff, 0.0), np.maximum(diff, 0.0)
-        corr = scipy.fft.irfft(np.conj(scipy.fft.rfft(dep, size, axis=-1)) * scipy.fft.rfft(arr, size, axis=-1),
-                               size, axis=-1).sum(axis=0)
+        corr = scipy.fft.irfft(
+            np.conj(scipy.fft.rfft(dep, size, axis=-1)) * scipy.fft.rfft(arr, size, axis=-1), size, axis=-1
+        ).sum(axis=0)
         lags = g_axis * d
         ok = lags < n - 1
         total[ok] += np.interp(lags[ok], np.arange(size), corr) / max(float(np.sum(dep * dep)), 1e-12)
@@ -164,8 +166,11 @@ def _segments(key, inside, min_width: int, gap: int):
                 else:
                     merged.append(r)
             runs = merged
-        out += [(int(lo) + a, int(lo) + b, key_) for a, b, key_ in runs
-                if b - a >= min_width and int(lo) + a > 0 and int(lo) + b < len(key)]
+        out += [
+            (int(lo) + a, int(lo) + b, key_)
+            for a, b, key_ in runs
+            if b - a >= min_width and int(lo) + a > 0 and int(lo) + b < len(key)
+        ]
     return out
 
 
@@ -173,7 +178,7 @@ def _dip_centre(grid, t0_row, lo, hi) -> tuple[float, bool]:
     """Centre of the cold dip in [lo, hi): the minimum of the (lightly smoothed) transmission, refined by a
     parabola; and whether the minimum is the region's own (inside it, not at an edge it shares with a
     neighbouring ring's region)."""
-    seg = np.convolve(t0_row[max(lo - 2, 0):hi + 2], np.ones(5) / 5, mode="same")[lo - max(lo - 2, 0):][: hi - lo]
+    seg = np.convolve(t0_row[max(lo - 2, 0) : hi + 2], np.ones(5) / 5, mode="same")[lo - max(lo - 2, 0) :][: hi - lo]
     m = int(np.argmin(seg))
     own = 0 < m < hi - lo - 1
     shift = 0.0
@@ -197,8 +202,17 @@ def moved_dip_nm(grid, ell_b_row, predicted_nm, half_window_nm) -> float:
     return float(np.sum(grid[lo:hi] * w) / np.sum(w))
 
 
-def decode_rows(grid, spectra, heated, *, shifts_nm, fwhm_nm: float | None = None, min_level: float = 0.5,
-                clear: float = 0.3, mu_max_nm=None) -> dict:
+def decode_rows(
+    grid,
+    spectra,
+    heated,
+    *,
+    shifts_nm,
+    fwhm_nm: float | None = None,
+    min_level: float = 0.5,
+    clear: float = 0.3,
+    mu_max_nm=None,
+) -> dict:
     """Decode (1 + 2 B, rows, L) spectra into per-column resonance orders (see the module docstring).
 
     ``heated`` (2 B, cols) bool: columns heated in each coded pattern; ``shifts_nm`` (2 B,): the shift the
@@ -226,8 +240,9 @@ def decode_rows(grid, spectra, heated, *, shifts_nm, fwhm_nm: float | None = Non
     evidence, rel, mu = _evidence(ell, shifts, step, fwhm_nm)
     # (B, rows, L): +1 moved in the direct pattern, -1 in the complement, each pattern by its reliability
     rd, rc = rel[0::2], rel[1::2]
-    vote = np.where(rd + rc > 0, (rd * (2 * evidence[0::2] - 1) - rc * (2 * evidence[1::2] - 1))
-                    / np.maximum(rd + rc, 1e-9), 0.0)
+    vote = np.where(
+        rd + rc > 0, (rd * (2 * evidence[0::2] - 1) - rc * (2 * evidence[1::2] - 1)) / np.maximum(rd + rc, 1e-9), 0.0
+    )
     trust = (rd + rc) / 2.0
     n_bits = vote.shape[0]
     signs = np.where(heated[0::2].T, 1.0, -1.0)  # (cols, B): +1 where the column moves in the direct pattern
@@ -236,16 +251,24 @@ def decode_rows(grid, spectra, heated, *, shifts_nm, fwhm_nm: float | None = Non
     key = np.sum(((vote > 0) & ~unclear) * weight, axis=0) + np.sum(unclear * weight, axis=0) * (1 << n_bits)
     t0 = np.exp(-ell[0])
     min_width, gap = max(2, int(0.2 * fwhm_nm / step)), max(1, int(0.05 * fwhm_nm / step))
-    segs = [_row_segments(grid, t0[i], ell[0][i], vote[:, i], trust[:, i], key[i], ell[0][i] > min_level, min_width,
-                          gap, clear) for i in range(len(t0))]
+    segs = [
+        _row_segments(
+            grid, t0[i], ell[0][i], vote[:, i], trust[:, i], key[i], ell[0][i] > min_level, min_width, gap, clear
+        )
+        for i in range(len(t0))
+    ]
     found = [_assign_row(rs, signs) for rs in segs]
     fsr = _fsr_estimate(segs, found, signs, 10 * fwhm_nm)
     if not np.isfinite(fsr):  # no cleanly decoded ring showed two orders: the cold spectra's own period
         from .decode_refine import fsr_from_autocorrelation
 
         fsr = fsr_from_autocorrelation(ell[0], step, min_nm=10 * fwhm_nm)
-    rings = {"found": [[_ring(rs, f, signs[j], fsr, fwhm_nm, ell_max) if f is not None else None
-                        for j, f in enumerate(row)] for rs, row in zip(segs, found, strict=True)]}
+    rings = {
+        "found": [
+            [_ring(rs, f, signs[j], fsr, fwhm_nm, ell_max) if f is not None else None for j, f in enumerate(row)]
+            for rs, row in zip(segs, found, strict=True)
+        ]
+    }
     gain = refine_rings(grid, ell, heated, shifts, mu * step, rings, fwhm_nm=fwhm_nm, ell_max=ell_max, fsr=fsr)
     cols = heated.shape[1]
     n_max = max([len(r["orders"]) for row in rings["found"] for r in row if r] + [1])
@@ -261,9 +284,17 @@ def decode_rows(grid, spectra, heated, *, shifts_nm, fwhm_nm: float | None = Non
                 ring_gain[i, j] = r.get("gain", np.nan)
                 stayed[i, j] = r.get("stayed", np.nan)
     unassigned = _unexplained(segs, orders, fsr, fwhm_nm, ell_max)
-    return {"orders_nm": orders, "confidence": conf, "depth": depth, "stay_shift_nm": mu * step,
-            "gain": gain * g0, "ring_gain": ring_gain * g0, "stayed_nm": stayed, "unassigned_nm": unassigned,
-            "fwhm_nm": float(fwhm_nm)}
+    return {
+        "orders_nm": orders,
+        "confidence": conf,
+        "depth": depth,
+        "stay_shift_nm": mu * step,
+        "gain": gain * g0,
+        "ring_gain": ring_gain * g0,
+        "stayed_nm": stayed,
+        "unassigned_nm": unassigned,
+        "fwhm_nm": float(fwhm_nm),
+    }
 
 
 def _unexplained(segs, orders, fsr, fwhm_nm, ell_max) -> tuple:
@@ -274,8 +305,11 @@ def _unexplained(segs, orders, fsr, fwhm_nm, ell_max) -> tuple:
         known = orders[i][np.isfinite(orders[i])]
         if np.isfinite(fsr) and known.size:
             known = (known[:, None] + fsr * np.arange(-2, 3)[None, :]).ravel()
-        lost = [round(sg["pos"], 4) for sg in rs if sg["level"] >= 0.5 * ell_max
-                and (known.size == 0 or np.min(np.abs(known - sg["pos"])) > fwhm_nm)]
+        lost = [
+            round(sg["pos"], 4)
+            for sg in rs
+            if sg["level"] >= 0.5 * ell_max and (known.size == 0 or np.min(np.abs(known - sg["pos"])) > fwhm_nm)
+        ]
         out.append(tuple(lost))
     return tuple(out)
 
@@ -291,10 +325,18 @@ def _row_segments(grid, t0_row, l0_row, vote_row, trust_row, key_row, inside, mi
         v = np.sum(vote_row[:, lo:hi] * wt, axis=1) / np.maximum(np.sum(wt, axis=1), 1e-12)
         weight = np.sum(wt, axis=1) / np.sum(w)
         unclear = (np.abs(v) <= clear) | (weight < 0.25)
-        out.append({"pos": pos, "own": own, "level": float(np.max(w)), "vote": v, "weight": weight,
-                    "shared": bool(np.any(unclear)) or not own,
-                    "capacity": int(min(4, 1 + np.sum(unclear))) if own else 2,
-                    "still": bool(np.all(np.abs(v) <= clear) and np.all(weight >= 0.25))})
+        out.append(
+            {
+                "pos": pos,
+                "own": own,
+                "level": float(np.max(w)),
+                "vote": v,
+                "weight": weight,
+                "shared": bool(np.any(unclear)) or not own,
+                "capacity": int(min(4, 1 + np.sum(unclear))) if own else 2,
+                "still": bool(np.all(np.abs(v) <= clear) and np.all(weight >= 0.25)),
+            }
+        )
     return out
 
 
@@ -336,7 +378,7 @@ def _assign_row(segs, signs) -> list:
     while changed:
         changed = False
         missing = [j for j in range(cols) if out[j] is None]
-        options = [[j] for j in missing] + [[a, b] for n, a in enumerate(missing) for b in missing[n + 1:]]
+        options = [[j] for j in missing] + [[a, b] for n, a in enumerate(missing) for b in missing[n + 1 :]]
         best = None
         for new in options:
             for k, sg in enumerate(segs):
@@ -359,9 +401,14 @@ def _fsr_estimate(segs, found, signs, min_gap_nm: float) -> float:
         for j, k in enumerate(row):
             if k is None or rs[k]["shared"]:
                 continue
-            others = [abs(sg["pos"] - rs[k]["pos"]) for m, sg in enumerate(rs)
-                      if m != k and _agree(sg, signs[j]) > 0.8 and sg["level"] > 0.5 * rs[k]["level"]
-                      and abs(sg["pos"] - rs[k]["pos"]) > min_gap_nm]
+            others = [
+                abs(sg["pos"] - rs[k]["pos"])
+                for m, sg in enumerate(rs)
+                if m != k
+                and _agree(sg, signs[j]) > 0.8
+                and sg["level"] > 0.5 * rs[k]["level"]
+                and abs(sg["pos"] - rs[k]["pos"]) > min_gap_nm
+            ]
             if others:
                 gaps.append(min(others))
     return float(np.median(gaps)) if gaps else float("nan")
@@ -384,5 +431,10 @@ def _ring(rs, k, sign, fsr, fwhm_nm, ell_max) -> dict:
         orders += [pos for _, pos in best.values()]
     agree = _agree(sg, sign)
     conf = np.clip(sg["level"] / (0.5 * ell_max), 0, 1) * np.clip(agree / 0.7, 0, 1) * (0.5 if sg["shared"] else 1.0)
-    return {"orders": orders, "best": sg["pos"], "shared": sg["shared"], "confidence": float(conf),
-            "depth": float(1.0 - np.exp(-sg["level"])) if not sg["shared"] else float("nan")}
+    return {
+        "orders": orders,
+        "best": sg["pos"],
+        "shared": sg["shared"],
+        "confidence": float(conf),
+        "depth": float(1.0 - np.exp(-sg["level"])) if not sg["shared"] else float("nan"),
+    }

@@ -66,8 +66,11 @@ def _gain(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm) -> float:
     for i, row in enumerate(rings["found"]):
         for j, r in enumerate(row):
             if r and not r["shared"]:
-                mine = [(pos - r["best"] - mu_nm[b, i]) / d for b, d, pos in
-                        _moved(grid, ell, heated, shifts_nm, mu_nm, i, j, r["best"], 1.0, fwhm_nm) if np.isfinite(pos)]
+                mine = [
+                    (pos - r["best"] - mu_nm[b, i]) / d
+                    for b, d, pos in _moved(grid, ell, heated, shifts_nm, mu_nm, i, j, r["best"], 1.0, fwhm_nm)
+                    if np.isfinite(pos)
+                ]
                 if len(mine) >= 2:
                     r["gain"] = float(np.median(mine))
                 ratios += mine
@@ -92,8 +95,18 @@ def _fit_shared(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_max) ->
                 group = grown
             if all(row[j].get("fitted") for j in group):
                 continue
-            new = fit_merged_rings(grid, ell[:, i], heated, shifts_nm, mu_nm[:, i], pos, depths, sorted(group),
-                                   fwhm_nm=fwhm_nm, ell_floor=ell_max)
+            new = fit_merged_rings(
+                grid,
+                ell[:, i],
+                heated,
+                shifts_nm,
+                mu_nm[:, i],
+                pos,
+                depths,
+                sorted(group),
+                fwhm_nm=fwhm_nm,
+                ell_floor=ell_max,
+            )
             for j in group:
                 r = row[j]
                 r["orders"] = [float(new[j]) if o == r["best"] else o for o in r["orders"]]
@@ -101,8 +114,7 @@ def _fit_shared(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_max) ->
                 pos[j] = new[j]
 
 
-def _check_assignments(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_max, fsr,
-                       below: float = 0.6) -> None:
+def _check_assignments(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_max, fsr, below: float = 0.6) -> None:
     """Rings decoded with confidence below ``below``: a likelihood check against the row's forward model
     (:func:`chil.control.blobfit.reassign_row`); a ring that moves is refitted with its neighbours."""
     from .blobfit import fit_merged_rings, reassign_row
@@ -116,12 +128,14 @@ def _check_assignments(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_
         depths = np.array([r["depth"] if r else np.nan for r in row])
         typical = float(np.nanmedian(depths)) if np.any(np.isfinite(depths)) else 0.95
         depths = np.clip(np.where(np.isfinite(depths), depths, typical), 0.3, 0.999)
-        new, moved = reassign_row(grid, ell[:, i], shift, pos, depths, np.full(len(row), fsr), check,
-                                  fwhm_nm=fwhm_nm, ell_floor=ell_max)
+        new, moved = reassign_row(
+            grid, ell[:, i], shift, pos, depths, np.full(len(row), fsr), check, fwhm_nm=fwhm_nm, ell_floor=ell_max
+        )
         for j in np.flatnonzero(moved):
             group = sorted({int(j)} | {int(m) for m in np.flatnonzero(np.abs(new - new[j]) < 2 * fwhm_nm)})
-            fitted = fit_merged_rings(grid, ell[:, i], heated, shifts_nm, mu_nm[:, i], new, depths, group,
-                                      fwhm_nm=fwhm_nm, ell_floor=ell_max)
+            fitted = fit_merged_rings(
+                grid, ell[:, i], heated, shifts_nm, mu_nm[:, i], new, depths, group, fwhm_nm=fwhm_nm, ell_floor=ell_max
+            )
             for m in group:
                 r = row[m]
                 r["orders"] = [float(fitted[m]) if o == r["best"] else o for o in r["orders"]]
@@ -144,16 +158,31 @@ def _find_missing(grid, ell, heated, shifts_nm, mu_nm, rings, fwhm_nm, ell_max, 
         fsr_row = np.full(len(row), fsr if np.isfinite(fsr) else np.nan)
         for j in missing:
             pos = np.array([r["best"] if r else np.nan for r in row])
-            lam = find_missing_ring(grid, ell[:, i], shift, pos, np.where(np.isfinite(depths), depths, typical),
-                                    fsr_row, j, fwhm_nm=fwhm_nm, ell_floor=ell_max)
+            lam = find_missing_ring(
+                grid,
+                ell[:, i],
+                shift,
+                pos,
+                np.where(np.isfinite(depths), depths, typical),
+                fsr_row,
+                j,
+                fwhm_nm=fwhm_nm,
+                ell_floor=ell_max,
+            )
             if not np.isfinite(lam):
                 continue
             pos[j], depths[j] = lam, typical
             group = sorted({j} | {int(m) for m in np.flatnonzero(np.abs(pos - lam) < 2 * fwhm_nm)})
-            new = fit_merged_rings(grid, ell[:, i], heated, shifts_nm, mu_nm[:, i], pos, depths, group,
-                                   fwhm_nm=fwhm_nm, ell_floor=ell_max)
-            row[j] = {"orders": [float(new[j])], "best": float(new[j]), "shared": True, "confidence": 0.3,
-                      "depth": typical}
+            new = fit_merged_rings(
+                grid, ell[:, i], heated, shifts_nm, mu_nm[:, i], pos, depths, group, fwhm_nm=fwhm_nm, ell_floor=ell_max
+            )
+            row[j] = {
+                "orders": [float(new[j])],
+                "best": float(new[j]),
+                "shared": True,
+                "confidence": 0.3,
+                "depth": typical,
+            }
             for m in group:
                 if m != j and row[m]:
                     row[m]["orders"] = [float(new[m]) if o == row[m]["best"] else o for o in row[m]["orders"]]
@@ -168,8 +197,12 @@ def _refine_positions(grid, ell, heated, shifts_nm, mu_nm, rings, gain, fwhm_nm)
         for j, r in enumerate(row):
             if not (r and r["shared"]):
                 continue
-            est = np.array([pos - mu_nm[b, i] - gain * d for b, d, pos in
-                            _moved(grid, ell, heated, shifts_nm, mu_nm, i, j, r["best"], gain, 2 * fwhm_nm)])
+            est = np.array(
+                [
+                    pos - mu_nm[b, i] - gain * d
+                    for b, d, pos in _moved(grid, ell, heated, shifts_nm, mu_nm, i, j, r["best"], gain, 2 * fwhm_nm)
+                ]
+            )
             est = est[np.isfinite(est)]
             if est.size >= 2:
                 centre = float(np.median(est))
@@ -196,8 +229,9 @@ def measured_gain_wide(ell, shifts_nm, step, *, low: float = 0.05, high: float =
     for b, d_nm in enumerate(np.asarray(shifts_nm, dtype=float)):
         diff = ell[1 + b] - l0
         dep, arr = np.maximum(-diff, 0.0), np.maximum(diff, 0.0)
-        corr = scipy.fft.irfft(np.conj(scipy.fft.rfft(dep, size, axis=-1)) * scipy.fft.rfft(arr, size, axis=-1),
-                               size, axis=-1).sum(axis=0)
+        corr = scipy.fft.irfft(
+            np.conj(scipy.fft.rfft(dep, size, axis=-1)) * scipy.fft.rfft(arr, size, axis=-1), size, axis=-1
+        ).sum(axis=0)
         lags = g_axis * d_nm / step
         ok = (lags < 0.6 * n) & (lags >= 1.0)
         total[ok] += np.interp(lags[ok], np.arange(size), corr) / max(float(np.sum(dep * dep)), 1e-12)

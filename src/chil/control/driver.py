@@ -18,8 +18,9 @@ method's rule:
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -81,23 +82,50 @@ class RunState:
     method_state: Any = None
     monitor_state: Any = None
 
-    def stopped(self, status: Status) -> "RunState":
+    def stopped(self, status: Status) -> RunState:
         """Every running trial ended with ``status``."""
-        return dataclasses.replace(self, status=set_status(self.status, self.active, status),
-                                   active=np.zeros_like(self.active))
+        return dataclasses.replace(
+            self, status=set_status(self.status, self.active, status), active=np.zeros_like(self.active)
+        )
 
 
 def _start(p0, trials) -> RunState:
-    return RunState(k=0, p_mA2=p0, active=np.ones(trials, bool), status=np.full(trials, None, dtype=object),
-                    iterations=np.zeros(trials, int), best_rmse=np.full(trials, np.inf),
-                    since_best=np.zeros(trials, int), best_p=p0, best_w=np.full(p0.shape, np.nan))
+    return RunState(
+        k=0,
+        p_mA2=p0,
+        active=np.ones(trials, bool),
+        status=np.full(trials, None, dtype=object),
+        iterations=np.zeros(trials, int),
+        best_rmse=np.full(trials, np.inf),
+        since_best=np.zeros(trials, int),
+        best_p=p0,
+        best_w=np.full(p0.shape, np.nan),
+    )
 
 
-def drive(chip: Chip, method: Method, target, *, model: OneRingModel, p0_mA2=None, stop: StopRule = StopRule(),
-          health_config: HealthConfig | None = HealthConfig(), callback: Callable[[RunState], Any] | None = None,
-          n_average: int | None = None, w0=None, hint: StartHint | None = None, verify: bool = True,
-          calibration: Counters | None = None, requested_bits: float = 9.0,
-          ruled_out: frozenset = frozenset()) -> ProgramResult:
+#: Defaults of :func:`drive` (frozen: shared safely).
+DEFAULT_STOP = StopRule()
+DEFAULT_HEALTH = HealthConfig()
+
+
+def drive(
+    chip: Chip,
+    method: Method,
+    target,
+    *,
+    model: OneRingModel,
+    p0_mA2=None,
+    stop: StopRule = DEFAULT_STOP,
+    health_config: HealthConfig | None = DEFAULT_HEALTH,
+    callback: Callable[[RunState], Any] | None = None,
+    n_average: int | None = None,
+    w0=None,
+    hint: StartHint | None = None,
+    verify: bool = True,
+    calibration: Counters | None = None,
+    requested_bits: float = 9.0,
+    ruled_out: frozenset = frozenset(),
+) -> ProgramResult:
     """Run ``method`` on ``chip`` towards ``target`` (already checked, control shape) from ``p0_mA2``.
 
     ``ruled_out``: (row, col) of rings a channel plan found out of reach before the run; a trial whose
@@ -114,10 +142,15 @@ def drive(chip: Chip, method: Method, target, *, model: OneRingModel, p0_mA2=Non
     if not np.all(np.isfinite(p0)):
         raise ValueError("initial controls p0_mA2 contain NaN or inf; give finite P = I^2 in mA^2")
     p0 = chip.limits.clip(np.broadcast_to(p0, chip.control_shape))
-    monitor = HealthMonitor(health_config or HealthConfig(checks=False), g_min_per_mA2=model.g_min_per_mA2,
-                            limits=chip.limits, target=target)
-    rs = dataclasses.replace(_start(p0, chip.batch_shape), method_state=method.init(p0, hint=hint),
-                             monitor_state=monitor.init(p0))
+    monitor = HealthMonitor(
+        health_config or HealthConfig(checks=False),
+        g_min_per_mA2=model.g_min_per_mA2,
+        limits=chip.limits,
+        target=target,
+    )
+    rs = dataclasses.replace(
+        _start(p0, chip.batch_shape), method_state=method.init(p0, hint=hint), monitor_state=monitor.init(p0)
+    )
     start = chip.counters.snapshot()
     timeout, final = None, None
     with safe_on_error(chip):
@@ -135,12 +168,26 @@ def drive(chip: Chip, method: Method, target, *, model: OneRingModel, p0_mA2=Non
                 raise
             timeout, rs = e, rs.stopped(Status.FAULT)
             chip.safe_state()
-    res = _result(method, monitor, rs, target, model=model, chip=chip, counters=chip.counters.since(start),
-                  calibration=calibration, final=final, requested_bits=requested_bits, stop=stop,
-                  ruled_out=ruled_out)
+    res = _result(
+        method,
+        monitor,
+        rs,
+        target,
+        model=model,
+        chip=chip,
+        counters=chip.counters.since(start),
+        calibration=calibration,
+        final=final,
+        requested_bits=requested_bits,
+        stop=stop,
+        ruled_out=ruled_out,
+    )
     if timeout is not None:
-        res = dataclasses.replace(res, message=f"{res.message}; instrument timeout after iteration {len(res.history) - 1}: "
-                                               f"{timeout}; heaters set to their safe state")
+        res = dataclasses.replace(
+            res,
+            message=f"{res.message}; instrument timeout after iteration {len(res.history) - 1}: "
+            f"{timeout}; heaters set to their safe state",
+        )
     return res
 
 
@@ -169,8 +216,9 @@ def _loop(chip, method, monitor, progress: list, target, stop, callback, n_avera
             n_avg = n_average if n_average is not None else ask.n_average  # the caller's choice wins
             w = read_weights(chip, columns=ask.columns, n_average=n_avg)
         if ask.probe:
-            rs = dataclasses.replace(rs, method_state=select_trials(rs.active, method.tell(rs.method_state, p, w),
-                                                                    rs.method_state))
+            rs = dataclasses.replace(
+                rs, method_state=select_trials(rs.active, method.tell(rs.method_state, p, w), rs.method_state)
+            )
             continue
         rs = _iterate(method, monitor, rs, p, w, ask, target, stop, chip.counters.since(start).bench_time_s)
         rs = dataclasses.replace(rs, n_average=n_average if n_average is not None else ask.n_average)
@@ -195,11 +243,19 @@ def _out_of_time(rs: RunState, ask, n_average, stop: StopRule, elapsed_s: float)
 
 def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, bench_time_s: float) -> RunState:
     """One iterate: health check, history, stop rule, tell."""
-    ms, w_clean, usable, counted, suspect = monitor.observe(rs.monitor_state, p, w, active=rs.active,
-                                                            expected=ask.expected, jump=ask.jump)
+    ms, w_clean, usable, counted, suspect = monitor.observe(
+        rs.monitor_state, p, w, active=rs.active, expected=ask.expected, jump=ask.jump
+    )
     r = health.masked_rmse(w_clean, target, counted)
-    status = stop_status(stop, rmse=r, best_rmse=rs.best_rmse, since_best=rs.since_best, k=rs.k,
-                         bench_time_s=bench_time_s, time_per_iteration_s=bench_time_s - rs.time_prev_s)
+    status = stop_status(
+        stop,
+        rmse=r,
+        best_rmse=rs.best_rmse,
+        since_best=rs.since_best,
+        k=rs.k,
+        bench_time_s=bench_time_s,
+        time_per_iteration_s=bench_time_s - rs.time_prev_s,
+    )
     if method.one_shot:
         status = set_status(status, True, Status.ONE_SHOT)
     status = set_status(status, suspect & (status == Status.NO_PROGRESS), None)  # verify the suspicion first
@@ -216,25 +272,53 @@ def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, b
     settle_p = np.where(ms.fault == health.NO_RESPONSE, ms.p0, settle_p)  # a dead ring goes back to its start
     hold = ~rs.active[..., None, None]
     return dataclasses.replace(
-        rs, k=rs.k + 1, active=rs.active & ~stopping, status=np.where(stopping, status, rs.status).astype(object),
+        rs,
+        k=rs.k + 1,
+        active=rs.active & ~stopping,
+        status=np.where(stopping, status, rs.status).astype(object),
         iterations=np.where(rs.active, rs.k, rs.iterations),
         p_mA2=np.where(hold, rs.p_mA2, np.where(stopping[..., None, None], settle_p, p)),
         best_rmse=np.where(rs.active & improved, r, rs.best_rmse),
         since_best=np.where(suspect, rs.since_best, np.where(improved, 0, rs.since_best + 1)),
-        best_p=np.where(hold, rs.best_p, best_p), best_w=np.where(hold, rs.best_w, np.where(reached, w_clean, best_w)),
-        time_prev_s=bench_time_s, cycle_s=bench_time_s - rs.time_prev_s, method_state=select_trials(rs.active & ~suspect, told, rs.method_state),
-        monitor_state=ms, history_p=rs.history_p + (p.copy(),), history_w=rs.history_w + (w_clean.copy(),),
-        history_rmse=rs.history_rmse + (r,), history_counted=rs.history_counted + (counted,),
-        history_usable=rs.history_usable + (usable,))
+        best_p=np.where(hold, rs.best_p, best_p),
+        best_w=np.where(hold, rs.best_w, np.where(reached, w_clean, best_w)),
+        time_prev_s=bench_time_s,
+        cycle_s=bench_time_s - rs.time_prev_s,
+        method_state=select_trials(rs.active & ~suspect, told, rs.method_state),
+        monitor_state=ms,
+        history_p=rs.history_p + (p.copy(),),
+        history_w=rs.history_w + (w_clean.copy(),),
+        history_rmse=rs.history_rmse + (r,),
+        history_counted=rs.history_counted + (counted,),
+        history_usable=rs.history_usable + (usable,),
+    )
 
 
-def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip, counters, calibration, final,
-            requested_bits, stop, ruled_out: frozenset = frozenset()) -> ProgramResult:
+def _result(
+    method,
+    monitor: HealthMonitor,
+    rs: RunState,
+    target,
+    *,
+    model,
+    chip,
+    counters,
+    calibration,
+    final,
+    requested_bits,
+    stop,
+    ruled_out: frozenset = frozenset(),
+) -> ProgramResult:
     """Statuses (FAULT > INFEASIBLE > the stop rule's), flags, diagnosis and message of a finished run."""
     if not rs.history_w:
         raise ValueError("no iteration has been measured yet")
-    hist = History(np.stack(rs.history_p), np.stack(rs.history_w), np.stack(rs.history_rmse),
-                   healthy=np.stack(rs.history_counted), usable=np.stack(rs.history_usable))
+    hist = History(
+        np.stack(rs.history_p),
+        np.stack(rs.history_w),
+        np.stack(rs.history_rmse),
+        healthy=np.stack(rs.history_counted),
+        usable=np.stack(rs.history_usable),
+    )
     ms = rs.monitor_state
     status = set_status(rs.status, rs.status == None, Status.STOPPED)  # noqa: E711
     if final is None:  # no verification reading: the weights of the iterate the final controls came from
@@ -243,11 +327,23 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
     flagged = monitor.flagged(ms)
     healthy = monitor.counted(ms)
     res = ProgramResult(
-        method=method.name, status=Status.STOPPED, message="", target=np.asarray(target), p_mA2=rs.p_mA2,
-        weights=np.asarray(final, dtype=float), history=hist, iterations=np.asarray(rs.iterations), counters=counters,
-        calibration=calibration or Counters(), trial_status=tuple(status.ravel()), flagged_rings=flagged,
-        options={**getattr(method, "options", {}), **dataclasses.asdict(stop)}, healthy=healthy,
-        common_mode=tuple(ms.events), requested_bits=float(requested_bits))
+        method=method.name,
+        status=Status.STOPPED,
+        message="",
+        target=np.asarray(target),
+        p_mA2=rs.p_mA2,
+        weights=np.asarray(final, dtype=float),
+        history=hist,
+        iterations=np.asarray(rs.iterations),
+        counters=counters,
+        calibration=calibration or Counters(),
+        trial_status=tuple(status.ravel()),
+        flagged_rings=flagged,
+        options={**getattr(method, "options", {}), **dataclasses.asdict(stop)},
+        healthy=healthy,
+        common_mode=tuple(ms.events),
+        requested_bits=float(requested_bits),
+    )
     infeasible: tuple = ()
     if not method.one_shot:  # a one-shot method's single reading says nothing about reachability
         report = diagnose(res, model, chip.limits, weight_tolerance=monitor.config.weight_tolerance)
@@ -257,19 +353,31 @@ def _result(method, monitor: HealthMonitor, rs: RunState, target, *, model, chip
             flagged[d.index] = f"{d.reason.value}; {d.detail}"
         for d in infeasible:
             healthy[d.index] = False
-    status = _label(status, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out,
-                    n_rings=int(np.prod(res.target.shape[-2:])),
-                    missed=np.sum(np.abs(res.weights - res.target) > monitor.config.unreached_error, axis=(-2, -1)))
+    status = _label(
+        status,
+        hardware=monitor.flagged(ms),
+        infeasible=infeasible,
+        ruled_out=ruled_out,
+        n_rings=int(np.prod(res.target.shape[-2:])),
+        missed=np.sum(np.abs(res.weights - res.target) > monitor.config.unreached_error, axis=(-2, -1)),
+    )
     _flag_missed(res, flagged, healthy, monitor.config.unreached_error)
     ts = tuple(status.ravel())
     summary = summary_status(ts)
-    res = dataclasses.replace(res, status=summary, trial_status=ts, flagged_rings=flagged, healthy=healthy,
-                              infeasible=tuple(d.as_dict() for d in infeasible))
+    res = dataclasses.replace(
+        res,
+        status=summary,
+        trial_status=ts,
+        flagged_rings=flagged,
+        healthy=healthy,
+        infeasible=tuple(d.as_dict() for d in infeasible),
+    )
     return dataclasses.replace(res, message=compose_message(res, monitor.config))
 
 
-def _label(status, *, hardware: dict, infeasible: tuple, n_rings: int, missed,
-           ruled_out: frozenset = frozenset()) -> np.ndarray:
+def _label(
+    status, *, hardware: dict, infeasible: tuple, n_rings: int, missed, ruled_out: frozenset = frozenset()
+) -> np.ndarray:
     """FAULT for a trial with hardware-flagged rings, INFEASIBLE for one with rings out of reach.
 
     When a trial has both, the more numerous decides: a ring that does not respond because its
@@ -296,6 +404,9 @@ def _flag_missed(res: ProgramResult, flagged: dict, healthy, error: float) -> No
     missed = healthy & (np.abs(res.weights - res.target) > error)
     for idx in np.argwhere(missed):
         ring = tuple(int(i) for i in idx)
-        flagged.setdefault(ring, f"missed its target: |error| = {abs(res.weights[ring] - res.target[ring]):.3g} when "
-                                 f"the run stopped (> {error:g})")
+        flagged.setdefault(
+            ring,
+            f"missed its target: |error| = {abs(res.weights[ring] - res.target[ring]):.3g} when "
+            f"the run stopped (> {error:g})",
+        )
         healthy[ring] = False

@@ -68,8 +68,18 @@ class FastChil:
     name = "chil-lineshape"
     one_shot = False
 
-    def __init__(self, model: OneRingModel, target, limits, *, eta: float = 0.9, floor_average: int = 16,
-                 average_from_bits: float = 8.0, first_margin_nm: float = 0.05, flip_min_nm: float = 0.005):
+    def __init__(
+        self,
+        model: OneRingModel,
+        target,
+        limits,
+        *,
+        eta: float = 0.9,
+        floor_average: int = 16,
+        average_from_bits: float = 8.0,
+        first_margin_nm: float = 0.05,
+        flip_min_nm: float = 0.005,
+    ):
         if not 0 < eta <= 1:
             raise ValueError(f"eta must be in (0, 1], got {eta}")
         if int(floor_average) < 1:
@@ -82,8 +92,12 @@ class FastChil:
 
     @property
     def options(self) -> dict:
-        return {"eta": self.eta, "floor_average": self.floor_average, "average_from_bits": self.average_from_bits,
-                "fwhm_nm": self.shape.fwhm_nm}
+        return {
+            "eta": self.eta,
+            "floor_average": self.floor_average,
+            "average_from_bits": self.average_from_bits,
+            "fwhm_nm": self.shape.fwhm_nm,
+        }
 
     def detuning_nm(self, w) -> np.ndarray:
         """Distance (nm) of the resonance blue of the laser that gives weight ``w`` on the left branch."""
@@ -92,11 +106,19 @@ class FastChil:
     def init(self, p0_mA2, *, hint: StartHint | None = None) -> FastState:
         p0 = self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, dtype=float), self.target.shape))
         branch = np.ones(p0.shape)
-        known = hint is not None and hint.slope_sign is not None
-        if known:  # dW/dP < 0 on the left branch (+1 here)
-            branch = np.where(np.broadcast_to(hint.slope_sign, p0.shape) > 0, -1.0, 1.0)
-        return FastState(p_mA2=p0, p_prev=None, d_prev=None, slope=np.full(p0.shape, self.model.gamma_nm_per_mA2),
-                         branch=branch, aim=branch.copy(), branch_known=known)
+        sign = None if hint is None else hint.slope_sign
+        known = sign is not None
+        if sign is not None:  # dW/dP < 0 on the left branch (+1 here)
+            branch = np.where(np.broadcast_to(sign, p0.shape) > 0, -1.0, 1.0)
+        return FastState(
+            p_mA2=p0,
+            p_prev=None,
+            d_prev=None,
+            slope=np.full(p0.shape, self.model.gamma_nm_per_mA2),
+            branch=branch,
+            aim=branch.copy(),
+            branch_known=known,
+        )
 
     def ask(self, s: FastState) -> Ask:
         return Ask(p_mA2=s.p_mA2, n_average=s.n_average, expected=s.expected, jump=s.jump)
@@ -122,9 +144,18 @@ class FastChil:
             err = np.where(usable, w - self.target, np.nan)
             bits = bits_from_rmse(np.sqrt(np.nanmean(err**2, axis=(-2, -1))))
         n_avg = self.floor_average if np.any(bits >= self.average_from_bits) else s.n_average
-        return FastState(p_mA2=p_next, p_prev=p, d_prev=d, slope=slope, branch=branch, aim=aim, n_average=n_avg,
-                         expected=self.shape.weight(d_plan), jump=np.any(aim != s.aim, axis=(-2, -1)),
-                         branch_known=s.branch_known)
+        return FastState(
+            p_mA2=p_next,
+            p_prev=p,
+            d_prev=d,
+            slope=slope,
+            branch=branch,
+            aim=aim,
+            n_average=n_avg,
+            expected=self.shape.weight(d_plan),
+            jump=np.any(aim != s.aim, axis=(-2, -1)),
+            branch_known=s.branch_known,
+        )
 
     def _secant(self, s: FastState, p, d, usable):
         """Per-ring slope d delta / dP (nm/mA^2) from the last two iterates, and branch flips.
@@ -143,8 +174,9 @@ class FastChil:
         ok = (np.abs(dp) > 0.05) & usable
         with np.errstate(divide="ignore", invalid="ignore"):
             s_new = np.where(ok, (s.d_prev - d) / np.where(ok, dp, 1.0), s.slope)
-        flip = (ok & (g * np.abs(dp) > self.flip_min_nm) & (s_new < -0.25 * g)
-                & (np.abs(s.d_prev - d) > self.flip_min_nm))
+        flip = (
+            ok & (g * np.abs(dp) > self.flip_min_nm) & (s_new < -0.25 * g) & (np.abs(s.d_prev - d) > self.flip_min_nm)
+        )
         slope = np.clip(np.nan_to_num(np.where(flip, s.slope, s_new), nan=g), 0.5 * g, 2.0 * g)
         return np.where(flip, -s.branch, s.branch), np.where(flip, -d, d), slope
 

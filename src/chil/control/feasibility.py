@@ -43,11 +43,15 @@ class Reason(enum.Enum):
     POWER_BUDGET = "total heater power budget reached: the resonance cannot be red-shifted far enough"
     PAST_LASER = "weight unreachable at zero current: the resonance has passed the laser (chip too warm)"
     ABOVE_MAX_WEIGHT = "target above the highest weight measured on either branch of the tuning curve"
-    OFF_RESONANCE = ("resonance lost: the weight stayed at its off-resonance level while P moved over a line width, "
-                     "so the resonance sits several line widths from the laser (beyond the heater range, or the chip's "
-                     "temperature moved); re-initialise the chip")
-    NOT_CONVERGED = ("held at a limit, but the run measured weights closer to the target away from it: the "
-                     "target is reachable and the controller did not converge (not a feasibility limit)")
+    OFF_RESONANCE = (
+        "resonance lost: the weight stayed at its off-resonance level while P moved over a line width, "
+        "so the resonance sits several line widths from the laser (beyond the heater range, or the chip's "
+        "temperature moved); re-initialise the chip"
+    )
+    NOT_CONVERGED = (
+        "held at a limit, but the run measured weights closer to the target away from it: the "
+        "target is reachable and the controller did not converge (not a feasibility limit)"
+    )
 
 
 @dataclass(frozen=True)
@@ -62,8 +66,14 @@ class RingDiagnosis:
     detail: str
 
     def as_dict(self) -> dict:
-        return {"index": list(self.index), "reason": self.reason.name, "target": self.target, "weight": self.weight,
-                "p_mA2": self.p_mA2, "detail": self.detail}
+        return {
+            "index": list(self.index),
+            "reason": self.reason.name,
+            "target": self.target,
+            "weight": self.weight,
+            "p_mA2": self.p_mA2,
+            "detail": self.detail,
+        }
 
 
 @dataclass(frozen=True)
@@ -90,8 +100,9 @@ def line_width_nm(model: OneRingModel) -> float:
     return LineShape.from_model(model, full_depth=True).fwhm_nm
 
 
-def diagnose(result: ProgramResult, model: OneRingModel, limits: ChipLimits, *,
-             weight_tolerance: float = 0.01) -> FeasibilityReport:
+def diagnose(
+    result: ProgramResult, model: OneRingModel, limits: ChipLimits, *, weight_tolerance: float = 0.01
+) -> FeasibilityReport:
     """Find the rings whose error exceeds ``weight_tolerance`` while held at a limit, and say why.
 
     A ring is judged where the run ended, or, if it ended away from every limit, at the
@@ -119,15 +130,35 @@ def diagnose(result: ProgramResult, model: OneRingModel, limits: ChipLimits, *,
     rings = []
     for idx in map(tuple, np.argwhere(in_error & (at_max | at_zero | budget))):
         hist = (slice(None),) + idx
-        rings.append(_one_ring(idx, p[hist], w[hist], float(target[idx]), int(k_judge[(0,) + idx]), at_max[idx],
-                               at_zero[idx], budget[idx], shape, weight_tolerance))
+        rings.append(
+            _one_ring(
+                idx,
+                p[hist],
+                w[hist],
+                float(target[idx]),
+                int(k_judge[(0,) + idx]),
+                at_max[idx],
+                at_zero[idx],
+                budget[idx],
+                shape,
+                weight_tolerance,
+            )
+        )
     judged = {d.index for d in rings}
     for idx in map(tuple, np.argwhere(in_error & _off_resonance(p, w, shape))):
         if idx not in judged:
             hist = (slice(None),) + idx
-            rings.append(RingDiagnosis(idx, Reason.OFF_RESONANCE, float(target[idx]), float(w[hist][-1]),
-                                       float(p[hist][-1]), f"weight >= {OFF_RESONANCE_WEIGHT} at the last readings while "
-                                       f"P moved over more than the line width ({shape.fwhm_mA2:.1f} mA^2)"))
+            rings.append(
+                RingDiagnosis(
+                    idx,
+                    Reason.OFF_RESONANCE,
+                    float(target[idx]),
+                    float(w[hist][-1]),
+                    float(p[hist][-1]),
+                    f"weight >= {OFF_RESONANCE_WEIGHT} at the last readings while "
+                    f"P moved over more than the line width ({shape.fwhm_mA2:.1f} mA^2)",
+                )
+            )
     feasible = np.ones(p_end.shape[:-2], bool)
     for d in rings:
         if d.reason is not Reason.NOT_CONVERGED:
@@ -158,21 +189,40 @@ def _one_ring(idx, p_hist, w_hist, target, k_judge, at_max, at_zero, budget, sha
     better = (w_hist < w_end - tol) if w_end > target else (w_hist > w_end + tol)
     if np.any(away & better):
         k = int(np.argmin(np.abs(np.where(away & better, w_hist, np.inf) - target)))
-        return RingDiagnosis(ring, Reason.NOT_CONVERGED, target, float(w_hist[k]), p_end,
-                             f"held at P = {p_end:.2f} mA^2 with weight {w_end:.4f}, but measured {w_hist[k]:.4f} "
-                             f"at P = {p_hist[k]:.2f} mA^2 (target {target:.4f})")
+        return RingDiagnosis(
+            ring,
+            Reason.NOT_CONVERGED,
+            target,
+            float(w_hist[k]),
+            p_end,
+            f"held at P = {p_end:.2f} mA^2 with weight {w_end:.4f}, but measured {w_hist[k]:.4f} "
+            f"at P = {p_hist[k]:.2f} mA^2 (target {target:.4f})",
+        )
     if w_end < target:
         best = float(np.max(w_hist))
-        return RingDiagnosis(ring, Reason.ABOVE_MAX_WEIGHT, target, best, p_end,
-                             f"target {target:.4f} > highest measured weight {best:.4f} (both branches tried)")
+        return RingDiagnosis(
+            ring,
+            Reason.ABOVE_MAX_WEIGHT,
+            target,
+            best,
+            p_end,
+            f"target {target:.4f} > highest measured weight {best:.4f} (both branches tried)",
+        )
     if at_zero:
         near0 = p_hist <= 1e-9
         w0 = float(np.min(w_hist[near0]))
         shift = float(shape.detuning_nm(w0))
-        return RingDiagnosis(ring, Reason.PAST_LASER, target, w0, p_end,
-                             f"weight at P = 0 is {w0:.4f} > target {target:.4f} and heating raises it: resonance "
-                             f"about {shift:.3f} nm red of the laser (model line width {shape.fwhm_nm:.3f} nm)")
+        return RingDiagnosis(
+            ring,
+            Reason.PAST_LASER,
+            target,
+            w0,
+            p_end,
+            f"weight at P = 0 is {w0:.4f} > target {target:.4f} and heating raises it: resonance "
+            f"about {shift:.3f} nm red of the laser (model line width {shape.fwhm_nm:.3f} nm)",
+        )
     reason = Reason.HEATER_LIMIT if at_max else Reason.POWER_BUDGET
     limit = f"P = {p_end:.2f} mA^2" + (" (current limit)" if at_max else " (bank power budget)")
-    return RingDiagnosis(ring, reason, target, w_end, p_end,
-                         f"weight {w_end:.4f} > target {target:.4f} at {limit}: more heating needed")
+    return RingDiagnosis(
+        ring, reason, target, w_end, p_end, f"weight {w_end:.4f} > target {target:.4f} at {limit}: more heating needed"
+    )

@@ -11,15 +11,26 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["HEALTHY", "NO_RESPONSE", "BAD_READINGS", "CONSTANT_READING", "DARK_CHANNEL", "FAULT_REASONS",
-           "usable_readings", "no_response", "common_mode_factor", "coupling_factor", "masked_rmse"]
+__all__ = [
+    "HEALTHY",
+    "NO_RESPONSE",
+    "BAD_READINGS",
+    "CONSTANT_READING",
+    "DARK_CHANNEL",
+    "FAULT_REASONS",
+    "usable_readings",
+    "no_response",
+    "common_mode_factor",
+    "coupling_factor",
+    "masked_rmse",
+]
 
 HEALTHY, NO_RESPONSE, BAD_READINGS, CONSTANT_READING, DARK_CHANNEL = 0, 1, 2, 3, 4
 
 #: Human-readable reason of each fault code (the ``{}`` fields are filled per ring).
 FAULT_REASONS = {
     NO_RESPONSE: "no response: weight stayed within {w_range:.3g} while P moved over {p_range:.3g} mA^2 "
-                 "(open-circuit or stuck heater); P returned to its initial value",
+    "(open-circuit or stuck heater); P returned to its initial value",
     BAD_READINGS: "bad readings: {n} consecutive NaN/inf readings (detector fault); P held",
     CONSTANT_READING: "frozen reading: stuck at w = {w:.4g} while P moved (saturated detector?); P held",
     DARK_CHANNEL: "dark channel: laser channel {col} dark for {n} consecutive readings (laser dropout); P held",
@@ -61,8 +72,9 @@ def _nanmedian(x, axis: int) -> np.ndarray:
     return np.where(n > 0, 0.5 * (lo + hi), np.nan)
 
 
-def common_mode_factor(w, w_pred, eligible, *, threshold: float, min_rows: int,
-                       spread: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def common_mode_factor(
+    w, w_pred, eligible, *, threshold: float, min_rows: int, spread: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-trial, per-column factor by which every reading of a laser channel changed at once (1: no change).
 
     ``w_pred`` is the controller's linear prediction of this iteration's weights. A common-mode

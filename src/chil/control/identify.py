@@ -123,31 +123,54 @@ class RingMap:
         return [tuple(int(v) for v in ij) for ij in np.argwhere(~(self.confidence >= threshold))]
 
     def as_dict(self) -> dict:
-        return {"lambda0_nm": self.lambda0_nm, "orders_nm": self.orders_nm, "fsr_nm": self.fsr_nm,
-                "fsr_estimate_nm": self.fsr_estimate_nm, "confidence": self.confidence, "depth": self.depth,
-                "shift_per_mA2_nm": self.shift_per_mA2_nm, "crosstalk_fraction": self.crosstalk_fraction,
-                "probe_mA2": self.probe_mA2, "fwhm_nm": self.fwhm_nm, "cold_fwhm_nm": self.cold_fwhm_nm,
-                "ring_shift_per_mA2_nm": self.ring_shift_per_mA2_nm,
-                "ring_crosstalk_fraction": self.ring_crosstalk_fraction,
-                "channel_wavelengths_nm": self.channel_wavelengths_nm,
-                "window_nm": list(self.window_nm), "unassigned_nm": [list(u) for u in self.unassigned_nm],
-                "counters": self.counters.as_dict()}
+        return {
+            "lambda0_nm": self.lambda0_nm,
+            "orders_nm": self.orders_nm,
+            "fsr_nm": self.fsr_nm,
+            "fsr_estimate_nm": self.fsr_estimate_nm,
+            "confidence": self.confidence,
+            "depth": self.depth,
+            "shift_per_mA2_nm": self.shift_per_mA2_nm,
+            "crosstalk_fraction": self.crosstalk_fraction,
+            "probe_mA2": self.probe_mA2,
+            "fwhm_nm": self.fwhm_nm,
+            "cold_fwhm_nm": self.cold_fwhm_nm,
+            "ring_shift_per_mA2_nm": self.ring_shift_per_mA2_nm,
+            "ring_crosstalk_fraction": self.ring_crosstalk_fraction,
+            "channel_wavelengths_nm": self.channel_wavelengths_nm,
+            "window_nm": list(self.window_nm),
+            "unassigned_nm": [list(u) for u in self.unassigned_nm],
+            "counters": self.counters.as_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> RingMap:
         arr = lambda k: np.asarray(d[k], dtype=float)  # noqa: E731
         c = d.get("counters", {})
-        return cls(lambda0_nm=arr("lambda0_nm"), orders_nm=arr("orders_nm"), fsr_nm=arr("fsr_nm"),
-                   fsr_estimate_nm=float(d["fsr_estimate_nm"] if d["fsr_estimate_nm"] is not None else np.nan),
-                   confidence=arr("confidence"), depth=arr("depth"), shift_per_mA2_nm=float(d["shift_per_mA2_nm"]),
-                   crosstalk_fraction=float(d["crosstalk_fraction"]), probe_mA2=float(d["probe_mA2"]),
-                   fwhm_nm=float(d["fwhm_nm"]), cold_fwhm_nm=float(d.get("cold_fwhm_nm", d["fwhm_nm"])),
-                   ring_shift_per_mA2_nm=arr("ring_shift_per_mA2_nm"),
-                   ring_crosstalk_fraction=arr("ring_crosstalk_fraction"),
-                   channel_wavelengths_nm=arr("channel_wavelengths_nm"), window_nm=tuple(d["window_nm"]),
-                   unassigned_nm=tuple(tuple(u) for u in d.get("unassigned_nm", ())),
-                   counters=Counters(int(c.get("readings", 0)), int(c.get("spectra", 0)),
-                                     int(c.get("control_updates", 0)), float(c.get("bench_time_s", 0.0))))
+        return cls(
+            lambda0_nm=arr("lambda0_nm"),
+            orders_nm=arr("orders_nm"),
+            fsr_nm=arr("fsr_nm"),
+            fsr_estimate_nm=float(d["fsr_estimate_nm"] if d["fsr_estimate_nm"] is not None else np.nan),
+            confidence=arr("confidence"),
+            depth=arr("depth"),
+            shift_per_mA2_nm=float(d["shift_per_mA2_nm"]),
+            crosstalk_fraction=float(d["crosstalk_fraction"]),
+            probe_mA2=float(d["probe_mA2"]),
+            fwhm_nm=float(d["fwhm_nm"]),
+            cold_fwhm_nm=float(d.get("cold_fwhm_nm", d["fwhm_nm"])),
+            ring_shift_per_mA2_nm=arr("ring_shift_per_mA2_nm"),
+            ring_crosstalk_fraction=arr("ring_crosstalk_fraction"),
+            channel_wavelengths_nm=arr("channel_wavelengths_nm"),
+            window_nm=tuple(d["window_nm"]),
+            unassigned_nm=tuple(tuple(u) for u in d.get("unassigned_nm", ())),
+            counters=Counters(
+                int(c.get("readings", 0)),
+                int(c.get("spectra", 0)),
+                int(c.get("control_updates", 0)),
+                float(c.get("bench_time_s", 0.0)),
+            ),
+        )
 
 
 def column_codes(cols: int) -> np.ndarray:
@@ -191,8 +214,9 @@ def _first_trial(spectra) -> np.ndarray:
     return s if s.ndim == 2 else s.reshape(s.shape[0], -1, s.shape[-1])[:, 0]
 
 
-def identify(chip: Chip, model: OneRingModel, *, grid=None, shift_nm: float | None = None,
-             margin_nm: float | None = None) -> RingMap:
+def identify(
+    chip: Chip, model: OneRingModel, *, grid=None, shift_nm: float | None = None, margin_nm: float | None = None
+) -> RingMap:
     """Identify every ring's cold resonance with 2 B + 1 multi-row sweeps (see the module docstring).
 
     ``shift_nm``: the red shift the direct probes give a heated ring (default: chosen after the cold
@@ -214,8 +238,12 @@ def identify(chip: Chip, model: OneRingModel, *, grid=None, shift_nm: float | No
     fwhm = cold_linewidth_nm(grid, spectra[0])
     by_width = fwhm / shape.fwhm_mA2 if np.isfinite(fwhm) else gamma
     per_mA2 = float(np.sqrt(gamma * by_width))
-    d1, ratio = choose_shifts(log_absorption(spectra)[0][0], float(grid[1] - grid[0]),
-                              fwhm if np.isfinite(fwhm) else shape.fwhm_nm, shift_nm=shift_nm)
+    d1, ratio = choose_shifts(
+        log_absorption(spectra)[0][0],
+        float(grid[1] - grid[0]),
+        fwhm if np.isfinite(fwhm) else shape.fwhm_nm,
+        shift_nm=shift_nm,
+    )
     p_cap = 0.8 * float(np.min(chip.limits.p_max_mA2))
     probe = min(d1 / per_mA2, p_cap / ratio)
     patterns, probes = probe_patterns(chip.cols, probe, ratio=ratio)
@@ -226,10 +254,25 @@ def identify(chip: Chip, model: OneRingModel, *, grid=None, shift_nm: float | No
         spectra.append(_first_trial(chip.read_spectra(grid)))
         p_total.append(float(np.sum(p.reshape(-1, chip.rows, chip.cols)[0])))
     chip.set_controls(np.zeros(chip.control_shape))
-    decoded = decode_rows(grid, np.asarray(spectra), patterns[1:] > 0, shifts_nm=per_mA2 * probes, fwhm_nm=fwhm,
-                          mu_max_nm=0.6 * np.maximum(gamma, by_width) * probes)
-    return _ring_map(decoded, grid, chip, gamma=per_mA2, probe=probe, patterns=patterns[1:],
-                     p_total=np.asarray(p_total), counters=chip.counters.since(start), fwhm_mA2=shape.fwhm_mA2)
+    decoded = decode_rows(
+        grid,
+        np.asarray(spectra),
+        patterns[1:] > 0,
+        shifts_nm=per_mA2 * probes,
+        fwhm_nm=fwhm,
+        mu_max_nm=0.6 * np.maximum(gamma, by_width) * probes,
+    )
+    return _ring_map(
+        decoded,
+        grid,
+        chip,
+        gamma=per_mA2,
+        probe=probe,
+        patterns=patterns[1:],
+        p_total=np.asarray(p_total),
+        counters=chip.counters.since(start),
+        fwhm_mA2=shape.fwhm_mA2,
+    )
 
 
 def choose_shifts(l0_rows, step_nm: float, fwhm_nm: float, *, shift_nm: float | None = None) -> tuple[float, float]:
@@ -268,8 +311,9 @@ def probe_patterns(cols: int, probe_mA2: float, *, ratio: float = COMPLEMENT_RAT
     return np.asarray(rows), np.asarray(probes)
 
 
-def _ring_map(decoded: dict, grid, chip: Chip, *, gamma, probe, patterns, p_total, counters,
-              fwhm_mA2: float) -> RingMap:
+def _ring_map(
+    decoded: dict, grid, chip: Chip, *, gamma, probe, patterns, p_total, counters, fwhm_mA2: float
+) -> RingMap:
     orders = decoded["orders_nm"]
     ch = np.asarray(chip.channel_wavelengths_nm, dtype=float)
     with np.errstate(invalid="ignore"):
@@ -290,17 +334,31 @@ def _ring_map(decoded: dict, grid, chip: Chip, *, gamma, probe, patterns, p_tota
     if np.isfinite(cold) and not 0.7 * cold <= line_width <= 1.3 * cold:  # the model's slope is off
         line_width = cold
     has_stay = np.asarray([np.any(c == 0) for c in patterns])
-    xt = (float(np.median(stay[has_stay] / (shift_per_mA2 * p_total[has_stay, None]))) if np.any(has_stay)
-          else float("nan"))
+    xt = (
+        float(np.median(stay[has_stay] / (shift_per_mA2 * p_total[has_stay, None])))
+        if np.any(has_stay)
+        else float("nan")
+    )
     own = np.asarray(decoded["stayed_nm"]) / (shift_per_mA2 * p_total[None, None, :])  # (rows, cols, 2 B)
     enough = np.sum(np.isfinite(own), -1) >= 2
     ring_xt = np.full(own.shape[:2], np.nan)
     ring_xt[enough] = np.nanmedian(own[enough], axis=-1)
-    return RingMap(lambda0_nm=lam0, orders_nm=orders, fsr_nm=fsr, fsr_estimate_nm=fsr_est,
-                   confidence=decoded["confidence"], depth=decoded["depth"],
-                   shift_per_mA2_nm=shift_per_mA2, crosstalk_fraction=xt,
-                   probe_mA2=float(probe), fwhm_nm=line_width, cold_fwhm_nm=cold, channel_wavelengths_nm=ch.copy(),
-                   ring_shift_per_mA2_nm=np.asarray(decoded["ring_gain"]) * gamma,
-                   ring_crosstalk_fraction=ring_xt,
-                   window_nm=(float(grid[0]), float(grid[-1])),
-                   unassigned_nm=decoded["unassigned_nm"], counters=counters)
+    return RingMap(
+        lambda0_nm=lam0,
+        orders_nm=orders,
+        fsr_nm=fsr,
+        fsr_estimate_nm=fsr_est,
+        confidence=decoded["confidence"],
+        depth=decoded["depth"],
+        shift_per_mA2_nm=shift_per_mA2,
+        crosstalk_fraction=xt,
+        probe_mA2=float(probe),
+        fwhm_nm=line_width,
+        cold_fwhm_nm=cold,
+        channel_wavelengths_nm=ch.copy(),
+        ring_shift_per_mA2_nm=np.asarray(decoded["ring_gain"]) * gamma,
+        ring_crosstalk_fraction=ring_xt,
+        window_nm=(float(grid[0]), float(grid[-1])),
+        unassigned_nm=decoded["unassigned_nm"],
+        counters=counters,
+    )

@@ -86,7 +86,7 @@ def assign_resonances(dips: np.ndarray, lasers: np.ndarray, widths_nm: np.ndarra
         dips = np.insert(dips, k, dips[k])
         widths = np.insert(widths, k, widths[k] / 2)
         widths[k + 1] = widths[k]
-    runs = [dips[k:k + n] for k in range(len(dips) - n + 1)]
+    runs = [dips[k : k + n] for k in range(len(dips) - n + 1)]
     spread = [np.ptp(lasers - r) for r in runs]
     return runs[int(np.argmin(spread))]
 
@@ -115,16 +115,31 @@ def _spectral_correction(chip: Chip, p, gamma, grid) -> tuple[np.ndarray, float]
     return p + offset / gamma, float(np.max(np.abs(offset)))
 
 
-def initialise(chip: Chip, model: OneRingModel, *, spectral_rounds: int = 4, spectral_tolerance_nm: float = 0.02,
-               max_iterations: int = 20, eta: float = 0.5, plan=None) -> InitResult:
+def initialise(
+    chip: Chip,
+    model: OneRingModel,
+    *,
+    spectral_rounds: int = 4,
+    spectral_tolerance_nm: float = 0.02,
+    max_iterations: int = 20,
+    eta: float = 0.5,
+    plan=None,
+) -> InitResult:
     """Find initialisation controls that put every ring on its laser (W = 0).
 
     ``plan``: a :class:`chil.control.plan.ChannelPlan` already applied to the chip
     (``apply_plan``); every ring then starts from its identified resonance (:func:`initialise_planned`).
     """
     if plan is not None:
-        return initialise_planned(chip, model, plan, rounds=spectral_rounds, tolerance_nm=spectral_tolerance_nm,
-                                  max_iterations=max_iterations, eta=eta)
+        return initialise_planned(
+            chip,
+            model,
+            plan,
+            rounds=spectral_rounds,
+            tolerance_nm=spectral_tolerance_nm,
+            max_iterations=max_iterations,
+            eta=eta,
+        )
     start = chip.counters.snapshot()
     grid = _grid(chip)
     lam0, cold = zero_current_resonances(chip, grid)
@@ -136,34 +151,58 @@ def initialise(chip: Chip, model: OneRingModel, *, spectral_rounds: int = 4, spe
         p = chip.limits.clip(p)
         if worst_nm < spectral_tolerance_nm:
             break
-    return align_to_lasers(chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start,
-                           max_iterations=max_iterations, eta=eta, patience=6)
+    return align_to_lasers(
+        chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=6
+    )
 
 
-def align_to_lasers(chip: Chip, model: OneRingModel, p0_mA2, *, lam0, grid, cold, start, max_iterations: int,
-                    eta: float, patience: int) -> InitResult:
+def align_to_lasers(
+    chip: Chip, model: OneRingModel, p0_mA2, *, lam0, grid, cold, start, max_iterations: int, eta: float, patience: int
+) -> InitResult:
     """Last step of every initialisation: the paper's ChiL with target W = 0 from ``p0_mA2``, then the
     aligned spectra (Supplementary 5: the paper's rule, whatever method programs the chip later)."""
     target = np.zeros(chip.control_shape)
-    align = drive(chip, ChilOptimizer(model, target, chip.limits, eta=eta), target, model=model, p0_mA2=p0_mA2,
-                  stop=StopRule(max_iterations=max_iterations, patience=patience))
+    align = drive(
+        chip,
+        ChilOptimizer(model, target, chip.limits, eta=eta),
+        target,
+        model=model,
+        p0_mA2=p0_mA2,
+        stop=StopRule(max_iterations=max_iterations, patience=patience),
+    )
     if not np.array_equal(chip.controls(), align.p_mA2):
         chip.set_controls(align.p_mA2)
     aligned = _row_spectra(chip, grid)
-    return InitResult(p_mA2=align.p_mA2, lambda0_nm=lam0, chil=align, wavelength_nm=grid, spectra_cold=cold,
-                      spectra_aligned=aligned, counters=chip.counters.since(start))
+    return InitResult(
+        p_mA2=align.p_mA2,
+        lambda0_nm=lam0,
+        chil=align,
+        wavelength_nm=grid,
+        spectra_cold=cold,
+        spectra_aligned=aligned,
+        counters=chip.counters.since(start),
+    )
 
 
 def _track(grid, spectra, predicted_nm, window_nm):
     """Each ring's dip: the dip of its row nearest to its predicted resonance (NaN if none within the window,
     one number or one per ring, nm)."""
     window = np.broadcast_to(np.asarray(window_nm, dtype=float), np.shape(predicted_nm))
-    return np.stack([nearest_dips(find_dips(grid, s), predicted_nm[i], window_nm=window[i])
-                     for i, s in enumerate(spectra)])
+    return np.stack(
+        [nearest_dips(find_dips(grid, s), predicted_nm[i], window_nm=window[i]) for i, s in enumerate(spectra)]
+    )
 
 
-def initialise_tracked(chip: Chip, model: OneRingModel, *, rounds: int = 4, damping: float = 0.7,
-                       window_nm: float = 0.3, max_iterations: int = 15, eta: float = 0.5) -> InitResult:
+def initialise_tracked(
+    chip: Chip,
+    model: OneRingModel,
+    *,
+    rounds: int = 4,
+    damping: float = 0.7,
+    window_nm: float = 0.3,
+    max_iterations: int = 15,
+    eta: float = 0.5,
+) -> InitResult:
     """Initialisation for banks where crosstalk heating is large (big dies), through the chip interface.
 
     Like the paper's procedure (cold spectra, P = (laser - lambda0) / gamma, ChiL to W = 0) but
@@ -193,8 +232,9 @@ def initialise_tracked(chip: Chip, model: OneRingModel, *, rounds: int = 4, damp
         res = np.where(np.isfinite(dips), dips, res_prev + gain * gamma * dp_flat)
         p_prev, res_prev = p, res
         p = chip.limits.clip(p + damping * (lasers - res) / (gain * gamma))
-    return align_to_lasers(chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start,
-                           max_iterations=max_iterations, eta=eta, patience=4)
+    return align_to_lasers(
+        chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=4
+    )
 
 
 def with_crosstalk(b_mA2, fraction) -> np.ndarray:
@@ -206,9 +246,18 @@ def with_crosstalk(b_mA2, fraction) -> np.ndarray:
     return (b - k * total) / (1.0 - k)
 
 
-def initialise_planned(chip: Chip, model: OneRingModel, plan, *, rounds: int = 4, tolerance_nm: float = 0.02,
-                       damping: float = 0.85, window_nm: float | None = None, max_iterations: int = 20,
-                       eta: float = 0.5) -> InitResult:
+def initialise_planned(
+    chip: Chip,
+    model: OneRingModel,
+    plan,
+    *,
+    rounds: int = 4,
+    tolerance_nm: float = 0.02,
+    damping: float = 0.85,
+    window_nm: float | None = None,
+    max_iterations: int = 20,
+    eta: float = 0.5,
+) -> InitResult:
     """Initialisation from a channel plan: every ring from its own identified resonance, never by assignment.
 
     1. One cold sweep: the dip nearest each ring's planned cold resonance (the order the plan uses)
@@ -221,19 +270,25 @@ def initialise_planned(chip: Chip, model: OneRingModel, plan, *, rounds: int = 4
        their limit; rings it could not identify stay at P = 0.
     """
     if plan.shape != (chip.rows, chip.cols):
-        raise ValueError(f"the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; this chip is "
-                         f"{chip.rows} x {chip.cols}")
+        raise ValueError(
+            f"the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; this chip is {chip.rows} x {chip.cols}"
+        )
     lasers = np.asarray(chip.channel_wavelengths_nm, dtype=float)
     if not np.allclose(lasers, plan.wavelengths_nm, atol=1e-3):
-        raise ValueError(f"the chip's channels {np.round(lasers, 4).tolist()} nm are not the plan's "
-                         f"{np.round(plan.wavelengths_nm, 4).tolist()} nm; apply it first "
-                         "(chil.control.plan.apply_plan(chip, plan))")
+        raise ValueError(
+            f"the chip's channels {np.round(lasers, 4).tolist()} nm are not the plan's "
+            f"{np.round(plan.wavelengths_nm, 4).tolist()} nm; apply it first "
+            "(chil.control.plan.apply_plan(chip, plan))"
+        )
     start = chip.counters.snapshot()
     rmap = plan.ring_map
     slope = rmap.ring_shift_nm_per_mA2() if np.isfinite(rmap.shift_per_mA2_nm) else model.gamma_nm_per_mA2
     # a first step may miss by the uncertainty of the ring's tuning efficiency: follow within that too
-    window = (np.maximum(2.0 * rmap.fwhm_nm, rmap.fwhm_nm + 0.08 * np.nan_to_num(np.abs(plan.heat_nm)))
-              if window_nm is None else float(window_nm))
+    window = (
+        np.maximum(2.0 * rmap.fwhm_nm, rmap.fwhm_nm + 0.08 * np.nan_to_num(np.abs(plan.heat_nm)))
+        if window_nm is None
+        else float(window_nm)
+    )
     planned = np.asarray(plan.cold_nm, dtype=float)
     known = np.isfinite(planned)
     lo = min(float(np.min(planned[known])) - 0.3 if np.any(known) else lasers[0], lasers[0] - 1.5)
@@ -262,5 +317,15 @@ def initialise_planned(chip: Chip, model: OneRingModel, plan, *, rounds: int = 4
         if np.max(np.abs(offset)) < tolerance_nm:
             break
         p = np.where(known, np.clip(p + damping * with_crosstalk(offset / (gain * slope), k), 0.0, p_max), 0.0)
-    return align_to_lasers(chip, model, chip.limits.clip(np.broadcast_to(p, chip.control_shape)), lam0=lam0,
-                           grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=6)
+    return align_to_lasers(
+        chip,
+        model,
+        chip.limits.clip(np.broadcast_to(p, chip.control_shape)),
+        lam0=lam0,
+        grid=grid,
+        cold=cold,
+        start=start,
+        max_iterations=max_iterations,
+        eta=eta,
+        patience=6,
+    )

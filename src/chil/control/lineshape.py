@@ -22,8 +22,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LORENTZ_MAX_SLOPE", "LineShape", "SCAN_BLUE_NM", "SCAN_RED_NM", "SCAN_STEP_NM", "scan_grid",
-           "reachable_range"]
+__all__ = [
+    "LORENTZ_MAX_SLOPE",
+    "LineShape",
+    "SCAN_BLUE_NM",
+    "SCAN_RED_NM",
+    "SCAN_STEP_NM",
+    "scan_grid",
+    "reachable_range",
+]
 
 #: max over u of 2u / (1 + u^2)^2 (at u = 1 / sqrt 3): the slope maximum of a unit Lorentzian dip.
 LORENTZ_MAX_SLOPE = 0.6495190528383290
@@ -34,8 +41,9 @@ LORENTZ_MAX_SLOPE = 0.6495190528383290
 SCAN_BLUE_NM, SCAN_RED_NM, SCAN_STEP_NM = 1.5, 0.8, 0.002
 
 
-def scan_grid(wavelengths_nm, *, blue_nm: float = SCAN_BLUE_NM, red_nm: float = SCAN_RED_NM,
-              step_nm: float = SCAN_STEP_NM) -> np.ndarray:
+def scan_grid(
+    wavelengths_nm, *, blue_nm: float = SCAN_BLUE_NM, red_nm: float = SCAN_RED_NM, step_nm: float = SCAN_STEP_NM
+) -> np.ndarray:
     """Uniform wavelength grid (nm) from ``blue_nm`` below the first channel to ``red_nm`` above the last."""
     wl = np.asarray(wavelengths_nm, dtype=float)
     return np.arange(wl[0] - blue_nm, wl[-1] + red_nm, step_nm)
@@ -57,7 +65,7 @@ class LineShape:
     gamma_nm_per_mA2: float
 
     @classmethod
-    def from_model(cls, model, *, full_depth: bool = False) -> "LineShape":
+    def from_model(cls, model, *, full_depth: bool = False) -> LineShape:
         """The shape implied by a one-ring model: depth from its tuning curve (1 if it has none or
         ``full_depth``), FWHM = 2 * 0.6495 * depth * gamma / G_max."""
         w = np.asarray(model.data.get("tuning_w", ()), dtype=float)

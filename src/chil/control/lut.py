@@ -3,8 +3,9 @@
 Each ring is swept on its own (all other rings at zero current) over k points and its
 weight read with its own laser: k N readings in all. Thermal crosstalk is not
 calibrated. A target is programmed by linear interpolation on the left (blue) branch
-of each ring's table, applied once (``LutMethod``, a one-shot programming method). The sweep range of each ring runs from 0 to 0.3 nm past its
-zero-current resonance (located from one spectrum per row and the model's gamma), so
+of each ring's table, applied once (``LutMethod``, a one-shot programming method). The
+sweep range of each ring runs from 0 to 0.3 nm past its zero-current resonance (located
+from one spectrum per row and the model's gamma), so
 the k points cover the part of the tuning curve the targets use.
 """
 
@@ -17,8 +18,8 @@ import numpy as np
 from chil.chip import Chip, Counters
 
 from .initialise import zero_current_resonances
-from .model import OneRingModel
 from .method import Ask
+from .model import OneRingModel
 
 __all__ = ["LookupTable", "build_lut", "LutMethod", "OneShotState"]
 
@@ -51,14 +52,17 @@ class LookupTable:
         return out.reshape(target.shape)
 
 
-def build_lut(chip: Chip, model: OneRingModel, *, k: int = 50, margin_nm: float = 0.3, n_average: int = 1) -> LookupTable:
+def build_lut(
+    chip: Chip, model: OneRingModel, *, k: int = 50, margin_nm: float = 0.3, n_average: int = 1
+) -> LookupTable:
     """Sweep every ring alone over k points: k N readings (+ one spectrum per row for the range)."""
     if k < 2:
         raise ValueError(f"a lookup table needs k >= 2 points per ring, got {k}")
     start = chip.counters.snapshot()
     lam0, _ = zero_current_resonances(chip)
-    p_end = np.clip((chip.channel_wavelengths_nm - lam0 + margin_nm) / model.gamma_nm_per_mA2,
-                    1e-3, chip.limits.p_max_mA2)
+    p_end = np.clip(
+        (chip.channel_wavelengths_nm - lam0 + margin_nm) / model.gamma_nm_per_mA2, 1e-3, chip.limits.p_max_mA2
+    )
     grid = np.linspace(0.0, 1.0, k)[None, None, :] * p_end[..., None]
     w = np.empty_like(grid)
     x = np.zeros(chip.cols)

@@ -11,8 +11,9 @@ __all__ = ["compose_message"]
 
 def _flagged_text(res) -> str:
     items = list(res.flagged_rings.items())
-    text = f"; {len(items)} ring(s) flagged: " + "; ".join(f"{tuple(int(i) for i in ring)} {reason.split(':')[0]}"
-                                                          for ring, reason in items[:8])
+    text = f"; {len(items)} ring(s) flagged: " + "; ".join(
+        f"{tuple(int(i) for i in ring)} {reason.split(':')[0]}" for ring, reason in items[:8]
+    )
     if len(items) > 8:
         text += f"; ... ({len(items) - 8} more)"
     ok = np.asarray(res.healthy) & np.isfinite(res.weights) if res.healthy is not None else np.isfinite(res.weights)
@@ -35,11 +36,14 @@ def compose_message(res, config) -> str:
     ts = res.trial_status or (res.status,)
     n_ok = int(np.sum(res.reached_per_trial()))
     message = f"{res.status.value}; {res.bits:.2f} bit measured" + (
-        f" (requested {res.requested_bits:g} bit: {'reached' if n_ok else 'not reached'})" if len(ts) == 1 else
-        f" ({n_ok}/{len(ts)} trials reached the requested {res.requested_bits:g} bit)")
+        f" (requested {res.requested_bits:g} bit: {'reached' if n_ok else 'not reached'})"
+        if len(ts) == 1
+        else f" ({n_ok}/{len(ts)} trials reached the requested {res.requested_bits:g} bit)"
+    )
     if res.infeasible:
-        message += (f"; {len(res.infeasible)} ring(s) cannot reach their targets within the limits: "
-                    + ", ".join(f"{tuple(int(i) for i in d['index'])} {d['reason']}" for d in res.infeasible[:8]))
+        message += f"; {len(res.infeasible)} ring(s) cannot reach their targets within the limits: " + ", ".join(
+            f"{tuple(int(i) for i in d['index'])} {d['reason']}" for d in res.infeasible[:8]
+        )
     if res.flagged_rings:
         message += _flagged_text(res)
     suspects = _suspects(res, config) if res.status.name in ("INFEASIBLE", "NO_PROGRESS", "MAX_ITERATIONS") else []
@@ -47,15 +51,19 @@ def compose_message(res, config) -> str:
         trial, n_missed, n = suspects[0]
         where = f"trial {trial}" if trial else "the bank"
         more = f" (and {len(suspects) - 1} more trial(s))" if len(suspects) > 1 else ""
-        message += (f"; common-mode change suspected: {n_missed} of {n} rings of {where}{more} missed their "
-                    "targets at once, more likely one coupling loss, laser-power or temperature step than "
-                    "independent ring faults; re-align or re-normalise and rerun")
+        message += (
+            f"; common-mode change suspected: {n_missed} of {n} rings of {where}{more} missed their "
+            "targets at once, more likely one coupling loss, laser-power or temperature step than "
+            "independent ring faults; re-align or re-normalise and rerun"
+        )
     if res.common_mode:
         trials = sorted({trial for _, trial, _, _ in res.common_mode})
         k, trial, factor, cols = res.common_mode[0]
         where = f" in trial {trial}" if trial else ""
         more = f" (common-mode events in {len(trials)} trials)" if len(trials) > 1 else ""
-        message += (f"; common-mode change at iteration {k}{where}: readings of channel(s) {list(cols)} "
-                    f"x{factor:.3f} ({10 * np.log10(factor):+.2f} dB, e.g. coupling loss or laser power step), "
-                    f"readings renormalised{more}")
+        message += (
+            f"; common-mode change at iteration {k}{where}: readings of channel(s) {list(cols)} "
+            f"x{factor:.3f} ({10 * np.log10(factor):+.2f} dB, e.g. coupling loss or laser power step), "
+            f"readings renormalised{more}"
+        )
     return message

@@ -100,21 +100,27 @@ class OneRingModel:
         except json.JSONDecodeError as e:
             raise ValueError(f"{source}: not valid JSON ({e})") from None
         if not isinstance(d, dict) or d.get("schema") != MODEL_SCHEMA:
-            raise ValueError(f"{source}: not a chil one-ring model (expected \"schema\": \"{MODEL_SCHEMA}\")")
+            raise ValueError(f'{source}: not a chil one-ring model (expected "schema": "{MODEL_SCHEMA}")')
         missing = [k for k in ("gamma_nm_per_mA2", "g_min_per_mA2", "g_max_per_mA2") if k not in d]
         if missing:
             raise ValueError(f"{source}: model is missing field(s) {', '.join(missing)}")
         ring = d.get("ring", [0, 0])
-        if not (isinstance(ring, (list, tuple)) and len(ring) == 2
-                and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ring)):
+        if not (
+            isinstance(ring, (list, tuple))
+            and len(ring) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in ring)
+        ):
             raise ValueError(f"{source}: model field ring must be [row, col] (two integers >= 0), got {ring!r}")
         if not isinstance(d.get("data", {}), dict):
             raise ValueError(f"{source}: model field data must be an object of named arrays, got {d['data']!r}")
         try:
             return cls(
-                gamma_nm_per_mA2=d["gamma_nm_per_mA2"], g_min_per_mA2=d["g_min_per_mA2"],
-                g_max_per_mA2=d["g_max_per_mA2"], p_switch_mA2=d.get("p_switch_mA2", 20.0),
-                ring=tuple(d.get("ring", (0, 0))), data=d.get("data", {}),
+                gamma_nm_per_mA2=d["gamma_nm_per_mA2"],
+                g_min_per_mA2=d["g_min_per_mA2"],
+                g_max_per_mA2=d["g_max_per_mA2"],
+                p_switch_mA2=d.get("p_switch_mA2", 20.0),
+                ring=tuple(d.get("ring", (0, 0))),
+                data=d.get("data", {}),
             )
         except ValueError as e:
             raise ValueError(f"{source}: {e}") from None
@@ -150,12 +156,19 @@ def measure_tuning_efficiency(chip: Chip, ring: tuple, *, p_sweep_mA2=None) -> d
         raise RuntimeError(f"could not track the resonance of ring {ring} in its row spectra")
     slope, intercept, _ = robust_line_fit(p_sweep, res)
     chip.set_controls(np.zeros(chip.control_shape))
-    return {"p_mA2": p_sweep, "resonance_nm": res, "gamma_nm_per_mA2": float(slope),
-            "resonance0_nm": float(intercept), "wavelength_nm": grid, "spectra": spectra}
+    return {
+        "p_mA2": p_sweep,
+        "resonance_nm": res,
+        "gamma_nm_per_mA2": float(slope),
+        "resonance0_nm": float(intercept),
+        "wavelength_nm": grid,
+        "spectra": spectra,
+    }
 
 
-def measure_gradient_range(chip: Chip, ring: tuple, *, p_end_mA2: float, step_mA2: float = 0.5,
-                           n_average: int = 16, w_high: float = 0.9) -> dict:
+def measure_gradient_range(
+    chip: Chip, ring: tuple, *, p_end_mA2: float, step_mA2: float = 0.5, n_average: int = 16, w_high: float = 0.9
+) -> dict:
     """Weight-vs-P tuning curve of ``ring`` with its own laser; finite-difference slopes."""
     i, j = ring
     p_grid = np.arange(0.0, p_end_mA2 + step_mA2 / 2, step_mA2)
@@ -187,8 +200,13 @@ def measure_gradient_range(chip: Chip, ring: tuple, *, p_end_mA2: float, step_mA
         g_min = float(np.interp(w_high, [w_left[k1], w_left[k]], [s_left[k1], s_left[k]]))
     else:
         g_min = float(s_left[0])
-    return {"tuning_p_mA2": p_grid, "tuning_w": w, "tuning_slope_per_mA2": slope,
-            "g_min_per_mA2": g_min, "g_max_per_mA2": g_max}
+    return {
+        "tuning_p_mA2": p_grid,
+        "tuning_w": w,
+        "tuning_slope_per_mA2": slope,
+        "g_min_per_mA2": g_min,
+        "g_max_per_mA2": g_max,
+    }
 
 
 def cold_spectra(chip: Chip, grid=None) -> tuple[np.ndarray, np.ndarray]:
@@ -224,7 +242,7 @@ def cold_dip(grid, spectrum, laser_nm: float) -> tuple[float, float, float]:
     if blue.size == 0:
         raise RuntimeError(f"no resonance blue of the laser at {laser_nm:.4f} nm in the ring's cold row spectrum")
     k = int(np.argmin(np.abs(grid - blue[-1])))
-    bottom = float(np.min(spectrum[max(k - 2, 0):k + 3]))
+    bottom = float(np.min(spectrum[max(k - 2, 0) : k + 3]))
     return float(blue[-1]), float(dip_widths_nm(grid, spectrum, blue[-1:])[0]), float(np.clip(1 - bottom, 0.3, 1.0))
 
 
@@ -246,13 +264,23 @@ def _model_from_readings(chip: Chip, ring, *, w_high, n_average, spectra, grid) 
     curve = tuning_curve(chip, ring, detuning0_nm=laser - lam0, fwhm_nm=width, depth0=depth0, n_average=n_average)
     fw, a, b = curve["fwhm_mA2"], curve["depth"], curve["baseline"]
     p, w = curve["tuning_p_mA2"], curve["tuning_w"]
-    fit = {"gamma_nm_per_mA2": curve["gamma_nm_per_mA2"], "g_max_per_mA2": 2.0 * LORENTZ_MAX_SLOPE * a * b / fw,
-           "g_min_per_mA2": _slope_at(w_high, fwhm_mA2=fw, depth=a, baseline=b, p_res_mA2=curve["p_res_mA2"])}
+    fit = {
+        "gamma_nm_per_mA2": curve["gamma_nm_per_mA2"],
+        "g_max_per_mA2": 2.0 * LORENTZ_MAX_SLOPE * a * b / fw,
+        "g_min_per_mA2": _slope_at(w_high, fwhm_mA2=fw, depth=a, baseline=b, p_res_mA2=curve["p_res_mA2"]),
+    }
     with np.errstate(divide="ignore", invalid="ignore"):  # repeated heater settings give no slope (NaN)
         slope = np.gradient(w, p)
-    data = {"p_mA2": np.array([0.0, curve["p_res_mA2"]]), "resonance_nm": np.array([lam0, laser]),
-            "tuning_p_mA2": p, "tuning_w": w, "tuning_slope_per_mA2": slope,
-            "cold_fwhm_nm": np.array(width), "fit_fwhm_mA2": np.array(fw), "fit_depth": np.array(a)}
+    data = {
+        "p_mA2": np.array([0.0, curve["p_res_mA2"]]),
+        "resonance_nm": np.array([lam0, laser]),
+        "tuning_p_mA2": p,
+        "tuning_w": w,
+        "tuning_slope_per_mA2": slope,
+        "cold_fwhm_nm": np.array(width),
+        "fit_fwhm_mA2": np.array(fw),
+        "fit_depth": np.array(a),
+    }
     return fit, data
 
 
@@ -261,24 +289,37 @@ def _model_from_spectra(chip: Chip, ring, *, w_high, n_average) -> tuple[dict, d
     tune = measure_tuning_efficiency(chip, ring)
     gamma = tune["gamma_nm_per_mA2"]
     if not gamma > 0:
-        raise RuntimeError(f"measured tuning efficiency {gamma:.4g} nm/mA^2 is not positive; "
-                           f"check the heater of ring {ring}")
+        raise RuntimeError(
+            f"measured tuning efficiency {gamma:.4g} nm/mA^2 is not positive; check the heater of ring {ring}"
+        )
     laser = chip.channel_wavelengths_nm[ring[1]]
     p_res = (laser - tune["resonance0_nm"]) / gamma
     p_end = min(float(chip.limits.p_max_mA2[ring]), max(p_res, 0.0) + 0.5 / gamma)
     grad = measure_gradient_range(chip, ring, p_end_mA2=p_end, n_average=n_average, w_high=w_high)
     data = {k: tune[k] for k in ("p_mA2", "resonance_nm")}
     data.update({k: grad[k] for k in ("tuning_p_mA2", "tuning_w", "tuning_slope_per_mA2")})
-    return {"gamma_nm_per_mA2": gamma, "g_min_per_mA2": grad["g_min_per_mA2"],
-            "g_max_per_mA2": grad["g_max_per_mA2"]}, data
+    return {
+        "gamma_nm_per_mA2": gamma,
+        "g_min_per_mA2": grad["g_min_per_mA2"],
+        "g_max_per_mA2": grad["g_max_per_mA2"],
+    }, data
 
 
 #: How ``build_model`` characterises its ring (module docstring).
 PROCEDURES = ("readings", "paper")
 
 
-def build_model(chip: Chip, *, ring: tuple | None = None, w_high: float = 0.9, p_switch_mA2: float = 20.0,
-                n_average: int = 16, procedure: str = "readings", spectra=None, grid=None) -> OneRingModel:
+def build_model(
+    chip: Chip,
+    *,
+    ring: tuple | None = None,
+    w_high: float = 0.9,
+    p_switch_mA2: float = 20.0,
+    n_average: int = 16,
+    procedure: str = "readings",
+    spectra=None,
+    grid=None,
+) -> OneRingModel:
     """Characterise ONE ring and return the shared model.
 
     The default ring is in the last column: no ring of a redder column sits near its laser,

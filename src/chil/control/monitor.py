@@ -105,10 +105,24 @@ class HealthMonitor:
         p0 = np.asarray(p0_mA2, dtype=float)
         trials, zeros = p0.shape[:-2], np.zeros(p0.shape, int)
         inf = np.full(p0.shape, np.inf)
-        return MonitorState(k=0, p0=p0.copy(), fault=zeros, invalid=zeros, dark=zeros, frozen=zeros, pinned=zeros,
-                            p_lo=inf, p_hi=-inf, w_lo=inf, w_hi=-inf, scale=np.ones(trials + (1, p0.shape[-1])),
-                            quiet=np.zeros(trials, int), verify=np.zeros(trials, bool), p_ref=p0.copy(),
-                            w_ref=np.full(p0.shape, np.nan))
+        return MonitorState(
+            k=0,
+            p0=p0.copy(),
+            fault=zeros,
+            invalid=zeros,
+            dark=zeros,
+            frozen=zeros,
+            pinned=zeros,
+            p_lo=inf,
+            p_hi=-inf,
+            w_lo=inf,
+            w_hi=-inf,
+            scale=np.ones(trials + (1, p0.shape[-1])),
+            quiet=np.zeros(trials, int),
+            verify=np.zeros(trials, bool),
+            p_ref=p0.copy(),
+            w_ref=np.full(p0.shape, np.nan),
+        )
 
     # ------------------------------------------------------------------ controls
     def controls(self, s: MonitorState, p_mA2) -> np.ndarray:
@@ -148,8 +162,16 @@ class HealthMonitor:
         tb = suspect[..., None, None]
         p_last = p.copy() if s.p_last is None else np.where(tb, s.p_last, p)
         w_last = w_clean if s.w_last is None else np.where(tb, s.w_last, w_clean)
-        s = dataclasses.replace(s, k=s.k + 1, p_last=p_last, w_last=w_last, usable_last=usable, verify=suspect,
-                                p_ref=np.where(tb, p_last, s.p_ref), w_ref=np.where(tb, w_last, s.w_ref))
+        s = dataclasses.replace(
+            s,
+            k=s.k + 1,
+            p_last=p_last,
+            w_last=w_last,
+            usable_last=usable,
+            verify=suspect,
+            p_ref=np.where(tb, p_last, s.p_ref),
+            w_ref=np.where(tb, w_last, s.w_ref),
+        )
         return s, w_clean, usable, counted, suspect
 
     def _suspect(self, s: MonitorState, p, w, usable, expected, jump, active) -> np.ndarray:
@@ -178,10 +200,17 @@ class HealthMonitor:
         c = self.config
         if not np.any(s.verify):
             return w, dataclasses.replace(s, quiet=np.maximum(s.quiet - 1, 0))
-        eligible = (usable & (s.fault == health.HEALTHY) & np.isfinite(s.w_ref) & (s.w_ref > 0.05)
-                    & s.verify[..., None, None])
-        m, evidence = health.common_mode_factor(w, s.w_ref, eligible, threshold=0.5 * c.common_mode_threshold,
-                                                min_rows=1, spread=0.1 * c.common_mode_threshold)
+        eligible = (
+            usable & (s.fault == health.HEALTHY) & np.isfinite(s.w_ref) & (s.w_ref > 0.05) & s.verify[..., None, None]
+        )
+        m, evidence = health.common_mode_factor(
+            w,
+            s.w_ref,
+            eligible,
+            threshold=0.5 * c.common_mode_threshold,
+            min_rows=1,
+            spread=0.1 * c.common_mode_threshold,
+        )
         m = np.where(s.verify[..., None], health.coupling_factor(m, evidence), 1.0)
         hit = m != 1.0
         quiet = np.where(s.verify & ~np.any(hit, axis=-1), c.quiet_iterations, np.maximum(s.quiet - 1, 0))
@@ -215,17 +244,35 @@ class HealthMonitor:
         fault = s.fault
         if c.checks:
             new = fault == health.HEALTHY
-            dead = health.no_response(p_hi - p_lo, w_hi - w_lo, g_min_per_mA2=self.g_min_per_mA2,
-                                      expected_change=c.response_change, floor=c.response_floor)
-            codes = ((frozen >= 2, health.CONSTANT_READING), (dead, health.NO_RESPONSE),
-                     (n_dark >= c.invalid_iterations, health.DARK_CHANNEL),
-                     (invalid >= c.invalid_iterations, health.BAD_READINGS))
+            dead = health.no_response(
+                p_hi - p_lo,
+                w_hi - w_lo,
+                g_min_per_mA2=self.g_min_per_mA2,
+                expected_change=c.response_change,
+                floor=c.response_floor,
+            )
+            codes = (
+                (frozen >= 2, health.CONSTANT_READING),
+                (dead, health.NO_RESPONSE),
+                (n_dark >= c.invalid_iterations, health.DARK_CHANNEL),
+                (invalid >= c.invalid_iterations, health.BAD_READINGS),
+            )
             for cond, code in codes:
                 fault = np.where(new & cond, code, fault)
                 new = new & ~cond
             fault = np.where(np.asarray(active, bool)[..., None, None], fault, s.fault)
-        return dataclasses.replace(s, fault=fault, invalid=invalid, dark=n_dark, frozen=frozen, pinned=pinned,
-                                   p_lo=p_lo, p_hi=p_hi, w_lo=w_lo, w_hi=w_hi)
+        return dataclasses.replace(
+            s,
+            fault=fault,
+            invalid=invalid,
+            dark=n_dark,
+            frozen=frozen,
+            pinned=pinned,
+            p_lo=p_lo,
+            p_hi=p_hi,
+            w_lo=w_lo,
+            w_hi=w_hi,
+        )
 
     # ------------------------------------------------------------------ report
     def counted(self, s: MonitorState) -> np.ndarray:
@@ -238,7 +285,10 @@ class HealthMonitor:
         for idx in np.argwhere(s.fault != health.HEALTHY):
             i = tuple(int(v) for v in idx)
             out[i] = health.FAULT_REASONS[int(s.fault[i])].format(
-                w_range=s.w_hi[i] - s.w_lo[i], p_range=s.p_hi[i] - s.p_lo[i],
+                w_range=s.w_hi[i] - s.w_lo[i],
+                p_range=s.p_hi[i] - s.p_lo[i],
                 n=max(int(s.invalid[i]), int(s.dark[i]), self.config.invalid_iterations),
-                w=s.w_last[i] if s.w_last is not None else np.nan, col=i[-1])
+                w=s.w_last[i] if s.w_last is not None else np.nan,
+                col=i[-1],
+            )
         return out

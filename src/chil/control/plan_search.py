@@ -18,8 +18,16 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["RingPhysics", "reach_margins", "column_candidates", "pair_penalty", "distant_penalty", "best_path",
-           "banded_path", "evaluate"]
+__all__ = [
+    "RingPhysics",
+    "reach_margins",
+    "column_candidates",
+    "pair_penalty",
+    "distant_penalty",
+    "best_path",
+    "banded_path",
+    "evaluate",
+]
 
 ORDERS = np.arange(-2, 3)
 
@@ -31,16 +39,29 @@ class RingPhysics:
     shift_per_mA2_nm; crosstalk_fraction (rows, cols, each ring's own); found (rows, cols) bool.
     """
 
-    def __init__(self, *, lambda0_nm, fsr_nm, depth, fwhm_nm, reach_nm, shift_per_mA2_nm, crosstalk_fraction,
-                 found, heater_ohm, budget_mW):
+    def __init__(
+        self,
+        *,
+        lambda0_nm,
+        fsr_nm,
+        depth,
+        fwhm_nm,
+        reach_nm,
+        shift_per_mA2_nm,
+        crosstalk_fraction,
+        found,
+        heater_ohm,
+        budget_mW,
+    ):
         self.lambda0_nm = np.asarray(lambda0_nm, float)
         self.fsr_nm = np.asarray(fsr_nm, float)
         self.depth = np.asarray(depth, float)
         self.fwhm_nm = float(fwhm_nm)
         self.reach_nm = np.asarray(reach_nm, float)
         self.shift_per_mA2_nm = float(shift_per_mA2_nm)
-        self.crosstalk_fraction = np.nan_to_num(np.broadcast_to(np.asarray(crosstalk_fraction, float),
-                                                                self.lambda0_nm.shape), nan=0.0)
+        self.crosstalk_fraction = np.nan_to_num(
+            np.broadcast_to(np.asarray(crosstalk_fraction, float), self.lambda0_nm.shape), nan=0.0
+        )
         self.found = np.asarray(found, bool)
         self.heater_ohm = np.asarray(heater_ohm, float)
         self.budget_mW = float(budget_mW)
@@ -63,8 +84,9 @@ def reach_margins(lam, c, reach, delta_lo, delta_hi, m0):
     return usable, left
 
 
-def column_candidates(phys: RingPhysics, j: int, lam, xt_nm, delta_lo, delta_hi, *, m0: float, cap_nm: float,
-                      nominal_nm: float):
+def column_candidates(
+    phys: RingPhysics, j: int, lam, xt_nm, delta_lo, delta_hi, *, m0: float, cap_nm: float, nominal_nm: float
+):
     """Score every candidate channel ``lam`` (K,) of column ``j``.
 
     Returns score (K,), order (rows, K), usable (rows, K) bool and left margin (rows, K). The score
@@ -73,8 +95,11 @@ def column_candidates(phys: RingPhysics, j: int, lam, xt_nm, delta_lo, delta_hi,
     then prefers little heating and a channel near ``nominal_nm``.
     """
     lam = np.asarray(lam, float)
-    c = (phys.lambda0_nm[:, j, None, None] + ORDERS[None, :, None] * phys.fsr_nm[:, j, None, None]
-         + xt_nm[:, j, None, None])  # (rows, orders, 1)
+    c = (
+        phys.lambda0_nm[:, j, None, None]
+        + ORDERS[None, :, None] * phys.fsr_nm[:, j, None, None]
+        + xt_nm[:, j, None, None]
+    )  # (rows, orders, 1)
     reach = phys.reach_nm[:, j, None, None]
     dl, dh = delta_lo[:, j, None, None], delta_hi[:, j, None, None]
     usable, left = reach_margins(lam[None, None, :], c, reach, dl, dh, m0)  # (rows, orders, K)
@@ -89,14 +114,30 @@ def column_candidates(phys: RingPhysics, j: int, lam, xt_nm, delta_lo, delta_hi,
     worst = np.min(np.where(use, np.minimum(lft, cap_nm), cap_nm), axis=0)
     fsr = min(float(np.median(phys.fsr_nm[:, j])), 10.0)
     n_left = (use & (lft >= 0)).sum(axis=0)  # rings that cover the whole target range on the left branch
-    score = (1e3 * n_use + 300.0 * n_left + 10.0 * worst / cap_nm - 0.5 * np.mean(np.clip(heat, 0, 1), axis=0)
-             - 0.2 * np.abs(lam - nominal_nm) / fsr)
+    score = (
+        1e3 * n_use
+        + 300.0 * n_left
+        + 10.0 * worst / cap_nm
+        - 0.5 * np.mean(np.clip(heat, 0, 1), axis=0)
+        - 0.2 * np.abs(lam - nominal_nm) / fsr
+    )
     return score, ORDERS[order_idx], use, lft
 
 
-def pair_penalty(phys: RingPhysics, a: int, b: int, lam_a, lam_b, delta_hi, *, min_spacing_nm: float,
-                 guard_nm: float, nominal_spacing_nm: float = 0.0, per_collision: float = 800.0,
-                 per_linewidth_closer: float = 30.0) -> np.ndarray:
+def pair_penalty(
+    phys: RingPhysics,
+    a: int,
+    b: int,
+    lam_a,
+    lam_b,
+    delta_hi,
+    *,
+    min_spacing_nm: float,
+    guard_nm: float,
+    nominal_spacing_nm: float = 0.0,
+    per_collision: float = 800.0,
+    per_linewidth_closer: float = 30.0,
+) -> np.ndarray:
     """(Ka, Kb) transition scores between candidates of columns a < b: -inf where the channels are closer
     than ``min_spacing_nm``; ``per_linewidth_closer`` off for every line width closer than the design's
     ``nominal_spacing_nm`` (tighter channels couple a row's rings more through their tails); minus
@@ -116,8 +157,9 @@ def pair_penalty(phys: RingPhysics, a: int, b: int, lam_a, lam_b, delta_hi, *, m
     return out
 
 
-def distant_penalty(phys: RingPhysics, j: int, lam_j, chosen, delta_hi, *, guard_nm: float,
-                    per_collision: float = 800.0) -> np.ndarray:
+def distant_penalty(
+    phys: RingPhysics, j: int, lam_j, chosen, delta_hi, *, guard_nm: float, per_collision: float = 800.0
+) -> np.ndarray:
     """(K,) score of the candidates ``lam_j`` of column ``j`` against the other columns' channels ``chosen``
     (cols,) except its neighbours: minus ``per_collision`` for every ring whose other resonance orders come
     within ``guard_nm`` of another channel (adjacent columns are scored by :func:`pair_penalty`)."""
@@ -129,8 +171,9 @@ def distant_penalty(phys: RingPhysics, j: int, lam_j, chosen, delta_hi, *, guard
         there = np.array([float(chosen[col])])
         a, b = (j, col) if j < col else (col, j)
         la, lb = (lam, there) if j < col else (there, lam)
-        pen = pair_penalty(phys, a, b, la, lb, delta_hi, min_spacing_nm=-np.inf, guard_nm=guard_nm,
-                           per_collision=per_collision)
+        pen = pair_penalty(
+            phys, a, b, la, lb, delta_hi, min_spacing_nm=-np.inf, guard_nm=guard_nm, per_collision=per_collision
+        )
         out += pen[:, 0] if j < col else pen[0, :]
     return out
 
@@ -161,8 +204,10 @@ def banded_path(scores, transitions, lams, band_nm: float, step_nm: float):
     first = np.asarray(lams[0])
     best = None
     for start in np.arange(first.min(), first.max() + step_nm / 2, step_nm):
-        masked = [np.where((lam >= start - 1e-9) & (lam <= start + band_nm), sc, -np.inf)
-                  for sc, lam in zip(scores, lams, strict=True)]
+        masked = [
+            np.where((lam >= start - 1e-9) & (lam <= start + band_nm), sc, -np.inf)
+            for sc, lam in zip(scores, lams, strict=True)
+        ]
         try:
             idx, total = best_path(masked, transitions)
         except ValueError:
@@ -214,6 +259,15 @@ def evaluate(phys: RingPhysics, lam, order, xt_nm, target_range, *, guard_nm: fl
     # to the other channels are the tails, counted in the weights
     other = (k != 0)[None, None, :, None]
     collide = np.any((gap < guard_nm) & other, axis=(1, 2))  # (rows, channel)
-    return {"cold": c_cold, "heat_lo": lam[None, :] - c, "heat_hi": lam[None, :] - d_hi - c, "usable": usable,
-            "margin": left, "weight_min": w_min, "weight_max": w_max, "collision": collide, "p_mid_mA2": p_mid,
-            "tails": tails}
+    return {
+        "cold": c_cold,
+        "heat_lo": lam[None, :] - c,
+        "heat_hi": lam[None, :] - d_hi - c,
+        "usable": usable,
+        "margin": left,
+        "weight_min": w_min,
+        "weight_max": w_max,
+        "collision": collide,
+        "p_mid_mA2": p_mid,
+        "tails": tails,
+    }

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -49,8 +49,10 @@ def checked_target(target, *, shape, clip: bool = False, reachable=None) -> np.n
     if np.any(outside):
         where = tuple(int(v) for v in np.argwhere(outside)[0])
         what = "normalised transmissions" if reachable is None else "the weights this chip reaches"
-        text = (f"target weights must lie in [{low:.4g}, {high:.4g}] ({what}); got range "
-                f"[{target.min():.4g}, {target.max():.4g}], first outside at {where}")
+        text = (
+            f"target weights must lie in [{low:.4g}, {high:.4g}] ({what}); got range "
+            f"[{target.min():.4g}, {target.max():.4g}], first outside at {where}"
+        )
         if not clip:
             raise ValueError(text + "; pass clip_targets=True to clip them (with a warning)")
         warnings.warn(f"{text}; clipped {int(outside.sum())} weight(s) to the range", UserWarning, stacklevel=3)
@@ -61,12 +63,28 @@ def checked_target(target, *, shape, clip: bool = False, reachable=None) -> np.n
         raise ValueError(f"target has shape {target.shape}; this chip runs trials of shape {tuple(shape)}") from None
 
 
-def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_METHOD, p0_mA2=None,
-            stop: StopRule | None = None, health: HealthConfig | bool = True,
-            callback: Callable[[RunState], bool | None] | None = None, n_average: int | None = None,
-            calibration: Counters | None = None, calibration_data=None, hint: StartHint | None = None, w0=None,
-            verify: bool = True, requested_bits: float | None = None, clip_targets: bool = False,
-            reachable=None, plan=None, **options) -> ProgramResult:
+def program(
+    chip: Chip,
+    target,
+    model: OneRingModel,
+    *,
+    method: str = DEFAULT_METHOD,
+    p0_mA2=None,
+    stop: StopRule | None = None,
+    health: HealthConfig | bool = True,
+    callback: Callable[[RunState], bool | None] | None = None,
+    n_average: int | None = None,
+    calibration: Counters | None = None,
+    calibration_data=None,
+    hint: StartHint | None = None,
+    w0=None,
+    verify: bool = True,
+    requested_bits: float | None = None,
+    clip_targets: bool = False,
+    reachable=None,
+    plan=None,
+    **options,
+) -> ProgramResult:
     """Program ``target`` on ``chip`` with ``method`` from ``p0_mA2`` (default: the controls now applied).
 
     method : a name of :data:`chil.control.registry.METHODS` (default ``DEFAULT_METHOD``).
@@ -101,9 +119,23 @@ def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
     health_config = HealthConfig(checks=False) if health is False else (HealthConfig() if health is True else health)
     m = spec.make(model, target, chip.limits, calibration_data, **options)
     bits = requested_bits if requested_bits is not None else (rule.target_bits if rule.target_bits is not None else 9.0)
-    res = drive(chip, m, target, model=model, p0_mA2=p0_mA2, stop=rule, health_config=health_config, callback=callback,
-                n_average=n_average, w0=w0, hint=hint, verify=verify, calibration=cost, requested_bits=bits,
-                ruled_out=frozenset() if plan is None else frozenset(plan.unreachable_rings()))
+    res = drive(
+        chip,
+        m,
+        target,
+        model=model,
+        p0_mA2=p0_mA2,
+        stop=rule,
+        health_config=health_config,
+        callback=callback,
+        n_average=n_average,
+        w0=w0,
+        hint=hint,
+        verify=verify,
+        calibration=cost,
+        requested_bits=bits,
+        ruled_out=frozenset() if plan is None else frozenset(plan.unreachable_rings()),
+    )
     res = dataclasses.replace(res, options={"method": method, **res.options})
     return res if plan is None else with_plan(res, plan)
 
@@ -111,16 +143,22 @@ def program(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
 def plan_report(plan) -> dict:
     """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach."""
     feas = plan.feasibility()
-    return {"feasible": plan.feasible, "wavelengths_nm": [float(v) for v in plan.wavelengths_nm],
-            "tuned": bool(plan.tunable), "target_range": list(feas.target_range),
-            "unreachable": [r.as_dict() for r in feas.unreachable]}
+    return {
+        "feasible": plan.feasible,
+        "wavelengths_nm": [float(v) for v in plan.wavelengths_nm],
+        "tuned": bool(plan.tunable),
+        "target_range": list(feas.target_range),
+        "unreachable": [r.as_dict() for r in feas.unreachable],
+    }
 
 
 def with_plan(res: ProgramResult, plan) -> ProgramResult:
     """``res`` with its channel plan's report, and the rings the plan ruled out named in the message."""
     if plan.shape != tuple(res.target.shape[-2:]):
-        raise ValueError(f"the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; the target is "
-                         f"{res.target.shape[-2]} x {res.target.shape[-1]}")
+        raise ValueError(
+            f"the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; the target is "
+            f"{res.target.shape[-2]} x {res.target.shape[-1]}"
+        )
     report = plan_report(plan)
     message = res.message
     if not plan.feasible:

@@ -62,33 +62,83 @@ def _table_method(cls):
     return lambda model, target, limits, data, **options: cls(data, target, limits, **options)
 
 
-METHODS: dict[str, MethodSpec] = {spec.name: spec for spec in (
-    MethodSpec("chil-fast", "ChiL with a learned crosstalk Jacobian: line-shape steps with the row's tails divided "
-               "out, the crosstalk every step caused fitted over the die (near-neighbour table + far shells), a Newton "
-               "step on the coupled bank, branch plan, averaged readings (default)",
-               _coupled_method, ("eta", "floor_average", "average_from_bits", "first_margin_nm", "flip_min_nm",
-                                 "coupling", "gain_prior_linewidths", "gain_forget", "switch_margin_linewidths",
-                                 "channels_nm", "prior_coupling"),
-               StopRule(patience=4, max_iterations=20), source="chil (control/coupled.py, control/coupling.py)"),
-    MethodSpec("chil", "the paper's ChiL rule: secant gradient clamped to the model's range, Newton-like step "
-               "(eqs. 1-2), right-branch switch (Supplementary 7)", _model_method(ChilOptimizer),
-               ("eta", "max_step_mA2"), StopRule(patience=8, max_iterations=50), source="the paper, section 2"),
-    MethodSpec("chil-lineshape", "ChiL with line-shape steps and a per-ring secant in detuning space, rings "
-               "independent (the default before the crosstalk Jacobian)", _model_method(FastChil),
-               ("eta", "floor_average", "average_from_bits", "first_margin_nm", "flip_min_nm"),
-               StopRule(patience=4, max_iterations=20), source="chil (control/fast.py)"),
-    MethodSpec("lut", "lookup tables, k points per ring, crosstalk ignored; applied once (Supplementary 6)",
-               _table_method(LutMethod), (), calibrate=build_lut, source="the paper, Supplementary 6"),
-    MethodSpec("lut-crosstalk", "lookup tables plus the measured N x N crosstalk matrix, inverted; applied once",
-               _table_method(CrosstalkLutMethod), (), calibrate=build_crosstalk_lut,
-               source="calibration-heavy peer (Table 1)"),
-    MethodSpec("finite-difference", "every heater perturbed on its own each iteration, measured gradient, "
-               "Newton-like step", _model_method(FiniteDifference), ("eta", "delta_mA2"),
-               StopRule(patience=5, max_iterations=30), source="Bai et al. 2023 (Table 1)"),
-    MethodSpec("dither", "simultaneous Walsh-coded dithers and lock-in gradients, Newton-like step",
-               _model_method(Dither), ("eta", "amplitude_mA2"), StopRule(patience=5, max_iterations=30),
-               source="Zhang et al. 2022 (Table 1)"),
-)}
+METHODS: dict[str, MethodSpec] = {
+    spec.name: spec
+    for spec in (
+        MethodSpec(
+            "chil-fast",
+            "ChiL with a learned crosstalk Jacobian: line-shape steps with the row's tails divided "
+            "out, the crosstalk every step caused fitted over the die (near-neighbour table + far shells), a Newton "
+            "step on the coupled bank, branch plan, averaged readings (default)",
+            _coupled_method,
+            (
+                "eta",
+                "floor_average",
+                "average_from_bits",
+                "first_margin_nm",
+                "flip_min_nm",
+                "coupling",
+                "gain_prior_linewidths",
+                "gain_forget",
+                "switch_margin_linewidths",
+                "channels_nm",
+                "prior_coupling",
+            ),
+            StopRule(patience=4, max_iterations=20),
+            source="chil (control/coupled.py, control/coupling.py)",
+        ),
+        MethodSpec(
+            "chil",
+            "the paper's ChiL rule: secant gradient clamped to the model's range, Newton-like step "
+            "(eqs. 1-2), right-branch switch (Supplementary 7)",
+            _model_method(ChilOptimizer),
+            ("eta", "max_step_mA2"),
+            StopRule(patience=8, max_iterations=50),
+            source="the paper, section 2",
+        ),
+        MethodSpec(
+            "chil-lineshape",
+            "ChiL with line-shape steps and a per-ring secant in detuning space, rings "
+            "independent (the default before the crosstalk Jacobian)",
+            _model_method(FastChil),
+            ("eta", "floor_average", "average_from_bits", "first_margin_nm", "flip_min_nm"),
+            StopRule(patience=4, max_iterations=20),
+            source="chil (control/fast.py)",
+        ),
+        MethodSpec(
+            "lut",
+            "lookup tables, k points per ring, crosstalk ignored; applied once (Supplementary 6)",
+            _table_method(LutMethod),
+            (),
+            calibrate=build_lut,
+            source="the paper, Supplementary 6",
+        ),
+        MethodSpec(
+            "lut-crosstalk",
+            "lookup tables plus the measured N x N crosstalk matrix, inverted; applied once",
+            _table_method(CrosstalkLutMethod),
+            (),
+            calibrate=build_crosstalk_lut,
+            source="calibration-heavy peer (Table 1)",
+        ),
+        MethodSpec(
+            "finite-difference",
+            "every heater perturbed on its own each iteration, measured gradient, Newton-like step",
+            _model_method(FiniteDifference),
+            ("eta", "delta_mA2"),
+            StopRule(patience=5, max_iterations=30),
+            source="Bai et al. 2023 (Table 1)",
+        ),
+        MethodSpec(
+            "dither",
+            "simultaneous Walsh-coded dithers and lock-in gradients, Newton-like step",
+            _model_method(Dither),
+            ("eta", "amplitude_mA2"),
+            StopRule(patience=5, max_iterations=30),
+            source="Zhang et al. 2022 (Table 1)",
+        ),
+    )
+}
 
 #: The method users get by default (chil program, chil track, the Python API).
 DEFAULT_METHOD = "chil-fast"

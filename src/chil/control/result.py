@@ -119,7 +119,11 @@ class ProgramResult:
     @property
     def bits_healthy(self) -> float:
         """Measured precision pooled over the healthy rings only (NaN if there is none)."""
-        ok = np.isfinite(self.weights) if self.healthy is None else (np.asarray(self.healthy) & np.isfinite(self.weights))
+        ok = (
+            np.isfinite(self.weights)
+            if self.healthy is None
+            else (np.asarray(self.healthy) & np.isfinite(self.weights))
+        )
         if not np.any(ok):
             return float("nan")
         return float(bits_from_rmse(np.sqrt(np.mean((self.weights[ok] - np.asarray(self.target)[ok]) ** 2))))
@@ -149,8 +153,9 @@ class ProgramResult:
             "bench_time_s": self.counters.bench_time_s + self.calibration.bench_time_s,
             "flagged_rings": {str(k): v for k, v in self.flagged_rings.items()},
             "bits_healthy": self.bits_healthy,
-            "common_mode": [{"iteration": k, "trial": list(t), "factor": f, "channels": list(c)}
-                            for k, t, f, c in self.common_mode],
+            "common_mode": [
+                {"iteration": k, "trial": list(t), "factor": f, "channels": list(c)} for k, t, f, c in self.common_mode
+            ],
             "infeasible_rings": list(self.infeasible),
             "plan": self.plan,
         }

@@ -36,8 +36,11 @@ class RowShape:
 
     @classmethod
     def of(cls, shape: LineShape, depth, channels_nm=None) -> RowShape:
-        return cls(fwhm_nm=float(shape.fwhm_nm), depth=np.asarray(depth, dtype=float),
-                   channels_nm=None if channels_nm is None else np.asarray(channels_nm, dtype=float))
+        return cls(
+            fwhm_nm=float(shape.fwhm_nm),
+            depth=np.asarray(depth, dtype=float),
+            channels_nm=None if channels_nm is None else np.asarray(channels_nm, dtype=float),
+        )
 
     def _dip(self, depth) -> LineShape:
         return LineShape(depth=depth, fwhm_nm=self.fwhm_nm, gamma_nm_per_mA2=1.0)  # depth per ring: an array

@@ -7,8 +7,9 @@ import numpy as np
 __all__ = ["find_dips", "nearest_dips", "dip_widths_nm", "track_dip", "robust_line_fit"]
 
 
-def find_dips(wavelength_nm, spectrum, *, max_level: float = 0.6, min_prominence: float = 0.2,
-              min_separation_nm: float = 0.05) -> np.ndarray:
+def find_dips(
+    wavelength_nm, spectrum, *, max_level: float = 0.6, min_prominence: float = 0.2, min_separation_nm: float = 0.05
+) -> np.ndarray:
     """Wavelengths (nm, ascending) of the resonance dips of a through-port spectrum.
 
     A dip is a minimum below ``max_level`` that stands at least ``min_prominence`` below the
@@ -22,8 +23,9 @@ def find_dips(wavelength_nm, spectrum, *, max_level: float = 0.6, min_prominence
     sm = np.convolve(s, np.ones(5) / 5, mode="same")  # light smoothing against OSA noise
     sm[:2], sm[-2:] = s[:2], s[-2:]
     step = float(np.median(np.diff(wl))) if len(wl) > 1 else 1.0
-    idx, _ = find_peaks(-sm, height=-max_level, prominence=min_prominence,
-                        distance=max(1, int(round(min_separation_nm / step))))
+    idx, _ = find_peaks(
+        -sm, height=-max_level, prominence=min_prominence, distance=max(1, int(round(min_separation_nm / step)))
+    )
     out = []
     for k in idx:
         if k < 1 or k > len(s) - 2:

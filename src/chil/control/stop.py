@@ -30,8 +30,16 @@ from .result import Status
 __all__ = ["StopRule", "stop_status", "summary_status", "set_status", "SEVERITY"]
 
 #: Status precedence, most severe first: the summary of a batch of trials is its most severe status.
-SEVERITY = (Status.FAULT, Status.INFEASIBLE, Status.TIME_LIMIT, Status.MAX_ITERATIONS, Status.STOPPED,
-            Status.NO_PROGRESS, Status.ONE_SHOT, Status.TARGET_REACHED)
+SEVERITY = (
+    Status.FAULT,
+    Status.INFEASIBLE,
+    Status.TIME_LIMIT,
+    Status.MAX_ITERATIONS,
+    Status.STOPPED,
+    Status.NO_PROGRESS,
+    Status.ONE_SHOT,
+    Status.TARGET_REACHED,
+)
 
 
 @dataclass(frozen=True)
@@ -67,7 +75,7 @@ class StopRule:
     def names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
 
-    def with_options(self, options: dict) -> tuple["StopRule", dict]:
+    def with_options(self, options: dict) -> tuple[StopRule, dict]:
         """This rule with the stop-rule fields found in ``options`` replaced; returns (rule, other options)."""
         mine = {k: options[k] for k in self.names() if k in options}
         rest = {k: v for k, v in options.items() if k not in mine}
@@ -81,8 +89,9 @@ def set_status(statuses: np.ndarray, where, status: Status | None) -> np.ndarray
     return out
 
 
-def stop_status(rule: StopRule, *, rmse, best_rmse, since_best, k: int, bench_time_s: float | None,
-                time_per_iteration_s: float) -> np.ndarray:
+def stop_status(
+    rule: StopRule, *, rmse, best_rmse, since_best, k: int, bench_time_s: float | None, time_per_iteration_s: float
+) -> np.ndarray:
     """Per-trial status after the iterate with RMSE ``rmse`` (…); None where the trial goes on.
 
     ``best_rmse`` / ``since_best``: best RMSE so far and iterates since it; ``k``: control updates

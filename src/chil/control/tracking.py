@@ -20,8 +20,8 @@ The one-ring model is used unchanged at every temperature. Bench time is read fr
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 
@@ -33,13 +33,23 @@ from .method import StartHint
 from .model import OneRingModel
 from .program import program
 from .registry import DEFAULT_METHOD
-from .stop import StopRule
 from .result import ProgramResult
 from .spectra import find_dips, nearest_dips
+from .stop import StopRule
 from .weights import read_weights
 
-__all__ = ["model_gradient", "reference_dips", "common_shift_nm", "compensate_drift", "correct", "Correction", "TrackingConfig",
-           "TrackingResult", "track"]
+__all__ = [
+    "model_gradient",
+    "reference_dips",
+    "common_shift_nm",
+    "compensate_drift",
+    "correct",
+    "Correction",
+    "TrackingConfig",
+    "TrackingResult",
+    "track",
+]
+
 
 def model_gradient(model: OneRingModel, w, *, sign=-1.0) -> np.ndarray:
     """dW/dP (1/mA^2) of a full-depth Lorentzian dip at weight ``w``, whose peak slope is G_max.
@@ -48,7 +58,8 @@ def model_gradient(model: OneRingModel, w, *, sign=-1.0) -> np.ndarray:
     the model's [G_min, G_max] (:meth:`LineShape.slope_per_mA2`).
     """
     return LineShape.from_model(model, full_depth=True).slope_per_mA2(
-        w, sign=sign, g_min_per_mA2=model.g_min_per_mA2, g_max_per_mA2=model.g_max_per_mA2)
+        w, sign=sign, g_min_per_mA2=model.g_min_per_mA2, g_max_per_mA2=model.g_max_per_mA2
+    )
 
 
 def _grid(chip: Chip, margin_nm: float) -> np.ndarray:
@@ -62,8 +73,9 @@ def reference_dips(chip: Chip, *, near_nm=None, margin_nm: float = 0.8, max_dist
     ``max_distance_nm``; NaN where there is none. Costs one spectrum per row.
     """
     grid = _grid(chip, margin_nm)
-    near = np.broadcast_to(chip.channel_wavelengths_nm if near_nm is None else np.asarray(near_nm, float),
-                           chip.control_shape)
+    near = np.broadcast_to(
+        chip.channel_wavelengths_nm if near_nm is None else np.asarray(near_nm, float), chip.control_shape
+    )
     out = np.full(chip.control_shape, np.nan)
     for i in range(chip.rows):
         spectra = np.asarray(chip.read_spectrum(i, grid))
@@ -104,8 +116,16 @@ def common_shift_nm(dips, reference_nm, *, max_shift_nm: float, tolerance_nm: fl
     return float(cand[best[np.argmin(np.abs(cand[best]))]])
 
 
-def compensate_drift(chip: Chip, model: OneRingModel, reference_nm, *, rounds: int = 2, max_shift_nm: float = 0.6,
-                     ring_tolerance_nm: float = 0.05, allow_mirror: bool = True) -> dict:
+def compensate_drift(
+    chip: Chip,
+    model: OneRingModel,
+    reference_nm,
+    *,
+    rounds: int = 2,
+    max_shift_nm: float = 0.6,
+    ring_tolerance_nm: float = 0.05,
+    allow_mirror: bool = True,
+) -> dict:
     """Move every ring back to its reference weight: P -= shift / gamma, ``rounds`` times.
 
     Each round costs one spectrum per row and one heater update. A second round removes
@@ -130,13 +150,26 @@ def compensate_drift(chip: Chip, model: OneRingModel, reference_nm, *, rounds: i
     goal = np.broadcast_to(np.asarray(reference_nm, dtype=float), chip.control_shape)
     out = []
     for k in range(int(rounds)):
-        out.append(_compensate_once(chip, model, goal, max_shift_nm=max_shift_nm if k == 0 else ring_tolerance_nm * 2,
-                                    ring_tolerance_nm=ring_tolerance_nm, allow_mirror=allow_mirror and k == 0))
+        out.append(
+            _compensate_once(
+                chip,
+                model,
+                goal,
+                max_shift_nm=max_shift_nm if k == 0 else ring_tolerance_nm * 2,
+                ring_tolerance_nm=ring_tolerance_nm,
+                allow_mirror=allow_mirror and k == 0,
+            )
+        )
         goal = out[-1]["goal_nm"]
     laser = np.broadcast_to(chip.channel_wavelengths_nm, chip.control_shape)
-    return {"p_mA2": out[-1]["p_mA2"], "shift_nm": np.stack([o["shift_nm"] for o in out]),
-            "common_shift_nm": np.stack([o["common_shift_nm"] for o in out]), "goal_nm": goal,
-            "branch_sign": np.where(goal > laser, 1.0, -1.0), "mirrored": out[0]["mirrored"]}
+    return {
+        "p_mA2": out[-1]["p_mA2"],
+        "shift_nm": np.stack([o["shift_nm"] for o in out]),
+        "common_shift_nm": np.stack([o["common_shift_nm"] for o in out]),
+        "goal_nm": goal,
+        "branch_sign": np.where(goal > laser, 1.0, -1.0),
+        "mirrored": out[0]["mirrored"],
+    }
 
 
 def _measured_shift_nm(chip: Chip, reference_nm, *, max_shift_nm: float, ring_tolerance_nm: float):
@@ -160,8 +193,9 @@ def _measured_shift_nm(chip: Chip, reference_nm, *, max_shift_nm: float, ring_to
     return shift.reshape(chip.control_shape), common.reshape(chip.batch_shape)
 
 
-def _compensate_once(chip: Chip, model: OneRingModel, reference_nm, *, max_shift_nm: float,
-                     ring_tolerance_nm: float, allow_mirror: bool) -> dict:
+def _compensate_once(
+    chip: Chip, model: OneRingModel, reference_nm, *, max_shift_nm: float, ring_tolerance_nm: float, allow_mirror: bool
+) -> dict:
     """One round of :func:`compensate_drift`: measure the shifts, move every ring to its goal.
 
     ``reference_nm`` (…, rows, cols): resonances at the reference state, e.g.
@@ -169,8 +203,9 @@ def _compensate_once(chip: Chip, model: OneRingModel, reference_nm, *, max_shift
     initialisation. Returns the new controls, the shifts (nm), the goals and which rings
     were mirrored.
     """
-    shift, common = _measured_shift_nm(chip, reference_nm, max_shift_nm=max_shift_nm,
-                                       ring_tolerance_nm=ring_tolerance_nm)
+    shift, common = _measured_shift_nm(
+        chip, reference_nm, max_shift_nm=max_shift_nm, ring_tolerance_nm=ring_tolerance_nm
+    )
     p_now = chip.controls()
     p_back = p_now - shift / model.gamma_nm_per_mA2
     goal = np.array(reference_nm, dtype=float)
@@ -196,9 +231,21 @@ class Correction:
     result: ProgramResult
 
 
-def correct(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_METHOD, w_now=None, grad=None,
-            slope_sign=None, max_steps: int = 5, stop_bits: float | None = None, n_average: int | None = None,
-            patience: int = 5, **options) -> Correction:
+def correct(
+    chip: Chip,
+    target,
+    model: OneRingModel,
+    *,
+    method: str = DEFAULT_METHOD,
+    w_now=None,
+    grad=None,
+    slope_sign=None,
+    max_steps: int = 5,
+    stop_bits: float | None = None,
+    n_average: int | None = None,
+    patience: int = 5,
+    **options,
+) -> Correction:
     """Up to ``max_steps`` programming steps of ``method`` from the present controls (no verification reading).
 
     ``w_now`` : weights already measured at the present controls (e.g. the monitoring reading), used
@@ -213,9 +260,19 @@ def correct(chip: Chip, target, model: OneRingModel, *, method: str = DEFAULT_ME
     target = np.broadcast_to(np.asarray(target, dtype=float), chip.control_shape)
     sign = -np.ones(chip.control_shape) if slope_sign is None else slope_sign
     hint = StartHint(slope_sign=sign, gradient_per_mA2=grad)
-    res = program(chip, target, model, method=method, p0_mA2=chip.controls(), w0=w_now, hint=hint, verify=False,
-                  stop=StopRule(target_bits=stop_bits, max_iterations=max_steps, patience=patience),
-                  n_average=n_average, **options)
+    res = program(
+        chip,
+        target,
+        model,
+        method=method,
+        p0_mA2=chip.controls(),
+        w0=w_now,
+        hint=hint,
+        verify=False,
+        stop=StopRule(target_bits=stop_bits, max_iterations=max_steps, patience=patience),
+        n_average=n_average,
+        **options,
+    )
     return Correction(result=res)
 
 
@@ -245,8 +302,9 @@ class TrackingConfig:
 
     def __post_init__(self):
         if not 0 < self.duty_cycle <= 1:
-            raise ValueError(f"duty_cycle must be in (0, 1] (fraction of bench time spent monitoring), "
-                             f"got {self.duty_cycle}")
+            raise ValueError(
+                f"duty_cycle must be in (0, 1] (fraction of bench time spent monitoring), got {self.duty_cycle}"
+            )
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
         if self.stop_bits < self.threshold_bits:
@@ -281,19 +339,29 @@ class TrackingResult:
 
     def summary(self) -> dict:
         return {
-            "cycles": int(len(self.time_s)), "corrections": int(np.sum(self.corrected_steps > 0)),
+            "cycles": int(len(self.time_s)),
+            "corrections": int(np.sum(self.corrected_steps > 0)),
             "correction_steps": int(np.sum(self.corrected_steps)),
             "median_monitored_bits": float(np.median(self.monitored_bits)),
             "min_monitored_bits": float(np.min(self.monitored_bits)),
-            "monitor_time_s": self.monitor_time_s, "correction_time_s": self.correction_time_s,
-            "total_time_s": self.total_time_s, "overhead_fraction": self.overhead_fraction,
+            "monitor_time_s": self.monitor_time_s,
+            "correction_time_s": self.correction_time_s,
+            "total_time_s": self.total_time_s,
+            "overhead_fraction": self.overhead_fraction,
             "measurements": self.counters.measurements,
         }
 
 
-def track(chip: Chip, target, model: OneRingModel, *, duration_s: float, compute: Callable[[Chip, float], None],
-          config: TrackingConfig = TrackingConfig(),
-          probe: Callable[[Chip], object] | None = None) -> TrackingResult:
+def track(
+    chip: Chip,
+    target,
+    model: OneRingModel,
+    *,
+    duration_s: float,
+    compute: Callable[[Chip, float], None],
+    config: TrackingConfig = TrackingConfig(),
+    probe: Callable[[Chip], object] | None = None,
+) -> TrackingResult:
     """Keep ``target`` programmed for ``duration_s`` of bench time while ``compute`` uses the chip.
 
     Each cycle: monitor (identity inputs), correct (``config.method``) if the monitored precision is
@@ -327,8 +395,16 @@ def track(chip: Chip, target, model: OneRingModel, *, duration_s: float, compute
         n = 0
         if b < config.threshold_bits:
             tc = chip.counters.bench_time_s
-            c = correct(chip, target, model, method=config.method, w_now=w, max_steps=config.max_steps,
-                        stop_bits=config.stop_bits, n_average=config.n_average)
+            c = correct(
+                chip,
+                target,
+                model,
+                method=config.method,
+                w_now=w,
+                max_steps=config.max_steps,
+                stop_bits=config.stop_bits,
+                n_average=config.n_average,
+            )
             n = int(c.result.iterations)
             statuses.append(c.result.status.name)
             t_cor += chip.counters.bench_time_s - tc
@@ -338,7 +414,16 @@ def track(chip: Chip, target, model: OneRingModel, *, duration_s: float, compute
         if block_s > 0:
             compute(chip, block_s)
     total = chip.counters.bench_time_s - t0
-    return TrackingResult(time_s=np.asarray(times), monitored_bits=np.asarray(bits), corrected_steps=np.asarray(steps),
-                          monitor_time_s=t_mon, correction_time_s=t_cor, total_time_s=total,
-                          counters=chip.counters.since(start), config=config, probes_before=tuple(before),
-                          probes_after=tuple(after), statuses=tuple(statuses))
+    return TrackingResult(
+        time_s=np.asarray(times),
+        monitored_bits=np.asarray(bits),
+        corrected_steps=np.asarray(steps),
+        monitor_time_s=t_mon,
+        correction_time_s=t_cor,
+        total_time_s=total,
+        counters=chip.counters.since(start),
+        config=config,
+        probes_before=tuple(before),
+        probes_after=tuple(after),
+        statuses=tuple(statuses),
+    )

@@ -73,9 +73,19 @@ def _sorted(readings) -> tuple[np.ndarray, np.ndarray]:
     return p, w
 
 
-def tuning_curve(chip: Chip, ring: tuple, *, detuning0_nm: float, fwhm_nm: float, depth0: float = 0.9,
-                 n_average: int = 16, p_first_mA2: float = 0.5, enter_dip: float = 0.02, n_fine: int = 13,
-                 rounds: int = 3) -> dict:
+def tuning_curve(
+    chip: Chip,
+    ring: tuple,
+    *,
+    detuning0_nm: float,
+    fwhm_nm: float,
+    depth0: float = 0.9,
+    n_average: int = 16,
+    p_first_mA2: float = 0.5,
+    enter_dip: float = 0.02,
+    n_fine: int = 13,
+    rounds: int = 3,
+) -> dict:
     """P_res, width and depth of ``ring``'s dip in P from readings (module docstring).
 
     detuning0_nm : laser - resonance of the ring at P = 0 (nm, > 0: the resonance is blue of its laser),
@@ -86,8 +96,10 @@ def tuning_curve(chip: Chip, ring: tuple, *, detuning0_nm: float, fwhm_nm: float
     does not reach the laser within the heater's limit.
     """
     if not detuning0_nm > 0:
-        raise RuntimeError(f"ring {ring}: its cold resonance is not blue of its laser (laser - resonance = "
-                           f"{detuning0_nm:.4g} nm); characterise a ring whose zero-current resonance is blue of it")
+        raise RuntimeError(
+            f"ring {ring}: its cold resonance is not blue of its laser (laser - resonance = "
+            f"{detuning0_nm:.4g} nm); characterise a ring whose zero-current resonance is blue of it"
+        )
     p_max = float(chip.limits.p_max_mA2[ring])
     read, readings = _reader(chip, ring, n_average)
     try:
@@ -107,8 +119,12 @@ def tuning_curve(chip: Chip, ring: tuple, *, detuning0_nm: float, fwhm_nm: float
         own = float(np.clip(w / baseline, 1.0 - depth0 + 1e-6, 0.999999))
         left_nm = 0.5 * fwhm_nm * np.sqrt(max(depth0 / (1.0 - own) - 1.0, 0.0))
         gamma = max(detuning0_nm - left_nm, 0.05 * detuning0_nm) / min(value, p_max)
-        fit = {"p_res_mA2": min(detuning0_nm / gamma, p_max), "fwhm_mA2": fwhm_nm / gamma, "depth": depth0,
-               "baseline": baseline}
+        fit = {
+            "p_res_mA2": min(detuning0_nm / gamma, p_max),
+            "fwhm_mA2": fwhm_nm / gamma,
+            "depth": depth0,
+            "baseline": baseline,
+        }
         for _ in range(int(rounds)):
             centre, width = fit["p_res_mA2"], fit["fwhm_mA2"]
             for v in np.linspace(centre - 1.5 * width, centre + 1.5 * width, n_fine):
@@ -123,8 +139,12 @@ def tuning_curve(chip: Chip, ring: tuple, *, detuning0_nm: float, fwhm_nm: float
                 break
             if not sane:  # start again from the deepest reading so far
                 lowest = float(p[int(np.argmin(ws))])
-                fit = {"p_res_mA2": lowest, "fwhm_mA2": fwhm_nm * lowest / detuning0_nm, "depth": depth0,
-                       "baseline": baseline}
+                fit = {
+                    "p_res_mA2": lowest,
+                    "fwhm_mA2": fwhm_nm * lowest / detuning0_nm,
+                    "depth": depth0,
+                    "baseline": baseline,
+                }
         if 0.0 < fit["p_res_mA2"] <= p_max:
             read(fit["p_res_mA2"])  # the bottom of the dip: the model's depth
             p, ws = _sorted(readings)

@@ -41,8 +41,8 @@ def _departure(grid, diff_row, shift_nm: float, near_nm: float, window_nm: float
         return float("nan")
     idx = np.flatnonzero(sel)
     m = idx[int(np.argmax(score[idx]))]
-    w = np.where(score[max(m - 20, 0):m + 21] > 0.5 * score[m], score[max(m - 20, 0):m + 21], 0.0)
-    return float(np.sum(grid[max(m - 20, 0):m + 21] * w) / np.sum(w))
+    w = np.where(score[max(m - 20, 0) : m + 21] > 0.5 * score[m], score[max(m - 20, 0) : m + 21], 0.0)
+    return float(np.sum(grid[max(m - 20, 0) : m + 21] * w) / np.sum(w))
 
 
 def verify_rings(chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, grid=None) -> RingMap:

@@ -37,25 +37,38 @@ from chil.twin.ambient import ConstantTemperature
 from .pipeline import Prepared, run_trials, true_bits
 from .targets import random_targets
 
-__all__ = ["compare_params", "compare_prepare", "compare_prepare_timed", "compare_size", "SIZES", "LARGE_DIE",
-           "RATIO_KEYS"]
+__all__ = [
+    "compare_params",
+    "compare_prepare",
+    "compare_prepare_timed",
+    "compare_size",
+    "SIZES",
+    "LARGE_DIE",
+    "RATIO_KEYS",
+]
 
 #: Generator overrides for dies of hundreds of rings and more (see docs/performance.md,
 #: "Large dies"): a shorter long-range floor (a heat-sunk substrate), and a channel plan with
 #: room for the fabrication spread plus the neighbours' heating (1 nm channels, resonances
 #: 0.8 nm blue of their lasers at zero current).
-LARGE_DIE = {"crosstalk_floor_length_um": 200.0, "design_detuning_nm": -0.8, "fsr_guard_nm": 2.0,
-             "channel_spacing_nm": 1.0}
+LARGE_DIE = {
+    "crosstalk_floor_length_um": 200.0,
+    "design_detuning_nm": -0.8,
+    "fsr_guard_nm": 2.0,
+    "channel_spacing_nm": 1.0,
+}
 
 #: Ring counts of the comparison and their banks.
 SIZES = {2: (2, 1), 16: (4, 4), 64: (8, 8), 1024: (64, 16)}
+
 
 def compare_params(rows: int, cols: int):
     """The bank used for a rows x cols comparison: the paper chip (or its first rows/cols) or a generated bank."""
     if cols <= 4 and rows <= 4:
         base = paper_4x4()
-        return base.with_overrides(rows=rows, cols=cols, wavelengths_nm=base.wavelengths_nm[:cols],
-                                   radius_um=base.radius_um[:cols])
+        return base.with_overrides(
+            rows=rows, cols=cols, wavelengths_nm=base.wavelengths_nm[:cols], radius_um=base.radius_um[:cols]
+        )
     extra = LARGE_DIE if rows * cols >= 256 else {}
     return generated_bank(rows=rows, cols=cols, **extra)
 
@@ -80,8 +93,16 @@ def compare_prepare_timed(rows: int, cols: int, *, seed: int = 0) -> tuple[Prepa
 
 
 #: Quantities of a record that ``ratio_to_chil`` divides by the paper's rule's.
-RATIO_KEYS = ("iterations_to_9bit", "readings", "readings_with_calibration", "measurements", "bench_time_s",
-              "programming_bench_time_s", "cpu_time_s", "cpu_programming_s")
+RATIO_KEYS = (
+    "iterations_to_9bit",
+    "readings",
+    "readings_with_calibration",
+    "measurements",
+    "bench_time_s",
+    "programming_bench_time_s",
+    "cpu_time_s",
+    "cpu_programming_s",
+)
 
 
 def _run(method: str, prep: Prepared, targets, *, seed: int, ambient=None, cache: dict):
@@ -92,8 +113,9 @@ def _run(method: str, prep: Prepared, targets, *, seed: int, ambient=None, cache
         t0 = time.process_time()
         cache[method] = spec.calibrate(prep.chip, prep.model)
         cache[method + ":cpu"] = time.process_time() - t0
-    res, chip = run_trials(prep, targets, method=method, seed=seed, ambient=ambient,
-                           calibration_data=cache.get(method), target_bits=9.0)
+    res, chip = run_trials(
+        prep, targets, method=method, seed=seed, ambient=ambient, calibration_data=cache.get(method), target_bits=9.0
+    )
     return res, chip
 
 
@@ -102,18 +124,28 @@ def _record(method, rows, cols, res, chip, *, cpu_calibration_s: float, cpu_prog
     cal, prog = res.calibration, res.counters
     total = cal + prog
     return {
-        "method": method, "rows": rows, "cols": cols, "bits": res.bits, "true_bits": true_bits(chip, res),
+        "method": method,
+        "rows": rows,
+        "cols": cols,
+        "bits": res.bits,
+        "true_bits": true_bits(chip, res),
         "iterations": float(np.median(res.iterations)),
         "iterations_to_9bit": float(np.median(it9[it9 >= 0])) if np.any(it9 >= 0) else None,
         "reached_9bit": float(np.mean(it9 >= 0)),
-        "readings": int(prog.readings), "readings_with_calibration": int(total.readings),
-        "spectra": int(prog.spectra), "spectra_with_calibration": int(total.spectra),
-        "measurements": int(total.measurements), "calibration_measurements": int(cal.measurements),
+        "readings": int(prog.readings),
+        "readings_with_calibration": int(total.readings),
+        "spectra": int(prog.spectra),
+        "spectra_with_calibration": int(total.spectra),
+        "measurements": int(total.measurements),
+        "calibration_measurements": int(cal.measurements),
         "programming_measurements": int(prog.measurements),
-        "bench_time_s": float(total.bench_time_s), "calibration_bench_time_s": float(cal.bench_time_s),
+        "bench_time_s": float(total.bench_time_s),
+        "calibration_bench_time_s": float(cal.bench_time_s),
         "programming_bench_time_s": float(prog.bench_time_s),
-        "cpu_time_s": float(cpu_calibration_s + cpu_programming_s), "cpu_calibration_s": float(cpu_calibration_s),
-        "cpu_programming_s": float(cpu_programming_s), "status": res.status.name,
+        "cpu_time_s": float(cpu_calibration_s + cpu_programming_s),
+        "cpu_calibration_s": float(cpu_calibration_s),
+        "cpu_programming_s": float(cpu_programming_s),
+        "status": res.status.name,
     }
 
 
@@ -121,12 +153,23 @@ def _ratios(records: list[dict]) -> None:
     """Add ``ratio_to_chil`` to every record of one size (in place)."""
     ref = next((r for r in records if r["method"] == "chil"), None)
     for r in records:
-        r["ratio_to_chil"] = None if ref is None else {
-            k: (r[k] / ref[k] if r[k] is not None and ref[k] not in (None, 0) else None) for k in RATIO_KEYS}
+        r["ratio_to_chil"] = (
+            None
+            if ref is None
+            else {k: (r[k] / ref[k] if r[k] is not None and ref[k] not in (None, 0) else None) for k in RATIO_KEYS}
+        )
 
 
-def compare_size(rows: int, cols: int, *, trials: int = 10, seed: int = 0, methods=METHODS,
-                 temperature_offsets_K=(0.5, 1.0, 2.0, 4.0), progress=None) -> list[dict]:
+def compare_size(
+    rows: int,
+    cols: int,
+    *,
+    trials: int = 10,
+    seed: int = 0,
+    methods=METHODS,
+    temperature_offsets_K=(0.5, 1.0, 2.0, 4.0),
+    progress=None,
+) -> list[dict]:
     """One record per method on a rows x cols bank (see the module docstring).
 
     Every method runs with its registry defaults (``chil.control.registry.METHODS``) and stops at

@@ -29,36 +29,60 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
         prep = prepare_on(chip)
     m = prep.model
     truth = f" (twin: {chip.bank.gamma_nm_per_mA2[m.ring]:.4f})" if twin else ""
-    console.print(f"one-ring model from ring {m.ring}: gamma = {m.gamma_nm_per_mA2:.4f} nm/mA^2{truth}, |dW/dP| in "
-                  f"[{m.g_min_per_mA2:.3f}, {m.g_max_per_mA2:.3f}] /mA^2")
+    console.print(
+        f"one-ring model from ring {m.ring}: gamma = {m.gamma_nm_per_mA2:.4f} nm/mA^2{truth}, |dW/dP| in "
+        f"[{m.g_min_per_mA2:.3f}, {m.g_max_per_mA2:.3f}] /mA^2"
+    )
     target = random_targets(np.random.default_rng(seed + 1), (chip.rows, chip.cols))
     results: dict = {}
     rows: list[dict] = []
     with console.status("programming with each method ..."):
         for method, label in DEMO_METHODS:
-            res = program(chip, target, m, method=method, p0_mA2=prep.init.p_mA2,
-                          calibration=None if method == "lut" else prep.calibration)
+            res = program(
+                chip,
+                target,
+                m,
+                method=method,
+                p0_mA2=prep.init.p_mA2,
+                calibration=None if method == "lut" else prep.calibration,
+            )
             results[method] = res
-            rows.append({
-                "method": method, "label": label, "bits": res.bits,
-                "true_bits": float(bit_precision(chip.true_weights(res.p_mA2), target, axis=None)) if twin else None,
-                "iterations": int(np.max(res.iterations)), "iterations_to_9bit": int(np.max(res.iterations_to(9.0))),
-                "measurements": res.counters.measurements, "calibration_measurements": res.calibration.measurements,
-                "bench_time_s": res.counters.bench_time_s + res.calibration.bench_time_s, "status": res.status.name,
-            })
+            rows.append(
+                {
+                    "method": method,
+                    "label": label,
+                    "bits": res.bits,
+                    "true_bits": float(bit_precision(chip.true_weights(res.p_mA2), target, axis=None))
+                    if twin
+                    else None,
+                    "iterations": int(np.max(res.iterations)),
+                    "iterations_to_9bit": int(np.max(res.iterations_to(9.0))),
+                    "measurements": res.counters.measurements,
+                    "calibration_measurements": res.calibration.measurements,
+                    "bench_time_s": res.counters.bench_time_s + res.calibration.bench_time_s,
+                    "status": res.status.name,
+                }
+            )
     table = Table(title=f"{'twin' if twin else 'bench'}, seed {seed}: one random target, {chip.rows * chip.cols} rings")
     for col in ("method", "bits", "true bits", "iterations", "measurements (+calibration)", "bench time"):
         table.add_column(col, justify="right")
     for r in rows:
         true = "-" if r["true_bits"] is None else f"{r['true_bits']:.2f}"
-        table.add_row(r["label"], f"{r['bits']:.2f}", true, str(r["iterations"]),
-                      f"{r['measurements']} (+{r['calibration_measurements']})", f"{r['bench_time_s']:.1f} s")
+        table.add_row(
+            r["label"],
+            f"{r['bits']:.2f}",
+            true,
+            str(r["iterations"]),
+            f"{r['measurements']} (+{r['calibration_measurements']})",
+            f"{r['bench_time_s']:.1f} s",
+        )
     console.print(table)
     out.mkdir(parents=True, exist_ok=True)
     fig_path = out / "demo.png"
     _figure(target, results, fig_path)
-    atomic_write_json(out / "demo.json", {"seed": seed, "chip": "twin" if twin else "bench", "records": rows,
-                                          "model": m.to_json()})
+    atomic_write_json(
+        out / "demo.json", {"seed": seed, "chip": "twin" if twin else "bench", "records": rows, "model": m.to_json()}
+    )
     console.print(f"figure: {fig_path}   record: {out / 'demo.json'}")
     return {"records": rows}
 
@@ -74,8 +98,9 @@ def _figure(target, results: dict, path):
     colors = {DEFAULT_METHOD: "C0", "chil": "C1", "lut": "0.5"}
     for method, label in DEMO_METHODS[::-1]:
         res = results[method]
-        ax[0].scatter(target.ravel(), res.weights.ravel(), color=colors[method], s=18,
-                      label=f"{label} ({res.bits:.1f} bit)")
+        ax[0].scatter(
+            target.ravel(), res.weights.ravel(), color=colors[method], s=18, label=f"{label} ({res.bits:.1f} bit)"
+        )
     ax[0].set(xlabel="target weight", ylabel="measured weight", title=f"{target.size} rings, one target")
     ax[0].legend(fontsize=8)
     for method, label in DEMO_METHODS[:2]:

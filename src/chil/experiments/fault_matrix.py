@@ -47,29 +47,48 @@ def _scenarios():
     shape = (4, 4)
     return {
         "none": ("no fault (reference)", lambda p, t0, rng: None),
-        "open-heater": ("`OpenHeater([(3, 0)])`: ring (3, 0) dissipates nothing",
-                        lambda p, t0, rng: F.OpenHeater([(3, 0)], shape=shape)),
-        "open-heater-shadow": ("`OpenHeater([(2, 3)])`: dead ring whose cold resonance sits near laser 2",
-                               lambda p, t0, rng: F.OpenHeater([(2, 3)], shape=shape)),
-        "stuck-heater": ("`StuckHeater([(2, 1)], p_mA2=30)`", lambda p, t0, rng: F.StuckHeater([(2, 1)], shape=shape,
-                                                                                              p_mA2=30.0)),
-        "saturation": ("`DetectorSaturation(rows=[3])` at 0.6 x the full-transmission power",
-                       lambda p, t0, rng: F.DetectorSaturation(max_mW=0.6 * p.channel_power_mW, rows=[3])),
+        "open-heater": (
+            "`OpenHeater([(3, 0)])`: ring (3, 0) dissipates nothing",
+            lambda p, t0, rng: F.OpenHeater([(3, 0)], shape=shape),
+        ),
+        "open-heater-shadow": (
+            "`OpenHeater([(2, 3)])`: dead ring whose cold resonance sits near laser 2",
+            lambda p, t0, rng: F.OpenHeater([(2, 3)], shape=shape),
+        ),
+        "stuck-heater": (
+            "`StuckHeater([(2, 1)], p_mA2=30)`",
+            lambda p, t0, rng: F.StuckHeater([(2, 1)], shape=shape, p_mA2=30.0),
+        ),
+        "saturation": (
+            "`DetectorSaturation(rows=[3])` at 0.6 x the full-transmission power",
+            lambda p, t0, rng: F.DetectorSaturation(max_mW=0.6 * p.channel_power_mW, rows=[3]),
+        ),
         "nan-row": ("`BadReadings(rows=[0])`: row 0 always reads NaN", lambda p, t0, rng: F.BadReadings(rows=[0])),
-        "inf-row": ("`BadReadings(rows=[2], value=inf)`",
-                    lambda p, t0, rng: F.BadReadings(rows=[2], value=np.inf)),
-        "nan-intermittent": ("`BadReadings(rows=[1], probability=0.2)`",
-                             lambda p, t0, rng: F.BadReadings(rows=[1], probability=0.2, rng=rng)),
-        "laser-dropout": ("`LaserDropout(channels=[1], probability=0.2)`",
-                          lambda p, t0, rng: F.LaserDropout(channels=[1], probability=0.2, rng=rng)),
-        "coupling-loss": ("`CouplingLoss(loss_dB=3)` from the 6th iteration",
-                          lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=t0 + 6 * _iteration_s(p))),
-        "coupling-loss-at-start": ("`CouplingLoss(loss_dB=3)` before the first reading",
-                                   lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=0.0)),
-        "temperature-jump": ("`TemperatureJump(jump_K=-30)` from the 6th iteration",
-                             lambda p, t0, rng: F.TemperatureJump(jump_K=-30.0, start_s=t0 + 6 * _iteration_s(p))),
-        "timeout": ("`Timeout()` from the 5th iteration",
-                    lambda p, t0, rng: F.Timeout(start_s=t0 + 5 * _iteration_s(p))),
+        "inf-row": ("`BadReadings(rows=[2], value=inf)`", lambda p, t0, rng: F.BadReadings(rows=[2], value=np.inf)),
+        "nan-intermittent": (
+            "`BadReadings(rows=[1], probability=0.2)`",
+            lambda p, t0, rng: F.BadReadings(rows=[1], probability=0.2, rng=rng),
+        ),
+        "laser-dropout": (
+            "`LaserDropout(channels=[1], probability=0.2)`",
+            lambda p, t0, rng: F.LaserDropout(channels=[1], probability=0.2, rng=rng),
+        ),
+        "coupling-loss": (
+            "`CouplingLoss(loss_dB=3)` from the 6th iteration",
+            lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=t0 + 6 * _iteration_s(p)),
+        ),
+        "coupling-loss-at-start": (
+            "`CouplingLoss(loss_dB=3)` before the first reading",
+            lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=0.0),
+        ),
+        "temperature-jump": (
+            "`TemperatureJump(jump_K=-30)` from the 6th iteration",
+            lambda p, t0, rng: F.TemperatureJump(jump_K=-30.0, start_s=t0 + 6 * _iteration_s(p)),
+        ),
+        "timeout": (
+            "`Timeout()` from the 5th iteration",
+            lambda p, t0, rng: F.Timeout(start_s=t0 + 5 * _iteration_s(p)),
+        ),
     }
 
 
@@ -82,8 +101,14 @@ def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> 
     fault = factory(chip.params, chip.counters.bench_time_s, np.random.default_rng([cfg.seed, stream]))
     if fault is not None:
         chip.faults.append(fault)
-    res = program(chip, targets, prep.model, method=cfg.method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-                  max_iterations=cfg.max_iterations)
+    res = program(
+        chip,
+        targets,
+        prep.model,
+        method=cfg.method,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        max_iterations=cfg.max_iterations,
+    )
     healthy = res.healthy if res.healthy is not None else np.ones(targets.shape, bool)
     true_w = chip.true_weights()
     true_healthy = float(bit_precision(true_w[healthy], targets[healthy], axis=None)) if healthy.any() else None
@@ -91,28 +116,36 @@ def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> 
     reasons = collections.Counter(v.split(":")[0] for v in res.flagged_rings.values())
     statuses = collections.Counter(s.name for s in res.trial_status)
     meta = {
-        "scenario": name, "injected": how, "fault": None if fault is None else fault.describe(),
-        "status": res.status.name, "trial_status": dict(statuses), "bits": res.bits,
-        "bits_healthy": res.bits_healthy, "true_bits_healthy": true_healthy,
+        "scenario": name,
+        "injected": how,
+        "fault": None if fault is None else fault.describe(),
+        "status": res.status.name,
+        "trial_status": dict(statuses),
+        "bits": res.bits,
+        "bits_healthy": res.bits_healthy,
+        "true_bits_healthy": true_healthy,
         "healthy_fraction": float(healthy.mean()),
-        "flagged_rings": {str(k): v for k, v in sorted(rings.items())}, "flag_reasons": dict(reasons),
+        "flagged_rings": {str(k): v for k, v in sorted(rings.items())},
+        "flag_reasons": dict(reasons),
         "common_mode_trials": len({t for _, t, _, _ in res.common_mode}),
-        "median_iterations": float(np.median(res.iterations)), "message_example": res.message[:400],
+        "median_iterations": float(np.median(res.iterations)),
+        "message_example": res.message[:400],
     }
     arrays = {"p_mA2": res.p_mA2, "weights": res.weights, "healthy": healthy, "true_weights": true_w}
     return arrays, meta
 
 
-def run_fault_matrix(out, *, config: FaultMatrixConfig | None = None, resume: bool = False,
-                     progress=None) -> dict:
+def run_fault_matrix(out, *, config: FaultMatrixConfig | None = None, resume: bool = False, progress=None) -> dict:
     """Run (or resume) every scenario; write ``OUT/fault_matrix.json`` and ``OUT/fault_matrix.md``."""
     cfg = config or FaultMatrixConfig()
     out = Path(out)
     run = RunRecord(out)
     if resume and run.path.is_file():
         if run.meta["config"] != to_jsonable(asdict(cfg)):
-            raise ValueError(f"{run.path}: the folder holds a fault matrix with a different configuration; "
-                             "resume with the same options or use a new --out folder")
+            raise ValueError(
+                f"{run.path}: the folder holds a fault matrix with a different configuration; "
+                "resume with the same options or use a new --out folder"
+            )
     else:
         run = RunRecord.create(out, command=COMMAND, config=asdict(cfg), seed=cfg.seed)
     ckpt = Checkpoint(out / "blocks")
@@ -138,14 +171,18 @@ def _fmt(v) -> str:
 
 
 def markdown_table(rows: list, cfg: FaultMatrixConfig) -> str:
-    lines = [f"Regenerate: `chil faults --out DIR --seed {cfg.seed} --targets {cfg.n_targets}`\n",
-             "| scenario | injected | statuses | measured bits (all) | measured bits (healthy) | true bits (healthy) "
-             "| flagged rings (trials) | reasons | common-mode trials |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"Regenerate: `chil faults --out DIR --seed {cfg.seed} --targets {cfg.n_targets}`\n",
+        "| scenario | injected | statuses | measured bits (all) | measured bits (healthy) | true bits (healthy) "
+        "| flagged rings (trials) | reasons | common-mode trials |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         flagged = ", ".join(f"{k}: {v}" for k, v in r["flagged_rings"].items()) or "none"
         reasons = ", ".join(f"{k} ({v})" for k, v in r["flag_reasons"].items()) or "-"
         statuses = ", ".join(f"{k} {v}" for k, v in r["trial_status"].items())
-        lines.append(f"| {r['scenario']} | {r['injected']} | {statuses} | {_fmt(r['bits'])} | {_fmt(r['bits_healthy'])} "
-                     f"| {_fmt(r['true_bits_healthy'])} | {flagged} | {reasons} | {r['common_mode_trials']} |")
+        lines.append(
+            f"| {r['scenario']} | {r['injected']} | {statuses} | {_fmt(r['bits'])} | {_fmt(r['bits_healthy'])} "
+            f"| {_fmt(r['true_bits_healthy'])} | {flagged} | {reasons} | {r['common_mode_trials']} |"
+        )
     return "\n".join(lines) + "\n"

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ class Fig2Config:
     params: tuple = ()  # NAME=VALUE overrides
 
     @classmethod
-    def quick(cls, seed: int = 0, params: tuple = ()) -> "Fig2Config":
+    def quick(cls, seed: int = 0, params: tuple = ()) -> Fig2Config:
         return cls(seed=seed, n_targets=20, repeats=1, grid=5, two_ring_repeats=1, params=params)
 
 
@@ -74,9 +75,15 @@ def _program_block(cfg: Fig2Config, bank, model, targets, stream: int) -> tuple[
     chip = TwinChip(bank, _rng(cfg, stream, 0))
     init = initialise(chip, model)
     lut = build_lut(chip, model, k=cfg.k_lut)
-    arrays = {"targets": targets, "p_init": init.p_mA2, "lut_p": lut.p_mA2, "lut_w": lut.w,
-              "aligned_spectra": init.spectra_aligned, "wavelength_nm": init.wavelength_nm,
-              "lasers_nm": chip.channel_wavelengths_nm}
+    arrays = {
+        "targets": targets,
+        "p_init": init.p_mA2,
+        "lut_p": lut.p_mA2,
+        "lut_w": lut.w,
+        "aligned_spectra": init.spectra_aligned,
+        "wavelength_nm": init.wavelength_nm,
+        "lasers_nm": chip.channel_wavelengths_nm,
+    }
     meta = {"rows": bank.shape[0], "cols": bank.shape[1], "n_trials": len(targets)}
     for q, method in enumerate(METHODS):
         trials = TwinChip(bank, _rng(cfg, stream, 1 + q), batch=len(targets))
@@ -87,25 +94,38 @@ def _program_block(cfg: Fig2Config, bank, model, targets, stream: int) -> tuple[
         if method == "lut":
             res = program(trials, targets, model, method="lut", calibration_data=lut)
         else:
-            res = program(trials, targets, model, method=method, p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
-                          max_iterations=cfg.max_iterations)
-            arrays.update({f"{key}_history_p": res.history.p_mA2, f"{key}_history_w": res.history.weights,
-                           f"{key}_history_rmse": res.history.rmse, f"{key}_iterations": res.iterations})
+            res = program(
+                trials,
+                targets,
+                model,
+                method=method,
+                p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
+                max_iterations=cfg.max_iterations,
+            )
+            arrays.update(
+                {
+                    f"{key}_history_p": res.history.p_mA2,
+                    f"{key}_history_w": res.history.weights,
+                    f"{key}_history_rmse": res.history.rmse,
+                    f"{key}_iterations": res.iterations,
+                }
+            )
             stats = convergence_statistics(res)
         true_w = trials.true_weights(res.p_mA2)
         arrays[f"{key}_w"] = res.weights
         arrays[f"{key}_true_w"] = true_w
         meta[method] = {
-            "bits": _pooled_bits(res.weights, targets), "true_bits": _pooled_bits(true_w, targets),
+            "bits": _pooled_bits(res.weights, targets),
+            "true_bits": _pooled_bits(true_w, targets),
             "iterations_to_9bit": stats.get("iterations_to_9bit_median"),
             "iterations_to_9bit_mean_rmse": stats.get("iterations_to_9bit_mean_rmse"),
             "bits_mean_rmse": stats.get("bits_mean_rmse"),
             "iterations_median": float(np.median(res.iterations)),
             "readings_per_trial": res.counters.readings,
-            "calibration_measurements": (init.counters.measurements if method != "lut" else
-                                         lut.counters.measurements),
+            "calibration_measurements": (init.counters.measurements if method != "lut" else lut.counters.measurements),
             "bench_time_s_per_trial": res.counters.bench_time_s,
-            "status": res.status.name, "message": res.message,
+            "status": res.status.name,
+            "message": res.message,
         }
     meta["init_measurements"] = init.counters.measurements
     return arrays, meta
@@ -129,18 +149,28 @@ def run_fig2(out, *, config: Fig2Config | None = None, resume: bool = False, pro
 
         previous = json.loads(run_file.read_text())
         if previous.get("config") != to_jsonable(run_meta["config"]):  # JSON holds tuples as lists
-            raise ValueError(f"{run_file}: the folder holds a run with a different configuration; "
-                             "resume with the same options or use a new --out folder")
+            raise ValueError(
+                f"{run_file}: the folder holds a run with a different configuration; "
+                "resume with the same options or use a new --out folder"
+            )
     atomic_write_json(run_file, run_meta | {"complete": False})
     ckpt = Checkpoint(out / "blocks")
     params = paper_4x4(**dict(parse_param(p) for p in cfg.params))
     full_chip = make_twin(params, seed=cfg.seed)
     model = build_model(full_chip)
-    jobs = [("two-ring", 2, 1, lambda: _two_ring_targets(cfg), 1)]
+    jobs: list[tuple[str, int, int, Any, int]] = [("two-ring", 2, 1, lambda: _two_ring_targets(cfg), 1)]
     for q, (m, n) in enumerate(SIZES):
-        jobs.append((f"size-{m}x{n}", m, n,
-                     lambda m=m, n=n, q=q: np.repeat(random_targets(_rng(cfg, 50 + q), (cfg.n_targets, m, n)),
-                                                     cfg.repeats, axis=0), 10 + q))
+        jobs.append(
+            (
+                f"size-{m}x{n}",
+                m,
+                n,
+                lambda m=m, n=n, q=q: np.repeat(
+                    random_targets(_rng(cfg, 50 + q), (cfg.n_targets, m, n)), cfg.repeats, axis=0
+                ),
+                10 + q,
+            )
+        )
     blocks = {}
     for key, m, n, make_targets, stream in jobs:
         if progress:
@@ -163,19 +193,33 @@ def _assemble(cfg: Fig2Config, model, blocks) -> dict:
         meta = blocks[f"size-{m}x{n}"][1]
         for method in METHODS:
             r = meta[method]
-            records.append({"rows": m, "cols": n, "method": method, "bits": r["bits"], "true_bits": r["true_bits"],
-                            "iterations_to_9bit": r["iterations_to_9bit"],
-                            "iterations_to_9bit_mean_rmse": r["iterations_to_9bit_mean_rmse"],
-                            "n_trials": meta["n_trials"], "readings_per_trial": r["readings_per_trial"],
-                            "calibration_measurements": r["calibration_measurements"]})
+            records.append(
+                {
+                    "rows": m,
+                    "cols": n,
+                    "method": method,
+                    "bits": r["bits"],
+                    "true_bits": r["true_bits"],
+                    "iterations_to_9bit": r["iterations_to_9bit"],
+                    "iterations_to_9bit_mean_rmse": r["iterations_to_9bit_mean_rmse"],
+                    "n_trials": meta["n_trials"],
+                    "readings_per_trial": r["readings_per_trial"],
+                    "calibration_measurements": r["calibration_measurements"],
+                }
+            )
     two = blocks["two-ring"][1]
     return {
         "records": records,
-        "two_ring": {method: {k: two[method][k] for k in ("bits", "true_bits", "iterations_to_9bit")}
-                     for method in METHODS},
+        "two_ring": {
+            method: {k: two[method][k] for k in ("bits", "true_bits", "iterations_to_9bit")} for method in METHODS
+        },
         "convergence_4x4": {method: blocks["size-4x4"][1][method]["bits_mean_rmse"] for method in METHODS[:2]},
-        "model": {"ring": list(model.ring), "gamma_nm_per_mA2": model.gamma_nm_per_mA2,
-                  "g_min_per_mA2": model.g_min_per_mA2, "g_max_per_mA2": model.g_max_per_mA2},
+        "model": {
+            "ring": list(model.ring),
+            "gamma_nm_per_mA2": model.gamma_nm_per_mA2,
+            "g_min_per_mA2": model.g_min_per_mA2,
+            "g_max_per_mA2": model.g_max_per_mA2,
+        },
         "paper": PAPER,
         "config": asdict(cfg),
         "command": "chil reproduce fig2" + (" --quick" if cfg.n_targets < 100 else "") + f" --seed {cfg.seed}",

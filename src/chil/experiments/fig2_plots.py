@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 
 
-
 def _plt():
     import matplotlib
 
@@ -37,13 +36,17 @@ def write_panels(out: Path, blocks: dict, result: dict) -> list[str]:
         ax.axvline(wl, color="k", ls=":", lw=0.7)
     ax.set(xlabel="wavelength (nm)", ylabel="through port (dB)")
     ax.legend(fontsize=7)
-    names.append(_save(fig, out / "fig2b_spectra.png", "(b) through-port spectra after initial alignment (dotted: lasers)"))
+    names.append(
+        _save(fig, out / "fig2b_spectra.png", "(b) through-port spectra after initial alignment (dotted: lasers)")
+    )
     # (c)-(d) two rings
     a2, m2 = blocks["two-ring"]
     t = a2["targets"][:, :, 0]
     fig, ax = plt.subplots(figsize=(4.5, 4.5))
     ax.scatter(a2["lut_w"][:, 0, 0], a2["lut_w"][:, 1, 0], s=6, color="0.6", label=f"LUT {m2['lut']['bits']:.1f} bit")
-    ax.scatter(a2["chil_w"][:, 0, 0], a2["chil_w"][:, 1, 0], s=6, color="C0", label=f"ChiL {m2['chil']['bits']:.1f} bit")
+    ax.scatter(
+        a2["chil_w"][:, 0, 0], a2["chil_w"][:, 1, 0], s=6, color="C0", label=f"ChiL {m2['chil']['bits']:.1f} bit"
+    )
     ax.scatter(t[:, 0], t[:, 1], s=14, facecolors="none", edgecolors="k", lw=0.5, label="target")
     ax.set(xlabel="weight of MRR 1", ylabel="weight of MRR 2")
     ax.legend(fontsize=7)
@@ -60,8 +63,13 @@ def write_panels(out: Path, blocks: dict, result: dict) -> list[str]:
         r = [x for x in recs if x["method"] == method]
         ax.plot([x["rows"] * x["cols"] for x in r], [x["bits"] for x in r], "o-", color=color, label=method)
     ax.axhline(9, color="k", ls=":", lw=0.8)
-    ax.set(xscale="log", xticks=[2, 4, 8, 16], xticklabels=["2", "4", "8", "16"], xlabel="number of weights",
-           ylabel="precision (bit)")
+    ax.set(
+        xscale="log",
+        xticks=[2, 4, 8, 16],
+        xticklabels=["2", "4", "8", "16"],
+        xlabel="number of weights",
+        ylabel="precision (bit)",
+    )
     ax.legend()
     names.append(_save(fig, out / "fig2e_precision.png", "(e) precision vs bank size"))
     # (f) error distribution 4x4 ChiL per ring
@@ -79,7 +87,7 @@ def write_panels(out: Path, blocks: dict, result: dict) -> list[str]:
     names.append(_save(fig, out / "fig2g_controls.png", "(g) control variables, one run, 4x4"))
     fig, ax = plt.subplots(figsize=(5, 3.5))
     lines = ax.plot(k, hw.reshape(len(k), -1), lw=1)
-    for line, tv in zip(lines, a4["targets"][0].ravel()):
+    for line, tv in zip(lines, a4["targets"][0].ravel(), strict=False):
         ax.axhline(tv, color=line.get_color(), ls="--", lw=0.6)
     ax.set(xlabel="iteration", ylabel="weight")
     names.append(_save(fig, out / "fig2h_weights.png", "(h) weights, one run, 4x4 (dashed: targets)"))
@@ -87,8 +95,7 @@ def write_panels(out: Path, blocks: dict, result: dict) -> list[str]:
     fig, ax = plt.subplots(figsize=(5.5, 3.5))
     for method, color in (("chil", "C0"), ("chil-fast", "C2")):
         bits = np.asarray(result["convergence_4x4"][method], dtype=float)
-        ax.plot(np.arange(len(bits)), bits, "o-", ms=3, color=color,
-                label=f"{method} (9 bit at {_first(bits)})")
+        ax.plot(np.arange(len(bits)), bits, "o-", ms=3, color=color, label=f"{method} (9 bit at {_first(bits)})")
     ax.axhline(9, color="k", ls=":", lw=0.8)
     ax.set(xlabel="iteration", ylabel="precision of the mean RMSE (bit)")
     ax.legend(fontsize=7)

@@ -17,6 +17,7 @@ method, rows, cols, delta_T_C, bits, feasible_fraction (+ details).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -31,8 +32,16 @@ from chil.twin.params import paper_4x4, preset
 from .pipeline import Prepared, prepare, run_lut_trials, trial_chip
 from .targets import random_targets
 
-__all__ = ["Fig3Config", "tuning_curves", "chil_at_offset", "lut_at_offset", "recovery", "run_fig3",
-           "LUT_2X1", "CHIL_METHODS"]
+__all__ = [
+    "Fig3Config",
+    "tuning_curves",
+    "chil_at_offset",
+    "lut_at_offset",
+    "recovery",
+    "run_fig3",
+    "LUT_2X1",
+    "CHIL_METHODS",
+]
 
 CHIL_METHODS = ("chil", "chil+realign")
 
@@ -57,14 +66,23 @@ class Fig3Config:
     chil_options: tuple = ()  # (name, value) pairs passed to the paper's rule in the sweeps, e.g. (("health", False),)
 
     @classmethod
-    def quick(cls, seed: int = 0, **kw) -> "Fig3Config":
-        return cls(offsets_C=(-2.0, -1.0, 0.0, 1.0, 2.0), n_targets=20, repeats=1, wide_offsets_C=(-5.0, -3.0, 3.0, 5.0),
-                   wide_presets=(("paper-4x4", 20),), recovery_seeds=5, seed=seed, **kw)
+    def quick(cls, seed: int = 0, **kw) -> Fig3Config:
+        return cls(
+            offsets_C=(-2.0, -1.0, 0.0, 1.0, 2.0),
+            n_targets=20,
+            repeats=1,
+            wide_offsets_C=(-5.0, -3.0, 3.0, 5.0),
+            wide_presets=(("paper-4x4", 20),),
+            recovery_seeds=5,
+            seed=seed,
+            **kw,
+        )
 
 
 # ---------------------------------------------------------------------------------------- (a)
-def tuning_curves(prep: Prepared, *, offsets_C=(-2.0, 0.0, 2.0), ring=None, n_points: int = 121,
-                  n_average: int = 16, seed: int = 0) -> dict:
+def tuning_curves(
+    prep: Prepared, *, offsets_C=(-2.0, 0.0, 2.0), ring=None, n_points: int = 121, n_average: int = 16, seed: int = 0
+) -> dict:
     """Measured weight vs heater current (mA) of one ring at each offset (K = degC of offset)."""
     bank = prep.chip.bank
     ring = tuple(prep.model.ring) if ring is None else tuple(ring)
@@ -94,8 +112,9 @@ def _start(chip: TwinChip, prep: Prepared, method: str) -> None:
         raise ValueError(f"unknown ChiL start {method!r}; allowed: {', '.join(CHIL_METHODS)}")
 
 
-def chil_at_offset(prep: Prepared, targets, *, delta_T_C: float, method: str = "chil", seed: int = 0,
-                   **options) -> dict:
+def chil_at_offset(
+    prep: Prepared, targets, *, delta_T_C: float, method: str = "chil", seed: int = 0, **options
+) -> dict:
     """ChiL on every target at a constant offset, from the 22 degC model and initialisation."""
     chip = trial_chip(prep, len(targets), seed=seed, ambient=ConstantTemperature(float(delta_T_C)))
     start = chip.counters.snapshot()
@@ -103,17 +122,24 @@ def chil_at_offset(prep: Prepared, targets, *, delta_T_C: float, method: str = "
     res = program(chip, targets, prep.model, method="chil", **options)
     report = diagnose(res, prep.model, chip.limits)
     feasible = report.feasible
-    bits_feasible = (float(bit_precision(res.weights[feasible], res.target[feasible], axis=None))
-                     if np.any(feasible) else None)
+    bits_feasible = (
+        float(bit_precision(res.weights[feasible], res.target[feasible], axis=None)) if np.any(feasible) else None
+    )
     it9 = res.iterations_to(9.0)
     return {
-        "method": method, "rows": chip.rows, "cols": chip.cols, "delta_T_C": float(delta_T_C),
-        "bits": res.bits, "feasible_fraction": report.feasible_fraction, "bits_feasible": bits_feasible,
+        "method": method,
+        "rows": chip.rows,
+        "cols": chip.cols,
+        "delta_T_C": float(delta_T_C),
+        "bits": res.bits,
+        "feasible_fraction": report.feasible_fraction,
+        "bits_feasible": bits_feasible,
         "true_bits": float(bit_precision(chip.true_weights(), res.target, axis=None)),
         "median_trial_bits": float(np.median(res.bits_per_trial())),
         "median_iterations": float(np.median(res.iterations)),
         "reached_9bit_fraction": float(np.mean(it9 >= 0)),
-        "infeasible_rings": report.counts(), "n_trials": len(targets),
+        "infeasible_rings": report.counts(),
+        "n_trials": len(targets),
         "bench_time_s": chip.counters.since(start).bench_time_s,
         "examples": [d.as_dict() for d in report.rings[:3]],
     }
@@ -123,16 +149,31 @@ def lut_at_offset(prep: Prepared, lut, targets, *, delta_T_C: float, seed: int =
     """LUT (built at 22 degC) applied at a constant offset."""
     res, chip = run_lut_trials(prep, targets, seed=seed, lut=lut, ambient=ConstantTemperature(float(delta_T_C)))
     report = diagnose(res, prep.model, chip.limits)
-    return {"method": "lut", "rows": chip.rows, "cols": chip.cols, "delta_T_C": float(delta_T_C), "bits": res.bits,
-            "feasible_fraction": report.feasible_fraction,
-            "true_bits": float(bit_precision(chip.true_weights(), res.target, axis=None)),
-            "median_trial_bits": float(np.median(res.bits_per_trial())), "n_trials": len(targets),
-            "lut_readings": lut.counters.readings}
+    return {
+        "method": "lut",
+        "rows": chip.rows,
+        "cols": chip.cols,
+        "delta_T_C": float(delta_T_C),
+        "bits": res.bits,
+        "feasible_fraction": report.feasible_fraction,
+        "true_bits": float(bit_precision(chip.true_weights(), res.target, axis=None)),
+        "median_trial_bits": float(np.median(res.bits_per_trial())),
+        "n_trials": len(targets),
+        "lut_readings": lut.counters.readings,
+    }
 
 
 # ---------------------------------------------------------------------------------------- (c-d)
-def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, max_steps: int = 20,
-             eta: float = 0.8, rounds: int = 2) -> dict:
+def recovery(
+    *,
+    step_C: float,
+    n_seeds: int,
+    first_seed: int = 0,
+    params=None,
+    max_steps: int = 20,
+    eta: float = 0.8,
+    rounds: int = 2,
+) -> dict:
     """Program a target at 22 degC, step the temperature, and recover; one chip per seed.
 
     Seeds first_seed, first_seed + 1, ... until ``n_seeds`` chips were prepared (a seed whose
@@ -146,9 +187,20 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
     (``infeasible_seeds``: the seeds with at least one).
     """
     params = paper_4x4() if params is None else params
-    out = {"step_C": float(step_C), "seeds": [], "updates_to_9bit": [], "chil_iterations_to_9bit": [],
-           "bench_time_to_9bit_s": [], "bits_before_step": [], "bits_after_step": [], "bits_final": [],
-           "histories": [], "mirrored_rings": [], "infeasible_rings": [], "skipped_seeds": {}}
+    out: dict[str, Any] = {
+        "step_C": float(step_C),
+        "seeds": [],
+        "updates_to_9bit": [],
+        "chil_iterations_to_9bit": [],
+        "bench_time_to_9bit_s": [],
+        "bits_before_step": [],
+        "bits_after_step": [],
+        "bits_final": [],
+        "histories": [],
+        "mirrored_rings": [],
+        "infeasible_rings": [],
+        "skipped_seeds": {},
+    }
     s = first_seed - 1
     while len(out["seeds"]) < n_seeds and s < first_seed + 3 * n_seeds:
         s += 1
@@ -169,8 +221,17 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
         start = chip.counters.snapshot()
         comp = compensate_drift(chip, prep.model, ref, rounds=rounds)
         grad = model_gradient(prep.model, target[None], sign=comp["branch_sign"])
-        c = correct(chip, target[None], prep.model, method="chil", grad=grad, max_steps=max_steps, stop_bits=None, eta=eta,
-                    patience=max_steps)
+        c = correct(
+            chip,
+            target[None],
+            prep.model,
+            method="chil",
+            grad=grad,
+            max_steps=max_steps,
+            stop_bits=None,
+            eta=eta,
+            patience=max_steps,
+        )
         r = c.result
         report = diagnose(r, prep.model, chip.limits)
         it = int(r.iterations_to(9.0)[0])
@@ -192,8 +253,11 @@ def recovery(*, step_C: float, n_seeds: int, first_seed: int = 0, params=None, m
     med = float(np.median(never)) if len(never) else np.inf
     out["median_updates_to_9bit"] = med if np.isfinite(med) else None
     out["reached_fraction"] = len(ok) / len(out["seeds"])
-    out["infeasible_seeds"] = [s for s, rings in zip(out["seeds"], out["infeasible_rings"])
-                               if any(d["reason"] != "NOT_CONVERGED" for d in rings)]
+    out["infeasible_seeds"] = [
+        s
+        for s, rings in zip(out["seeds"], out["infeasible_rings"], strict=False)
+        if any(d["reason"] != "NOT_CONVERGED" for d in rings)
+    ]
     times = [t for t in out["bench_time_to_9bit_s"] if t is not None]
     out["median_bench_time_to_9bit_s"] = float(np.median(times)) if times else None
     return out
@@ -211,10 +275,16 @@ def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
     records = []
     for k, dT in enumerate(cfg.offsets_C):
         for method in CHIL_METHODS:
-            records.append(dict(chil_at_offset(prep, t44, delta_T_C=dT, method=method, seed=cfg.seed + k,
-                                               **dict(cfg.chil_options)), sweep="paper", preset="paper-4x4"))
-        records.append(dict(lut_at_offset(prep_lut, lut, t21, delta_T_C=dT, seed=cfg.seed + k), sweep="paper",
-                            preset="paper-2x1"))
+            records.append(
+                dict(
+                    chil_at_offset(prep, t44, delta_T_C=dT, method=method, seed=cfg.seed + k, **dict(cfg.chil_options)),
+                    sweep="paper",
+                    preset="paper-4x4",
+                )
+            )
+        records.append(
+            dict(lut_at_offset(prep_lut, lut, t21, delta_T_C=dT, seed=cfg.seed + k), sweep="paper", preset="paper-2x1")
+        )
         log(f"offset {dT:+.1f} degC: " + ", ".join(f"{r['method']} {r['bits']:.2f} bit" for r in records[-3:]))
     for name, n in cfg.wide_presets:
         p = preset(name)
@@ -222,24 +292,37 @@ def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
         targets = random_targets(rng, (n, p.rows, p.cols))
         for k, dT in enumerate(cfg.wide_offsets_C):
             for method in CHIL_METHODS:
-                r = chil_at_offset(wp, targets, delta_T_C=dT, method=method, seed=cfg.seed + 100 + k,
-                                   **dict(cfg.chil_options))
+                r = chil_at_offset(
+                    wp, targets, delta_T_C=dT, method=method, seed=cfg.seed + 100 + k, **dict(cfg.chil_options)
+                )
                 records.append(dict(r, sweep="wide", preset=name))
-            log(f"{name} {dT:+.1f} degC: " + ", ".join(
-                f"{r['method']} {r['bits']:.2f} bit, feasible {r['feasible_fraction']:.2f}" for r in records[-2:]))
+            log(
+                f"{name} {dT:+.1f} degC: "
+                + ", ".join(
+                    f"{r['method']} {r['bits']:.2f} bit, feasible {r['feasible_fraction']:.2f}" for r in records[-2:]
+                )
+            )
     rec = [recovery(step_C=s, n_seeds=cfg.recovery_seeds, first_seed=cfg.seed) for s in cfg.recovery_steps_C]
     for r in rec:
-        log(f"recovery from {r['step_C']:+.1f} degC: median {r['median_updates_to_9bit']} heater updates to 9 bit "
+        log(
+            f"recovery from {r['step_C']:+.1f} degC: median {r['median_updates_to_9bit']} heater updates to 9 bit "
             f"({r['reached_fraction']:.2f} of seeds reached 9 bit; target out of reach after the step: seeds "
-            f"{r['infeasible_seeds']}; skipped seeds: {sorted(r['skipped_seeds'])})")
+            f"{r['infeasible_seeds']}; skipped seeds: {sorted(r['skipped_seeds'])})"
+        )
     curves = tuning_curves(prep, seed=cfg.seed)
-    return {"config": {**cfg.__dict__, "chil_options": dict(cfg.chil_options)}, "records": records, "recovery": rec, "feasible_range": feasible_range(records),
-            "tuning_curves": curves, "model": prep.model.to_json()}
+    return {
+        "config": {**cfg.__dict__, "chil_options": dict(cfg.chil_options)},
+        "records": records,
+        "recovery": rec,
+        "feasible_range": feasible_range(records),
+        "tuning_curves": curves,
+        "model": prep.model.to_json(),
+    }
 
 
 def feasible_range(records, *, min_fraction: float = 1.0) -> dict:
     """Per preset: the offsets (degC) at which every target was feasible (by the realigned ChiL runs)."""
-    out = {}
+    out: dict[str, Any] = {}
     for r in records:
         if r.get("sweep") != "wide" or r["method"] != "chil+realign":
             continue
@@ -275,7 +358,12 @@ def plot_fig3(rec: dict, out, *, command: str) -> list:
     tc = rec["tuning_curves"]
     fig, ax = plt.subplots(figsize=(5, 3.8))
     for dT, w in tc["weights"].items():
-        ax.plot(tc["current_mA"], w, label=f"{22 + float(dT):g} degC", color={0.0: "k", 2.0: "C3", -2.0: "C0"}.get(float(dT)))
+        ax.plot(
+            tc["current_mA"],
+            w,
+            label=f"{22 + float(dT):g} degC",
+            color={0.0: "k", 2.0: "C3", -2.0: "C0"}.get(float(dT)),
+        )
     ax.set(xlabel="current I (mA)", ylabel="measured weight", title=f"(a) ring {tuple(tc['ring'])}")
     ax.legend()
     save(fig, "fig3a.png")
@@ -285,22 +373,31 @@ def plot_fig3(rec: dict, out, *, command: str) -> list:
     for method, style in (("chil", "o-C0"), ("chil+realign", "s--C2"), ("lut", "^-C7")):
         pts = sorted((r["delta_T_C"], r["bits"]) for r in paper if r["method"] == method)
         if pts:
-            x, y = zip(*pts)
-            ax.plot(x, y, style[:-2], color=style[-2:], label={"lut": "LUT (2x1, 22 degC)", "chil": "ChiL (4x4)",
-                                                             "chil+realign": "ChiL + realign (4x4)"}[method])
+            x, y = zip(*pts, strict=True)
+            ax.plot(
+                x,
+                y,
+                style[:-2],
+                color=style[-2:],
+                label={"lut": "LUT (2x1, 22 degC)", "chil": "ChiL (4x4)", "chil+realign": "ChiL + realign (4x4)"}[
+                    method
+                ],
+            )
     ax.axhline(9, color="k", ls=":", lw=0.8)
     ax.set(xlabel="temperature offset from 22 degC (K)", ylabel="measured precision (bit)", title="(b) precision")
     ax.legend(fontsize=8)
     save(fig, "fig3b.png")
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
-    for a, r in zip(ax, rec["recovery"]):
+    for a, r in zip(ax, rec["recovery"], strict=False):
         for h in r["histories"]:
             a.plot(np.arange(len(h)) + 2, h, color="C0", alpha=0.4, lw=0.8)
         a.axhline(9, color="k", ls=":", lw=0.8)
-        a.set(xlabel="heater updates after the step (2 compensation rounds, then ChiL)",
-              title=f"({'c' if r['step_C'] > 0 else 'd'}) step {r['step_C']:+g} degC: median "
-                    f"{r['median_updates_to_9bit']} updates to 9 bit")
+        a.set(
+            xlabel="heater updates after the step (2 compensation rounds, then ChiL)",
+            title=f"({'c' if r['step_C'] > 0 else 'd'}) step {r['step_C']:+g} degC: median "
+            f"{r['median_updates_to_9bit']} updates to 9 bit",
+        )
     ax[0].set_ylabel("measured precision (bit)")
     save(fig, "fig3cd.png")
 
@@ -310,9 +407,12 @@ def plot_fig3(rec: dict, out, *, command: str) -> list:
         fig, ax = plt.subplots(1, 2, figsize=(11, 4))
         for k, name in enumerate(names):
             for method, ls in (("chil", ":"), ("chil+realign", "-")):
-                pts = sorted((r["delta_T_C"], r["bits_feasible"] or np.nan, r["feasible_fraction"])
-                             for r in wide if r["preset"] == name and r["method"] == method)
-                x, b, f = zip(*pts)
+                wide_pts = sorted(
+                    (r["delta_T_C"], r["bits_feasible"] or np.nan, r["feasible_fraction"])
+                    for r in wide
+                    if r["preset"] == name and r["method"] == method
+                )
+                x, b, f = zip(*wide_pts, strict=True)
                 ax[0].plot(x, b, ls, marker="o", ms=3, color=f"C{k}", label=f"{name} {method}")
                 if method == "chil+realign":
                     ax[1].plot(x, f, ls, marker="o", ms=3, color=f"C{k}", label=name)
@@ -327,31 +427,48 @@ def plot_fig3(rec: dict, out, *, command: str) -> list:
 
 def markdown_tables(rec: dict) -> str:
     """The Fig. 3 numbers as Markdown tables (written next to fig3.json by the CLI)."""
-    lines = ["| offset (K) | ChiL 4x4 (bit) | ChiL + realign 4x4 (bit) | LUT 2x1 (bit) | ChiL trials reaching 9 bit | "
-             "ChiL+realign trials reaching 9 bit |", "|---|---|---|---|---|---|"]
-    paper = {}
+    lines = [
+        "| offset (K) | ChiL 4x4 (bit) | ChiL + realign 4x4 (bit) | LUT 2x1 (bit) | ChiL trials reaching 9 bit | "
+        "ChiL+realign trials reaching 9 bit |",
+        "|---|---|---|---|---|---|",
+    ]
+    paper: dict[Any, Any] = {}
     for r in rec["records"]:
         if r.get("sweep") == "paper":
             paper.setdefault(r["delta_T_C"], {})[r["method"]] = r
     for dT in sorted(paper):
         m = paper[dT]
-        lines.append(f"| {dT:+.1f} | {m['chil']['bits']:.2f} | {m['chil+realign']['bits']:.2f} | {m['lut']['bits']:.2f} | "
-                     f"{m['chil']['reached_9bit_fraction']:.2f} | {m['chil+realign']['reached_9bit_fraction']:.2f} |")
-    lines += ["", "| preset | method | offset (K) | bits (all) | bits (feasible targets) | feasible fraction | "
-              "infeasible rings by reason |", "|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {dT:+.1f} | {m['chil']['bits']:.2f} | {m['chil+realign']['bits']:.2f} | {m['lut']['bits']:.2f} | "
+            f"{m['chil']['reached_9bit_fraction']:.2f} | {m['chil+realign']['reached_9bit_fraction']:.2f} |"
+        )
+    lines += [
+        "",
+        "| preset | method | offset (K) | bits (all) | bits (feasible targets) | feasible fraction | "
+        "infeasible rings by reason |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for r in rec["records"]:
         if r.get("sweep") != "wide":
             continue
         bf = "-" if r["bits_feasible"] is None else f"{r['bits_feasible']:.2f}"
         reasons = ", ".join(f"{k} {v}" for k, v in r["infeasible_rings"].items() if v) or "-"
-        lines.append(f"| {r['preset']} | {r['method']} | {r['delta_T_C']:+.0f} | {r['bits']:.2f} | {bf} | "
-                     f"{r['feasible_fraction']:.2f} | {reasons} |")
-    lines += ["", "| step (K) | seeds | median heater updates to 9 bit | reached 9 bit | median bench time to 9 bit (s) | "
-              "skipped seeds |", "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {r['preset']} | {r['method']} | {r['delta_T_C']:+.0f} | {r['bits']:.2f} | {bf} | "
+            f"{r['feasible_fraction']:.2f} | {reasons} |"
+        )
+    lines += [
+        "",
+        "| step (K) | seeds | median heater updates to 9 bit | reached 9 bit | median bench time to 9 bit (s) | "
+        "skipped seeds |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in rec["recovery"]:
         t = "-" if r["median_bench_time_to_9bit_s"] is None else f"{r['median_bench_time_to_9bit_s']:.2f}"
-        lines.append(f"| {r['step_C']:+.1f} | {len(r['seeds'])} | {r['median_updates_to_9bit']} | "
-                     f"{r['reached_fraction']:.2f} | {t} | {sorted(r['skipped_seeds']) or '-'} |")
+        lines.append(
+            f"| {r['step_C']:+.1f} | {len(r['seeds'])} | {r['median_updates_to_9bit']} | "
+            f"{r['reached_fraction']:.2f} | {t} | {sorted(r['skipped_seeds']) or '-'} |"
+        )
     lines += ["", "| preset | offsets with every target feasible (K) |", "|---|---|"]
     for name, fr in rec["feasible_range"].items():
         lines.append(f"| {name} | {fr['all_feasible_C']} |")

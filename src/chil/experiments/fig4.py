@@ -62,9 +62,24 @@ def averaging_levels(n_average: int) -> tuple:
     return tuple(sorted({1, *levels}))
 
 
-def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: int, low: float, high: float,
-               tolerance: float, max_iterations: int, correct_steps: int = 3, scaling: str = "fit",
-               method: str = "chil", averaging: str = "adaptive", n_pairs: int | None = None) -> dict:
+def solve_size(
+    prep,
+    t_range,
+    *,
+    n: int,
+    n_matrices: int,
+    seed: int,
+    n_average: int,
+    low: float,
+    high: float,
+    tolerance: float,
+    max_iterations: int,
+    correct_steps: int = 3,
+    scaling: str = "fit",
+    method: str = "chil",
+    averaging: str = "adaptive",
+    n_pairs: int | None = None,
+) -> dict:
     """Decompose ``n_matrices`` random symmetric n x n matrices on the chip; errors and costs.
 
     ``correct_steps`` ChiL steps on the bank before each Rayleigh product (0: none): the
@@ -84,8 +99,16 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
     schedule = Averaging(levels=averaging_levels(n_average)) if averaging == "adaptive" else None
 
     def make_operator(m):
-        return PhotonicMatrix.program(chip, m, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=t_range,
-                                      n_average=n_average, scaling=scaling, method=method)
+        return PhotonicMatrix.program(
+            chip,
+            m,
+            model=prep.model,
+            p0_mA2=prep.init.p_mA2,
+            t_range=t_range,
+            n_average=n_average,
+            scaling=scaling,
+            method=method,
+        )
 
     t0 = time.process_time()
     bank_errors = []  # per pair: the bank's true weight error per tile just before the Rayleigh product (twin only)
@@ -95,8 +118,16 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
             op.correct(model=prep.model, max_steps=correct_steps)
         bank_errors.append([chip.true_weights(t.p_mA2) - t.target for t in op.tiles])
 
-    dec = eigen_decompose(make_operator, a, rng=rng, tolerance=tolerance, max_iterations=max_iterations,
-                          before_rayleigh=refresh, n_pairs=n_pairs, averaging=schedule)
+    dec = eigen_decompose(
+        make_operator,
+        a,
+        rng=rng,
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        before_rayleigh=refresh,
+        n_pairs=n_pairs,
+        averaging=schedule,
+    )
     cpu = time.process_time() - t0
     pairs = dec.values.shape[-1]
     lam_hat, vec_hat = reference_eigh(a)
@@ -107,19 +138,34 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
     v1 = dec.vectors[..., 0]
     lam1_exact = rayleigh_quotient(v1, np.einsum("bij,bj->bi", a, v1))
     cost = chip.counters.since(start)
-    digital = eigen_decompose(_Digital, a, rng=np.random.default_rng(np.random.SeedSequence([seed, n])),
-                              tolerance=tolerance, max_iterations=max_iterations, n_pairs=n_pairs)
+    digital = eigen_decompose(
+        _Digital,
+        a,
+        rng=np.random.default_rng(np.random.SeedSequence([seed, n])),
+        tolerance=tolerance,
+        max_iterations=max_iterations,
+        n_pairs=n_pairs,
+    )
     bits = [float(np.mean([t.result.bits for t in op.tiles])) for op in dec.operators]
     sign = np.sign(np.sum(v1[0] * vec_hat[0, :, 0])) or 1.0
     d_dec = decomposition_error(digital.reconstruct(), a) if pairs == n else None
-    bank_part = [np.abs(_vEv(op, errs, dec.vectors[..., k]))
-                 for k, (op, errs) in enumerate(zip(dec.operators, bank_errors, strict=True))]
+    bank_part = [
+        np.abs(_vEv(op, errs, dec.vectors[..., k]))
+        for k, (op, errs) in enumerate(zip(dec.operators, bank_errors, strict=True))
+    ]
     averaged = [s.averaged if schedule is not None else (s.iterations + 1) * n_average for s in dec.steps]
     return {
-        "n": n, "n_matrices": n_matrices, "n_pairs": pairs, "tiles": len(dec.operators[0].tiles),
-        "correct_steps": correct_steps, "scaling": scaling, "method": method, "averaging": averaging,
+        "n": n,
+        "n_matrices": n_matrices,
+        "n_pairs": pairs,
+        "tiles": len(dec.operators[0].tiles),
+        "correct_steps": correct_steps,
+        "scaling": scaling,
+        "method": method,
+        "averaging": averaging,
         "averaging_levels": None if schedule is None else list(schedule.levels),
-        "eigvec_error_mean": float(np.mean(ev[:, 0])), "eigval_error_mean": float(np.mean(el[:, 0])),
+        "eigvec_error_mean": float(np.mean(ev[:, 0])),
+        "eigval_error_mean": float(np.mean(el[:, 0])),
         "eigval_relative_error_mean": float(np.mean(el[:, 0] / np.abs(lam_hat[:, 0]))),
         "lambda1_mean": float(np.mean(np.abs(lam_hat[:, 0]))),
         "decomposition_error_mean": None if ed is None else float(np.mean(ed)),
@@ -128,24 +174,36 @@ def solve_size(prep, t_range, *, n: int, n_matrices: int, seed: int, n_average: 
         # the part of the eigenvalue error that the bank's state explains (the rest: that product's noise)
         "eigval_error_bank_part_mean": float(np.mean(bank_part[0])),
         "eigval_error_bank_part_per_pair_mean": [float(np.mean(b)) for b in bank_part],
-        "eigvec_error_max": float(np.max(ev[:, 0])), "eigval_error_max": float(np.max(el[:, 0])),
-        "eigvec_error_per_pair_mean": np.mean(ev, axis=0), "eigval_error_per_pair_mean": np.mean(el, axis=0),
-        "eigvec_error_per_pair": ev, "eigval_error_per_pair": el, "decomposition_error": ed,
+        "eigvec_error_max": float(np.max(ev[:, 0])),
+        "eigval_error_max": float(np.max(el[:, 0])),
+        "eigvec_error_per_pair_mean": np.mean(ev, axis=0),
+        "eigval_error_per_pair_mean": np.mean(el, axis=0),
+        "eigvec_error_per_pair": ev,
+        "eigval_error_per_pair": el,
+        "decomposition_error": ed,
         "programmed_bits_per_pair": bits,
         "power_iterations_mean_per_pair": [float(np.mean(s.iterations)) for s in dec.steps],
         # readings averaged, summed over each pair's products (power iterations + Rayleigh), mean over matrices
         "averaged_readings_per_pair": [float(np.mean(x)) for x in averaged],
-        "product_averaging_mean_per_pair": [float(np.mean(x / (s.iterations + 1)))
-                                            for x, s in zip(averaged, dec.steps, strict=True)],
+        "product_averaging_mean_per_pair": [
+            float(np.mean(x / (s.iterations + 1))) for x, s in zip(averaged, dec.steps, strict=True)
+        ],
         "converged_fraction_per_pair": [float(np.mean([st.name == "CONVERGED" for st in s.status])) for s in dec.steps],
-        "example": {"matrix": a[0], "reconstructed": rec[0], "v1_chip": sign * v1[0], "v1_numpy": vec_hat[0, :, 0],
-                    "lambda1_chip": float(dec.values[0, 0]), "lambda1_numpy": float(lam_hat[0, 0])},
+        "example": {
+            "matrix": a[0],
+            "reconstructed": rec[0],
+            "v1_chip": sign * v1[0],
+            "v1_numpy": vec_hat[0, :, 0],
+            "lambda1_chip": float(dec.values[0, 0]),
+            "lambda1_numpy": float(lam_hat[0, 0]),
+        },
         "digital_power_iteration": {  # the same algorithm with numpy products: the algorithm's own error
             "eigvec_error_mean": float(np.mean(eigvec_error(digital.vectors[..., 0], vec_hat[..., 0]))),
             "eigval_error_mean": float(np.mean(eigval_error(digital.values[..., 0], lam_hat[..., 0]))),
             "decomposition_error_mean": None if d_dec is None else float(np.mean(d_dec)),
         },
-        "cost": cost.as_dict(), "cpu_time_s": cpu,
+        "cost": cost.as_dict(),
+        "cpu_time_s": cpu,
     }
 
 
@@ -159,8 +217,19 @@ def _vEv(op, errors, v) -> np.ndarray:
     return out
 
 
-def mvm_accuracy(prep, t_range, *, n_matrices: int, n_vectors: int, seed: int, n_average: int | None,
-                 program_average: int | None, n: int = 4, scaling: str = "fit", method: str = "chil") -> dict:
+def mvm_accuracy(
+    prep,
+    t_range,
+    *,
+    n_matrices: int,
+    n_vectors: int,
+    seed: int,
+    n_average: int | None,
+    program_average: int | None,
+    n: int = 4,
+    scaling: str = "fit",
+    method: str = "chil",
+) -> dict:
     """Error of the real-valued scheme against numpy: random A in [-1, 1]^(n x n), x in [-1, 1]^n.
 
     Errors are normalised by the full output scale n max|A| max|x| (the largest |A x| possible),
@@ -172,8 +241,17 @@ def mvm_accuracy(prep, t_range, *, n_matrices: int, n_vectors: int, seed: int, n
     a = rng.uniform(-1, 1, (n_matrices, n, n))
     x = rng.uniform(-1, 1, (n_matrices, n, n_vectors))
     chip = trial_chip(prep, n_matrices, seed=seed + 404)
-    pm = PhotonicMatrix.program(chip, a, model=prep.model, p0_mA2=prep.init.p_mA2, t_range=t_range,
-                                n_average=n_average, program_average=program_average, scaling=scaling, method=method)
+    pm = PhotonicMatrix.program(
+        chip,
+        a,
+        model=prep.model,
+        p0_mA2=prep.init.p_mA2,
+        t_range=t_range,
+        n_average=n_average,
+        program_average=program_average,
+        scaling=scaling,
+        method=method,
+    )
     start = chip.counters.snapshot()
     y = pm.matmat(x)
     y_dig = np.einsum("bmn,bnk->bmk", a, x)
@@ -181,22 +259,44 @@ def mvm_accuracy(prep, t_range, *, n_matrices: int, n_vectors: int, seed: int, n
     e = np.abs(y - y_dig) / full
     tile = pm.tiles[0]
     return {
-        "n": n, "n_matrices": n_matrices, "n_vectors": n_vectors, "n_average_products": n_average,
-        "n_average_programming": program_average, "scaling": scaling, "method": method,
-        "error_mean": float(np.mean(e)), "error_rms": float(np.sqrt(np.mean(e**2))), "error_max": float(np.max(e)),
+        "n": n,
+        "n_matrices": n_matrices,
+        "n_vectors": n_vectors,
+        "n_average_products": n_average,
+        "n_average_programming": program_average,
+        "scaling": scaling,
+        "method": method,
+        "error_mean": float(np.mean(e)),
+        "error_rms": float(np.sqrt(np.mean(e**2))),
+        "error_max": float(np.max(e)),
         "relative_error_mean": float(np.mean(np.linalg.norm(y - y_dig, axis=1) / np.linalg.norm(y_dig, axis=1))),
         "output_bits": float(np.log2(2.0 / np.sqrt(np.mean(e**2)))),
         "programmed_bits_measured": float(tile.result.bits),
         "programmed_bits_true": float(bit_precision(chip.true_weights(tile.p_mA2), tile.target, axis=None)),
-        "k": t_range.k, "readings_per_product": (chip.counters.since(start).readings) / n_vectors,
+        "k": t_range.k,
+        "readings_per_product": (chip.counters.since(start).readings) / n_vectors,
     }
 
 
-def run_fig4(*, out: Path, quick: bool = False, seed: int = 0, params=None, n_average: int = 100,
-             low: float = 0.0, high: float = 1.0, tolerance: float = 1e-7, max_iterations: int = 300,
-             sizes: dict | None = None, command: str | None = None, correct_steps: int = 3,
-             scaling: str = "fit", method: str = "chil", averaging: str = "adaptive",
-             n_pairs: int | None = None) -> dict:
+def run_fig4(
+    *,
+    out: Path,
+    quick: bool = False,
+    seed: int = 0,
+    params=None,
+    n_average: int = 100,
+    low: float = 0.0,
+    high: float = 1.0,
+    tolerance: float = 1e-7,
+    max_iterations: int = 300,
+    sizes: dict | None = None,
+    command: str | None = None,
+    correct_steps: int = 3,
+    scaling: str = "fit",
+    method: str = "chil",
+    averaging: str = "adaptive",
+    n_pairs: int | None = None,
+) -> dict:
     """Run every size, write ``fig4.json`` and the panels ``fig4*.png`` into ``out``.
 
     ``sizes`` maps n to the number of matrices; ``n_pairs`` eigenpairs per matrix (default all).
@@ -206,29 +306,72 @@ def run_fig4(*, out: Path, quick: bool = False, seed: int = 0, params=None, n_av
     params = paper_4x4() if params is None else params
     sizes = (QUICK_SIZES if quick else FULL_SIZES) if sizes is None else sizes
     prep = prepare(params, seed=seed)
-    t_range = measure_range(trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2,
-                            n_average=n_average, method=method)
+    t_range = measure_range(
+        trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2, n_average=n_average, method=method
+    )
     results = {}
     for n, count in sizes.items():
-        results[str(n)] = solve_size(prep, t_range, n=n, n_matrices=count, seed=seed, n_average=n_average, low=low,
-                                     high=high, tolerance=tolerance, max_iterations=max_iterations,
-                                     correct_steps=correct_steps, scaling=scaling, method=method,
-                                     averaging=averaging, n_pairs=None if n_pairs is None else min(n_pairs, n))
-    mvm = {name: mvm_accuracy(prep, t_range, n_matrices=20 if quick else 100, n_vectors=20, seed=seed,
-                              n_average=navg, program_average=pavg, scaling=scaling, method=method)
-           for name, navg, pavg in (("no_averaging", None, None), ("averaged_programming", None, n_average),
-                                    ("averaged", n_average, n_average))}
+        results[str(n)] = solve_size(
+            prep,
+            t_range,
+            n=n,
+            n_matrices=count,
+            seed=seed,
+            n_average=n_average,
+            low=low,
+            high=high,
+            tolerance=tolerance,
+            max_iterations=max_iterations,
+            correct_steps=correct_steps,
+            scaling=scaling,
+            method=method,
+            averaging=averaging,
+            n_pairs=None if n_pairs is None else min(n_pairs, n),
+        )
+    mvm = {
+        name: mvm_accuracy(
+            prep,
+            t_range,
+            n_matrices=20 if quick else 100,
+            n_vectors=20,
+            seed=seed,
+            n_average=navg,
+            program_average=pavg,
+            scaling=scaling,
+            method=method,
+        )
+        for name, navg, pavg in (
+            ("no_averaging", None, None),
+            ("averaged_programming", None, n_average),
+            ("averaged", n_average, n_average),
+        )
+    }
     record = {
-        "figure": "fig4", "command": command or (f"chil reproduce fig4 --out {out}" + (" --quick" if quick else "")
-                                                  + (f" --seed {seed}" if seed else "")),
-        "chip": f"{params.rows} x {params.cols} twin, seed {seed}", "seed": seed, "quick": quick,
+        "figure": "fig4",
+        "command": command
+        or (f"chil reproduce fig4 --out {out}" + (" --quick" if quick else "") + (f" --seed {seed}" if seed else "")),
+        "chip": f"{params.rows} x {params.cols} twin, seed {seed}",
+        "seed": seed,
+        "quick": quick,
         "matrices": f"random symmetric, upper triangle uniform in [{low}, {high}]",
-        "n_average": n_average, "tolerance": tolerance, "max_iterations": max_iterations,
-        "correct_steps_before_rayleigh": correct_steps, "scaling": scaling, "method": method,
-        "averaging": averaging, "n_pairs": n_pairs,
-        "t_range": {"t_min": t_range.t_min, "t_max": t_range.t_max, "verified": t_range.verified,
-                    "worst_error": t_range.worst_error},
-        "calibration": prep.calibration.as_dict(), "paper": PAPER, "sizes": results, "mvm": mvm,
+        "n_average": n_average,
+        "tolerance": tolerance,
+        "max_iterations": max_iterations,
+        "correct_steps_before_rayleigh": correct_steps,
+        "scaling": scaling,
+        "method": method,
+        "averaging": averaging,
+        "n_pairs": n_pairs,
+        "t_range": {
+            "t_min": t_range.t_min,
+            "t_max": t_range.t_max,
+            "verified": t_range.verified,
+            "worst_error": t_range.worst_error,
+        },
+        "calibration": prep.calibration.as_dict(),
+        "paper": PAPER,
+        "sizes": results,
+        "mvm": mvm,
         "paper_reached_4x4": _reached(results.get("4")),
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -265,8 +408,9 @@ def _figures(record: dict, out: Path) -> None:
     for a_, title in zip(ax, titles, strict=True):
         a_.set_yscale("log")
         a_.set_title(title)
-    fig.suptitle(f"Fig. 4b: {r4['n_matrices']} random {r4['n']}x{r4['n']} matrices, {n} pairs; regenerate: {cmd}",
-                 fontsize=9)
+    fig.suptitle(
+        f"Fig. 4b: {r4['n_matrices']} random {r4['n']}x{r4['n']} matrices, {n} pairs; regenerate: {cmd}", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(out / "fig4b_errors.png", dpi=110)
     plt.close(fig)
@@ -278,8 +422,11 @@ def _figures(record: dict, out: Path) -> None:
     ax[0].plot(idx, ex["v1_chip"], "x", color="C3", label="chip")
     if len(idx) <= 16:
         ax[0].set(xticks=idx, xticklabels=[f"v1{i + 1}" for i in idx])
-    ax[0].set(xlabel="component index", ylabel="component",
-              title=f"Fig. 4c: λ1 chip {ex['lambda1_chip']:.5f}, numpy {ex['lambda1_numpy']:.5f}")
+    ax[0].set(
+        xlabel="component index",
+        ylabel="component",
+        title=f"Fig. 4c: λ1 chip {ex['lambda1_chip']:.5f}, numpy {ex['lambda1_numpy']:.5f}",
+    )
     ax[0].legend()
     a_m, rec = np.asarray(ex["matrix"]).ravel(), np.asarray(ex["reconstructed"]).ravel()
     ax[1].plot(a_m, "o", mfc="none", ms=9, color="C0", label="A")
@@ -296,11 +443,20 @@ def _figures(record: dict, out: Path) -> None:
     if len(sizes) > 1:
         fig, ax = plt.subplots(figsize=(5, 3.8))
         ns = [r["n"] for r in sizes]
-        for key, label in (("eigvec_error_mean", "eigenvector (v1)"), ("eigval_error_mean", "eigenvalue (λ1)"),
-                           ("decomposition_error_mean", "decomposition")):
+        for key, label in (
+            ("eigvec_error_mean", "eigenvector (v1)"),
+            ("eigval_error_mean", "eigenvalue (λ1)"),
+            ("decomposition_error_mean", "decomposition"),
+        ):
             ax.plot(ns, [np.nan if r[key] is None else r[key] for r in sizes], "o-", label=label)
-        ax.set(xscale="log", yscale="log", xticks=ns, xlabel="matrix size n", ylabel="mean error",
-               title="error growth with size (tiled on the bank)")
+        ax.set(
+            xscale="log",
+            yscale="log",
+            xticks=ns,
+            xlabel="matrix size n",
+            ylabel="mean error",
+            title="error growth with size (tiled on the bank)",
+        )
         ax.set_xticklabels([str(v) for v in ns])
         ax.legend(fontsize=8)
         fig.suptitle(f"regenerate: {cmd}", fontsize=8)

@@ -39,13 +39,32 @@ VARIANTS: dict[str, tuple[dict, dict]] = {
     "fit, no temperature wander": ({}, {"ambient_wander_K_per_sqrt_s": 0.0}),
 }
 
-KEYS = ("eigvec_error_mean", "eigval_error_mean", "decomposition_error_mean", "eigval_error_bank_part_mean",
-        "eigval_error_mean_exact_rayleigh", "averaged_readings_per_pair", "power_iterations_mean_per_pair",
-        "scaling", "averaging", "correct_steps", "cost", "cpu_time_s")
+KEYS = (
+    "eigvec_error_mean",
+    "eigval_error_mean",
+    "decomposition_error_mean",
+    "eigval_error_bank_part_mean",
+    "eigval_error_mean_exact_rayleigh",
+    "averaged_readings_per_pair",
+    "power_iterations_mean_per_pair",
+    "scaling",
+    "averaging",
+    "correct_steps",
+    "cost",
+    "cpu_time_s",
+)
 
 
-def run_fig4_limits(*, out: Path, n_matrices: int = 100, seed: int = 0, n_average: int = 100, method: str = "chil",
-                    variants: dict | None = None, command: str | None = None) -> dict:
+def run_fig4_limits(
+    *,
+    out: Path,
+    n_matrices: int = 100,
+    seed: int = 0,
+    n_average: int = 100,
+    method: str = "chil",
+    variants: dict | None = None,
+    command: str | None = None,
+) -> dict:
     """Run every variant, write ``fig4_limits.json`` into ``out`` and return the record."""
     from chil.twin import paper_4x4
 
@@ -56,19 +75,45 @@ def run_fig4_limits(*, out: Path, n_matrices: int = 100, seed: int = 0, n_averag
         key = tuple(sorted(overrides.items()))
         if key not in preps:
             prep = prepare(paper_4x4(**overrides), seed=seed)
-            t_range = measure_range(trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2,
-                                    n_average=n_average, method=method)
+            t_range = measure_range(
+                trial_chip(prep, 1, seed=seed + 1),
+                prep.model,
+                p0_mA2=prep.init.p_mA2,
+                n_average=n_average,
+                method=method,
+            )
             preps[key] = (prep, t_range)
         prep, t_range = preps[key]
         opts: dict = {"n_average": n_average, "correct_steps": 3, "scaling": "fit", "averaging": "adaptive"}
         opts |= options
-        r = solve_size(prep, t_range, n=4, n_matrices=n_matrices, seed=seed, low=0.0, high=1.0, tolerance=1e-7,
-                       max_iterations=300, method=method, **opts)
-        rows[name] = {k: r[k] for k in KEYS} | {"n_average": opts["n_average"], "twin_overrides": overrides,
-                                                "paper_reached": {k: r[k] <= v for k, v in PAPER.items()}}
-    record = {"figure": "fig4-limits", "command": command or f"chil reproduce fig4-limits --out {out}",
-              "n_matrices": n_matrices, "seed": seed, "method": method, "matrices": "random symmetric 4 x 4, [0, 1]",
-              "paper": PAPER, "variants": rows}
+        r = solve_size(
+            prep,
+            t_range,
+            n=4,
+            n_matrices=n_matrices,
+            seed=seed,
+            low=0.0,
+            high=1.0,
+            tolerance=1e-7,
+            max_iterations=300,
+            method=method,
+            **opts,
+        )
+        rows[name] = {k: r[k] for k in KEYS} | {
+            "n_average": opts["n_average"],
+            "twin_overrides": overrides,
+            "paper_reached": {k: r[k] <= v for k, v in PAPER.items()},
+        }
+    record = {
+        "figure": "fig4-limits",
+        "command": command or f"chil reproduce fig4-limits --out {out}",
+        "n_matrices": n_matrices,
+        "seed": seed,
+        "method": method,
+        "matrices": "random symmetric 4 x 4, [0, 1]",
+        "paper": PAPER,
+        "variants": rows,
+    }
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(out / "fig4_limits.json", record)
     return record

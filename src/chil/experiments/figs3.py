@@ -25,9 +25,10 @@ PAPER_TARGET = 0.9367
 
 
 def ONE_RING(**overrides):
-    """A single ring on its own laser (no fabrication offset), resonance 0.3 nm blue of the laser at zero current and 22 degC."""
-    kw = dict(rows=1, cols=1, wavelengths_nm=(1542.2,), radius_um=(20.0,), design_detuning_nm=-0.3,
-              fab_resonance_sigma_nm=0.0)
+    """A single ring on its own laser (no fabrication offset), resonance 0.3 nm blue of its laser at 0 mA, 22 degC."""
+    kw = dict(
+        rows=1, cols=1, wavelengths_nm=(1542.2,), radius_um=(20.0,), design_detuning_nm=-0.3, fab_resonance_sigma_nm=0.0
+    )
     kw.update(overrides)
     return paper_4x4(**kw)
 
@@ -40,12 +41,19 @@ def phases(p_mA2, *, p_switch_mA2: float) -> np.ndarray:
     if len(jump):
         k = int(jump[0]) + 1
         out[k] = 2
-        out[k + 1:] = 3
+        out[k + 1 :] = 3
     return out
 
 
-def run_figs3(*, seed: int = 0, delta_T_C: float = 2.0, target: float = PAPER_TARGET, start_fraction: float = 0.5,
-              max_iterations: int = 30, params=None) -> dict:
+def run_figs3(
+    *,
+    seed: int = 0,
+    delta_T_C: float = 2.0,
+    target: float = PAPER_TARGET,
+    start_fraction: float = 0.5,
+    max_iterations: int = 30,
+    params=None,
+) -> dict:
     """Program one ring to ``target`` at ``delta_T_C``; start at ``start_fraction`` x its 22 degC W = 0 current."""
     params = ONE_RING() if params is None else params
     prep = prepare(params, seed=seed)
@@ -62,10 +70,22 @@ def run_figs3(*, seed: int = 0, delta_T_C: float = 2.0, target: float = PAPER_TA
     for v in grid:
         sweep.set_controls(np.full((1, 1), v))
         curve.append(float(sweep.measure(np.ones(1), n_average=16)[0]))
-    return {"delta_T_C": float(delta_T_C), "target": float(target), "p_mA2": p, "current_mA": np.sqrt(p), "weights": w,
-            "phase": ph, "final_weight": float(res.weights[0, 0, 0]), "status": res.status.name,
-            "switched": bool(np.any(ph == 2)), "iterations": int(res.iterations[0]),
-            "curve_p_mA2": grid, "curve_w": np.asarray(curve), "model": prep.model.to_json(), "seed": seed}
+    return {
+        "delta_T_C": float(delta_T_C),
+        "target": float(target),
+        "p_mA2": p,
+        "current_mA": np.sqrt(p),
+        "weights": w,
+        "phase": ph,
+        "final_weight": float(res.weights[0, 0, 0]),
+        "status": res.status.name,
+        "switched": bool(np.any(ph == 2)),
+        "iterations": int(res.iterations[0]),
+        "curve_p_mA2": grid,
+        "curve_w": np.asarray(curve),
+        "model": prep.model.to_json(),
+        "seed": seed,
+    }
 
 
 def plot_figs3(rec: dict, path) -> None:
@@ -76,7 +96,13 @@ def plot_figs3(rec: dict, path) -> None:
 
     colors = {1: "C0", 2: "C2", 3: "C3"}
     fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
-    ax[0].plot(np.sqrt(rec["curve_p_mA2"]), rec["curve_w"], color="0.6", lw=1, label=f"tuning curve, +{rec['delta_T_C']:g} degC")
+    ax[0].plot(
+        np.sqrt(rec["curve_p_mA2"]),
+        rec["curve_w"],
+        color="0.6",
+        lw=1,
+        label=f"tuning curve, +{rec['delta_T_C']:g} degC",
+    )
     for k in (1, 2, 3):
         sel = rec["phase"] == k
         ax[0].plot(rec["current_mA"][sel], rec["weights"][sel], "o", color=colors[k], ms=4, label=f"phase {k}")
@@ -90,8 +116,11 @@ def plot_figs3(rec: dict, path) -> None:
         ax[2].plot(it[sel], rec["weights"][sel], "o-", color=colors[k], ms=4)
     ax[1].set(xlabel="iteration", ylabel="current I (mA)", title="(b) current")
     ax[2].axhline(rec["target"], color="k", ls=":", lw=0.8)
-    ax[2].set(xlabel="iteration", ylabel="measured weight",
-              title=f"(c) weight: target {rec['target']:.4f}, final {rec['final_weight']:.4f}")
+    ax[2].set(
+        xlabel="iteration",
+        ylabel="measured weight",
+        title=f"(c) weight: target {rec['target']:.4f}, final {rec['final_weight']:.4f}",
+    )
     fig.suptitle(f"Fig. S3 - regenerate: chil reproduce figs3 --out DIR --seed {rec['seed']}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)

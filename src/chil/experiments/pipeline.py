@@ -13,13 +13,31 @@ from dataclasses import dataclass
 import numpy as np
 
 from chil.chip import Counters
-from chil.control import DEFAULT_METHOD, InitResult, OneRingModel, build_lut, build_model, get_method, initialise, program
+from chil.control import (
+    DEFAULT_METHOD,
+    InitResult,
+    OneRingModel,
+    build_lut,
+    build_model,
+    get_method,
+    initialise,
+    program,
+)
 from chil.control.plan import ChannelPlan, apply_plan
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
 from chil.twin import BankParams, TwinChip, make_twin
 
-__all__ = ["Prepared", "prepare", "prepare_on", "trial_chip", "run_trials", "run_chil_trials", "run_lut_trials", "true_bits"]
+__all__ = [
+    "Prepared",
+    "prepare",
+    "prepare_on",
+    "trial_chip",
+    "run_trials",
+    "run_chil_trials",
+    "run_lut_trials",
+    "true_bits",
+]
 
 
 @dataclass
@@ -37,8 +55,15 @@ class Prepared:
 PLAN_MODES = ("none", "auto", "fixed")
 
 
-def prepare(params: BankParams, *, seed: int = 0, model: OneRingModel | None = None, ambient=None,
-            spectral_rounds: int = 4, plan=None) -> Prepared:
+def prepare(
+    params: BankParams,
+    *,
+    seed: int = 0,
+    model: OneRingModel | None = None,
+    ambient=None,
+    spectral_rounds: int = 4,
+    plan=None,
+) -> Prepared:
     """Fabricate (seed), build the one-ring model (unless given) and initialise from a cold chip."""
     chip = make_twin(params, seed=seed, ambient=ambient)
     return prepare_on(chip, model=model, spectral_rounds=spectral_rounds, plan=plan)
@@ -60,8 +85,9 @@ def prepare_on(chip, *, model: OneRingModel | None = None, spectral_rounds: int 
             from chil.control.bringup import bring_up
 
             up = bring_up(chip, model=model, tune=plan == "auto")
-            return Prepared(chip=chip, model=up.model, init=up.init, calibration=chip.counters.since(start),
-                            plan=up.plan)
+            return Prepared(
+                chip=chip, model=up.model, init=up.init, calibration=chip.counters.since(start), plan=up.plan
+            )
         plan = None
     if plan is not None and not isinstance(plan, ChannelPlan):
         plan = ChannelPlan.load(plan)
@@ -84,8 +110,16 @@ def trial_chip(prep: Prepared, batch: int, *, seed: int, ambient=None) -> TwinCh
     return chip
 
 
-def run_trials(prep: Prepared, targets: np.ndarray, *, method: str = DEFAULT_METHOD, seed: int, ambient=None,
-               calibration_data=None, **options) -> tuple[ProgramResult, TwinChip]:
+def run_trials(
+    prep: Prepared,
+    targets: np.ndarray,
+    *,
+    method: str = DEFAULT_METHOD,
+    seed: int,
+    ambient=None,
+    calibration_data=None,
+    **options,
+) -> tuple[ProgramResult, TwinChip]:
     """Program every target of ``targets`` (B, rows, cols) with ``method`` from the initialisation controls.
 
     A calibrated method (a lookup table) is calibrated once, on the unbatched characterisation chip,
@@ -96,9 +130,17 @@ def run_trials(prep: Prepared, targets: np.ndarray, *, method: str = DEFAULT_MET
     if spec.calibrate is not None and calibration_data is None:
         calibration_data = spec.calibrate(prep.chip, prep.model)
     chip = trial_chip(prep, len(targets), seed=seed, ambient=ambient)
-    res = program(chip, targets, prep.model, method=method, p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-                  calibration=None if spec.calibrate is not None else prep.calibration,
-                  calibration_data=calibration_data, plan=prep.plan, **options)
+    res = program(
+        chip,
+        targets,
+        prep.model,
+        method=method,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        calibration=None if spec.calibrate is not None else prep.calibration,
+        calibration_data=calibration_data,
+        plan=prep.plan,
+        **options,
+    )
     return res, chip
 
 

@@ -46,8 +46,9 @@ def _start_controls(rng, rows, cols, params) -> np.ndarray:
     return rng.uniform(5.0, 25.0, (rows, cols)) * min(1.0, budget)
 
 
-def iteration_cost(rows: int, cols: int, *, seed: int = 0, repeats: int = 3, method: str = DEFAULT_METHOD,
-                   **overrides) -> dict:
+def iteration_cost(
+    rows: int, cols: int, *, seed: int = 0, repeats: int = 3, method: str = DEFAULT_METHOD, **overrides
+) -> dict:
     """CPU and wall time of one iteration of ``method`` (median of ``repeats`` after two warm-up
     iterations), split into the twin's readings and the controller (monitor + method), and the peak
     memory of one more iteration."""
@@ -88,11 +89,20 @@ def iteration_cost(rows: int, cols: int, *, seed: int = 0, repeats: int = 3, met
     fields = ("lambda0_nm", "fsr_nm", "r1", "r2", "a", "gamma_nm_per_mA2", "dlambda_dT_nm_per_K", "positions_um")
     bank_bytes = sum(np.asarray(getattr(bank, f)).nbytes for f in fields)
     xt = type(bank.crosstalk).__name__
-    info = {"rings": rows * cols, "rows": rows, "cols": cols, "method": method, "crosstalk": xt,
-            "iteration_wall_s": float(np.median(walls)), "twin_cpu_s": float(np.median(twin_cpu)),
-            "controller_cpu_s": float(np.median(ctrl_cpu)),
-            "iteration_cpu_s": float(np.median(np.add(twin_cpu, ctrl_cpu))),
-            "iteration_peak_MB": peak / 1e6, "bank_MB": bank_bytes / 1e6, "build_cpu_s": build_cpu}
+    info = {
+        "rings": rows * cols,
+        "rows": rows,
+        "cols": cols,
+        "method": method,
+        "crosstalk": xt,
+        "iteration_wall_s": float(np.median(walls)),
+        "twin_cpu_s": float(np.median(twin_cpu)),
+        "controller_cpu_s": float(np.median(ctrl_cpu)),
+        "iteration_cpu_s": float(np.median(np.add(twin_cpu, ctrl_cpu))),
+        "iteration_peak_MB": peak / 1e6,
+        "bank_MB": bank_bytes / 1e6,
+        "build_cpu_s": build_cpu,
+    }
     if xt == "GridCrosstalk":
         info["floor_heating"] = floor_heating_factor(bank.crosstalk)
     return info
@@ -111,11 +121,20 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
 
     t0 = time.process_time()
     prep, cpu = compare_prepare_timed(rows, cols, seed=seed)
-    out = {"rings": rows * cols, "rows": rows, "cols": cols, "trials": trials,
-           "calibration_measurements": prep.calibration.measurements, "calibration_spectra": prep.calibration.spectra,
-           "calibration_readings": prep.calibration.readings,
-           "calibration_bench_time_s": prep.calibration.bench_time_s, "prepare_cpu_s": time.process_time() - t0,
-           "model_cpu_s": cpu["model"], "init_cpu_s": cpu["init"], "init_bits": prep.init.chil.bits}
+    out = {
+        "rings": rows * cols,
+        "rows": rows,
+        "cols": cols,
+        "trials": trials,
+        "calibration_measurements": prep.calibration.measurements,
+        "calibration_spectra": prep.calibration.spectra,
+        "calibration_readings": prep.calibration.readings,
+        "calibration_bench_time_s": prep.calibration.bench_time_s,
+        "prepare_cpu_s": time.process_time() - t0,
+        "model_cpu_s": cpu["model"],
+        "init_cpu_s": cpu["init"],
+        "init_bits": prep.init.chil.bits,
+    }
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     # rings the initialisation could not align (flagged through the chip interface): a bench would map them out
     usable = np.ones((rows, cols), bool)
@@ -126,12 +145,18 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
         t0 = time.process_time()
         res, chip = run_trials(prep, targets, method=name, seed=seed + 1, target_bits=9.0)
         it9 = np.atleast_1d(res.iterations_to(9.0))
-        out[name] = {"bits": res.bits, "true_bits": true_bits(chip, res),
-                     "median_iterations_to_9bit": float(np.median(it9[it9 >= 0])) if np.any(it9 >= 0) else None,
-                     "reached_9bit": float(np.mean(it9 >= 0)), "median_iterations": float(np.median(res.iterations)),
-                     "bits_per_iteration": [float(b) for b in np.median(res.history.bits, axis=-1)],
-                     "readings": res.counters.readings, "bench_time_s": res.counters.bench_time_s,
-                     "cpu_s": time.process_time() - t0,
-                     "true_bits_usable_rings": float(bit_precision(chip.true_weights(res.p_mA2)[..., usable],
-                                                                   res.target[..., usable], axis=None))}
+        out[name] = {
+            "bits": res.bits,
+            "true_bits": true_bits(chip, res),
+            "median_iterations_to_9bit": float(np.median(it9[it9 >= 0])) if np.any(it9 >= 0) else None,
+            "reached_9bit": float(np.mean(it9 >= 0)),
+            "median_iterations": float(np.median(res.iterations)),
+            "bits_per_iteration": [float(b) for b in np.median(res.history.bits, axis=-1)],
+            "readings": res.counters.readings,
+            "bench_time_s": res.counters.bench_time_s,
+            "cpu_s": time.process_time() - t0,
+            "true_bits_usable_rings": float(
+                bit_precision(chip.true_weights(res.p_mA2)[..., usable], res.target[..., usable], axis=None)
+            ),
+        }
     return out

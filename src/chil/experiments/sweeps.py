@@ -27,8 +27,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-__all__ = ["SWEEPABLE", "PLANS", "sweep_tasks", "run_task", "run_sweep", "yield_table", "plot_yield",
-           "comparison_table", "plot_comparison"]
+__all__ = [
+    "SWEEPABLE",
+    "PLANS",
+    "sweep_tasks",
+    "run_task",
+    "run_sweep",
+    "yield_table",
+    "plot_yield",
+    "comparison_table",
+    "plot_comparison",
+]
 
 #: Parameters a sweep may vary, with a one-line meaning (values are BankParams units).
 SWEEPABLE = {
@@ -43,8 +52,18 @@ SWEEPABLE = {
 PLANS = ("none", "fixed", "auto")
 
 
-def sweep_tasks(*, name: str, values, chips: int, seed: int = 0, rows: int = 4, cols: int = 4, trials: int = 8,
-                plan: str = "none", fixed: dict | None = None) -> list[dict]:
+def sweep_tasks(
+    *,
+    name: str,
+    values,
+    chips: int,
+    seed: int = 0,
+    rows: int = 4,
+    cols: int = 4,
+    trials: int = 8,
+    plan: str = "none",
+    fixed: dict | None = None,
+) -> list[dict]:
     """The task list: every (value, chip) pair with its own seed (seed * 100003 + chip index).
 
     ``fixed``: further parameter overrides held constant over the sweep (NAME -> value).
@@ -61,8 +80,20 @@ def sweep_tasks(*, name: str, values, chips: int, seed: int = 0, rows: int = 4, 
     from chil.twin.params import BankParams
 
     BankParams().with_overrides(**{k: v for k, v in fixed.items() if k not in ("rows", "cols")})  # names checked
-    return [{"name": name, "value": float(v), "chip": c, "seed": int(seed) * 100003 + c, "rows": rows, "cols": cols,
-             "trials": trials, "plan": plan, "fixed": fixed} for v, c in itertools.product(values, range(chips))]
+    return [
+        {
+            "name": name,
+            "value": float(v),
+            "chip": c,
+            "seed": int(seed) * 100003 + c,
+            "rows": rows,
+            "cols": cols,
+            "trials": trials,
+            "plan": plan,
+            "fixed": fixed,
+        }
+        for v, c in itertools.product(values, range(chips))
+    ]
 
 
 def _chip_params(task: dict):
@@ -98,15 +129,25 @@ def oracle_ring_map(chip):
     t0 = ringphys.through_power(r1=b.r1, r2=b.r2, a=b.a, phi=0.0)
     fwhm = float(np.median(ringphys.fwhm_nm(r1=b.r1, r2=b.r2, a=b.a, fsr_nm=b.fsr_nm)))
     gamma = np.asarray(b.gamma_nm_per_mA2, dtype=float)
-    return RingMap(lambda0_nm=b.lambda0_nm.copy(), orders_nm=b.lambda0_nm[..., None].copy(), fsr_nm=b.fsr_nm.copy(),
-                   fsr_estimate_nm=float(np.median(b.fsr_nm)), confidence=np.ones(b.lambda0_nm.shape),
-                   depth=1.0 - t0, shift_per_mA2_nm=float(np.median(gamma)), crosstalk_fraction=float(
-                       (x.sum() - n) / max(n * (n - 1), 1)), probe_mA2=0.0, fwhm_nm=fwhm, cold_fwhm_nm=fwhm,
-                   ring_shift_per_mA2_nm=gamma.copy(),
-                   ring_crosstalk_fraction=((x.sum(axis=1) - 1.0) / max(n - 1, 1)).reshape(b.lambda0_nm.shape),
-                   channel_wavelengths_nm=np.asarray(chip.channel_wavelengths_nm, float).copy(),
-                   window_nm=(0.0, 0.0), unassigned_nm=tuple(() for _ in range(b.lambda0_nm.shape[0])),
-                   counters=Counters())
+    return RingMap(
+        lambda0_nm=b.lambda0_nm.copy(),
+        orders_nm=b.lambda0_nm[..., None].copy(),
+        fsr_nm=b.fsr_nm.copy(),
+        fsr_estimate_nm=float(np.median(b.fsr_nm)),
+        confidence=np.ones(b.lambda0_nm.shape),
+        depth=1.0 - t0,
+        shift_per_mA2_nm=float(np.median(gamma)),
+        crosstalk_fraction=float((x.sum() - n) / max(n * (n - 1), 1)),
+        probe_mA2=0.0,
+        fwhm_nm=fwhm,
+        cold_fwhm_nm=fwhm,
+        ring_shift_per_mA2_nm=gamma.copy(),
+        ring_crosstalk_fraction=((x.sum(axis=1) - 1.0) / max(n - 1, 1)).reshape(b.lambda0_nm.shape),
+        channel_wavelengths_nm=np.asarray(chip.channel_wavelengths_nm, float).copy(),
+        window_nm=(0.0, 0.0),
+        unassigned_nm=tuple(() for _ in range(b.lambda0_nm.shape[0])),
+        counters=Counters(),
+    )
 
 
 def run_task(task: dict) -> dict:
@@ -126,18 +167,34 @@ def run_task(task: dict) -> dict:
         shape = (task["trials"], task["rows"], task["cols"])
         targets = random_targets(np.random.default_rng([task["seed"], 2]), shape)
         ambient = ConstantTemperature(task["value"]) if task["name"] == "ambient_offset_K" else None
-        trial = TwinChip(chip.bank, np.random.default_rng(np.random.SeedSequence([task["seed"] + 1, 7919])),
-                         batch=task["trials"], ambient=ambient if ambient is not None else chip.ambient)
+        trial = TwinChip(
+            chip.bank,
+            np.random.default_rng(np.random.SeedSequence([task["seed"] + 1, 7919])),
+            batch=task["trials"],
+            ambient=ambient if ambient is not None else chip.ambient,
+        )
         trial.start_clock_at(chip.counters.bench_time_s)
         p0 = np.broadcast_to(init.p_mA2, shape)
         trial.set_controls(p0)
         res = program(trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal)
         true = float(bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
-        row.update(bits=res.bits, true_bits=true, iterations=float(np.median(res.iterations)),
-                   calibration_spectra=int(cal.spectra), calibration_measurements=int(cal.measurements), error="")
+        row.update(
+            bits=res.bits,
+            true_bits=true,
+            iterations=float(np.median(res.iterations)),
+            calibration_spectra=int(cal.spectra),
+            calibration_measurements=int(cal.measurements),
+            error="",
+        )
     except (RuntimeError, ValueError) as e:  # a chip that cannot even be characterised is a failed chip
-        row.update(bits=float("nan"), true_bits=float("nan"), iterations=float("nan"), calibration_spectra=-1,
-                   calibration_measurements=-1, error=str(e)[:200])
+        row.update(
+            bits=float("nan"),
+            true_bits=float("nan"),
+            iterations=float("nan"),
+            calibration_spectra=-1,
+            calibration_measurements=-1,
+            error=str(e)[:200],
+        )
     oracle, wrong = None, None
     if plan is not None:  # would a plan exist with perfect knowledge of the rings (twin only)?
         from chil.control.plan import make_plan
@@ -148,16 +205,25 @@ def run_task(task: dict) -> dict:
         err = plan.ring_map.lambda0_nm - truth.lambda0_nm
         err = (err + truth.fsr_nm / 2) % truth.fsr_nm - truth.fsr_nm / 2
         wrong = int(np.sum(~(np.abs(err) < 0.05)))  # identified more than 50 pm off (modulo the FSR), or missed
-    row.update(oracle_feasible=oracle, identified_wrong=wrong,
-               plan_feasible=None if plan is None else bool(plan.feasible),
-               unreachable="" if plan is None else " ".join(f"({i},{j})" for i, j in plan.unreachable_rings()),
-               right_branch="" if plan is None else " ".join(f"({i},{j})" for i, j in plan.right_branch_rings()),
-               channels_nm="" if plan is None else " ".join(f"{v:.4f}" for v in plan.wavelengths_nm))
+    row.update(
+        oracle_feasible=oracle,
+        identified_wrong=wrong,
+        plan_feasible=None if plan is None else bool(plan.feasible),
+        unreachable="" if plan is None else " ".join(f"({i},{j})" for i, j in plan.unreachable_rings()),
+        right_branch="" if plan is None else " ".join(f"({i},{j})" for i, j in plan.right_branch_rings()),
+        channels_nm="" if plan is None else " ".join(f"{v:.4f}" for v in plan.wavelengths_nm),
+    )
     return row
 
 
-def run_sweep(tasks: list[dict], *, scheduler: str | None = "local", n_workers: int = 2, processes: bool = True,
-              progress: Callable[[int, int], None] | None = None):
+def run_sweep(
+    tasks: list[dict],
+    *,
+    scheduler: str | None = "local",
+    n_workers: int = 2,
+    processes: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+):
     """Run the tasks and return a tidy pandas DataFrame (one row per chip), in task order.
 
     scheduler: None runs serially in this process; "local" starts an embedded Dask
@@ -262,8 +328,14 @@ def plot_comparison(frames: dict, path, *, yield_bits: float = 9.0, command: str
         name = str(t["name"].iloc[0])
         line = ax.plot(t["value"], t["yield_fraction"], "o-", label=label or None)[0]
         if "oracle_feasible" in t and t["oracle_feasible"].notna().any():  # what a perfect identification allows
-            ax.plot(t["value"], t["oracle_feasible"], "--", color=line.get_color(), alpha=0.6,
-                    label=f"{label}: a plan exists (true rings)" if label else "a plan exists (true rings)")
+            ax.plot(
+                t["value"],
+                t["oracle_feasible"],
+                "--",
+                color=line.get_color(),
+                alpha=0.6,
+                label=f"{label}: a plan exists (true rings)" if label else "a plan exists (true rings)",
+            )
     ax.set_xlabel(f"{name} ({SWEEPABLE.get(name, '')})", fontsize=8)
     ax.set_ylabel(f"yield (true precision >= {yield_bits:g} bit)", fontsize=8)
     ax.set_ylim(-0.05, 1.05)

@@ -20,11 +20,16 @@ def table1_rows(*, trials: int = 10, seed: int = 0, methods=METHODS) -> list[dic
     """One row per method on the paper-4x4 twin."""
     rows = []
     for rec in compare_size(4, 4, trials=trials, seed=seed, methods=methods):
-        rows.append({
-            "method": rec["method"], "precision_x_scale": f"{rec['bits']:.1f}-bit x {rec['rows'] * rec['cols']}",
-            "bits": rec["bits"], "true_bits": rec["true_bits"],
-            "calibration_measurements": rec["calibration_measurements"],
-            "programming_measurements": rec["measurements"] - rec["calibration_measurements"],
-            "delta_T_C": rec["delta_T_C"], "iterations_to_9bit": rec["iterations_to_9bit"],
-        })
+        rows.append(
+            {
+                "method": rec["method"],
+                "precision_x_scale": f"{rec['bits']:.1f}-bit x {rec['rows'] * rec['cols']}",
+                "bits": rec["bits"],
+                "true_bits": rec["true_bits"],
+                "calibration_measurements": rec["calibration_measurements"],
+                "programming_measurements": rec["measurements"] - rec["calibration_measurements"],
+                "delta_T_C": rec["delta_T_C"],
+                "iterations_to_9bit": rec["iterations_to_9bit"],
+            }
+        )
     return rows

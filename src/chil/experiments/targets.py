@@ -16,7 +16,9 @@ __all__ = ["random_targets", "load_target_file", "TARGET_LOW", "TARGET_HIGH"]
 TARGET_LOW, TARGET_HIGH = 0.05, 0.90
 
 
-def random_targets(rng: np.random.Generator, shape, *, low: float = TARGET_LOW, high: float = TARGET_HIGH) -> np.ndarray:
+def random_targets(
+    rng: np.random.Generator, shape, *, low: float = TARGET_LOW, high: float = TARGET_HIGH
+) -> np.ndarray:
     """Uniform random target weights in [low, high]."""
     if not 0 <= low < high <= 1:
         raise ValueError(f"target range must satisfy 0 <= low < high <= 1, got [{low}, {high}]")
@@ -42,8 +44,10 @@ def load_target_file(path, shape) -> np.ndarray:
     except (ValueError, TypeError) as e:
         if str(p) in str(e):
             raise
-        raise ValueError(f"target file {p}: not a numeric (rows, cols) array ({e}); expected a {shape[0]} x "
-                         f"{shape[1]} array of weights in [0, 1]") from None
+        raise ValueError(
+            f"target file {p}: not a numeric (rows, cols) array ({e}); expected a {shape[0]} x "
+            f"{shape[1]} array of weights in [0, 1]"
+        ) from None
     t = np.asarray(t, dtype=float)
     if t.shape != tuple(shape):
         raise ValueError(f"target file {p}: shape {t.shape} does not match the bank {tuple(shape)} (rows, cols)")

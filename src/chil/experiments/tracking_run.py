@@ -50,21 +50,35 @@ def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int =
 
     res = track(chip, target, prep.model, duration_s=duration_s, compute=_busy, config=config, probe=probe)
     out = res.summary()
-    out.update({
-        "seed": seed, "rows": chip.rows, "cols": chip.cols, "method": config.method, "programmed_bits": prog.bits,
-        "duty_cycle": config.duty_cycle, "threshold_bits": config.threshold_bits, "stop_bits": config.stop_bits,
-        "max_steps": config.max_steps, "duration_s": duration_s,
-        "correction_statuses": {s: res.statuses.count(s) for s in sorted(set(res.statuses))},
-    })
+    out.update(
+        {
+            "seed": seed,
+            "rows": chip.rows,
+            "cols": chip.cols,
+            "method": config.method,
+            "programmed_bits": prog.bits,
+            "duty_cycle": config.duty_cycle,
+            "threshold_bits": config.threshold_bits,
+            "stop_bits": config.stop_bits,
+            "max_steps": config.max_steps,
+            "duration_s": duration_s,
+            "correction_statuses": {s: res.statuses.count(s) for s in sorted(set(res.statuses))},
+        }
+    )
     series = {"time_s": res.time_s, "monitored_bits": res.monitored_bits, "corrected_steps": res.corrected_steps}
     if twin:
         before = np.asarray(res.probes_before)
-        out.update({"median_true_bits_before_correction": float(np.median(before)),
-                    "min_true_bits_before_correction": float(np.min(before)),
-                    "median_true_bits_after_correction": float(np.median(res.probes_after)),
-                    "temperature_span_K": [float(np.min(temps)), float(np.max(temps))]})
-        series.update(true_bits_before=before, true_bits_after=np.asarray(res.probes_after),
-                      temperature_K=np.asarray(temps[0::2]))
+        out.update(
+            {
+                "median_true_bits_before_correction": float(np.median(before)),
+                "min_true_bits_before_correction": float(np.min(before)),
+                "median_true_bits_after_correction": float(np.median(res.probes_after)),
+                "temperature_span_K": [float(np.min(temps)), float(np.max(temps))],
+            }
+        )
+        series.update(
+            true_bits_before=before, true_bits_after=np.asarray(res.probes_after), temperature_K=np.asarray(temps[0::2])
+        )
     return {"summary": out, "series": series}
 
 
@@ -92,8 +106,14 @@ def plot_tracking(runs: list, path, *, title: str) -> None:
         step = max(1, len(t_min) // 2000)
         ax[0].plot(t_min[::step], np.asarray(s["monitored_bits"])[::step], ".", ms=1.5, color=f"C{k}", alpha=0.4)
         if "true_bits_before" in s:  # twin only: the noise-free precision and the imposed temperature
-            ax[0].plot(t_min[::step], np.asarray(s["true_bits_before"])[::step], "-", lw=0.8, color=f"C{k}",
-                       label=f"seed {run['summary']['seed']}: true (before correction)")
+            ax[0].plot(
+                t_min[::step],
+                np.asarray(s["true_bits_before"])[::step],
+                "-",
+                lw=0.8,
+                color=f"C{k}",
+                label=f"seed {run['summary']['seed']}: true (before correction)",
+            )
             ax[1].plot(t_min[::step], np.asarray(s["temperature_K"])[::step], color=f"C{k}")
     ax[0].axhline(9, color="k", ls=":", lw=0.8)
     ax[0].set(ylabel="precision (bit)", title="dots: monitored (measured); lines: true weights", ylim=(6, 13))

@@ -24,8 +24,9 @@ from chil.physics.thermal import crosstalk_kernel
 __all__ = ["GridCrosstalk", "grid_kernel", "floor_heating_factor"]
 
 
-def grid_kernel(*, rows, cols, pitch_x_um, pitch_y_um, short_fraction, short_length_um, floor_fraction,
-                floor_length_um, scale=1.0) -> np.ndarray:
+def grid_kernel(
+    *, rows, cols, pitch_x_um, pitch_y_um, short_fraction, short_length_um, floor_fraction, floor_length_um, scale=1.0
+) -> np.ndarray:
     """Kernel image K (2 rows - 1, 2 cols - 1): K[rows - 1 + di, cols - 1 + dj] couples rings di rows, dj cols apart.
 
     The centre (self-heating) is exactly 1, as the diagonal of the dense matrix.
@@ -34,8 +35,13 @@ def grid_kernel(*, rows, cols, pitch_x_um, pitch_y_um, short_fraction, short_len
     dj = np.arange(-(cols - 1), cols)[None, :] * float(pitch_x_um)
     dist = np.sqrt(di**2 + dj**2)
     with np.errstate(divide="ignore"):
-        k = scale * crosstalk_kernel(distance_um=dist, short_fraction=short_fraction, short_length_um=short_length_um,
-                                     floor_fraction=floor_fraction, floor_length_um=floor_length_um)
+        k = scale * crosstalk_kernel(
+            distance_um=dist,
+            short_fraction=short_fraction,
+            short_length_um=short_length_um,
+            floor_fraction=floor_fraction,
+            floor_length_um=floor_length_um,
+        )
     k[rows - 1, cols - 1] = 1.0
     return k
 
@@ -48,16 +54,37 @@ class GridCrosstalk:
     (``to_dense`` exists for tests on small banks).
     """
 
-    def __init__(self, *, rows: int, cols: int, pitch_x_um: float, pitch_y_um: float, short_fraction: float,
-                 short_length_um: float, floor_fraction: float, floor_length_um: float, scale: float = 1.0):
+    def __init__(
+        self,
+        *,
+        rows: int,
+        cols: int,
+        pitch_x_um: float,
+        pitch_y_um: float,
+        short_fraction: float,
+        short_length_um: float,
+        floor_fraction: float,
+        floor_length_um: float,
+        scale: float = 1.0,
+    ):
         if rows < 1 or cols < 1:
             raise ValueError(f"GridCrosstalk needs rows >= 1 and cols >= 1, got {rows} x {cols}")
         self.rows, self.cols = int(rows), int(cols)
-        self.kernel = grid_kernel(rows=rows, cols=cols, pitch_x_um=pitch_x_um, pitch_y_um=pitch_y_um,
-                                  short_fraction=short_fraction, short_length_um=short_length_um,
-                                  floor_fraction=floor_fraction, floor_length_um=floor_length_um, scale=scale)
-        self._shape = (scipy.fft.next_fast_len(2 * rows - 1, real=True),
-                       scipy.fft.next_fast_len(2 * cols - 1, real=True))
+        self.kernel = grid_kernel(
+            rows=rows,
+            cols=cols,
+            pitch_x_um=pitch_x_um,
+            pitch_y_um=pitch_y_um,
+            short_fraction=short_fraction,
+            short_length_um=short_length_um,
+            floor_fraction=floor_fraction,
+            floor_length_um=floor_length_um,
+            scale=scale,
+        )
+        self._shape = (
+            scipy.fft.next_fast_len(2 * rows - 1, real=True),
+            scipy.fft.next_fast_len(2 * cols - 1, real=True),
+        )
         # kernel in wrap-around layout: offset (di, dj) stored at (di mod M, dj mod L)
         wrapped = np.zeros(self._shape)
         ii = np.arange(-(rows - 1), rows) % self._shape[0]
@@ -66,13 +93,20 @@ class GridCrosstalk:
         self._kernel_hat = scipy.fft.rfft2(wrapped)
 
     @classmethod
-    def from_params(cls, params) -> "GridCrosstalk":
+    def from_params(cls, params) -> GridCrosstalk:
         """The operator for a :class:`chil.twin.params.BankParams` layout and kernel."""
         p = params
-        return cls(rows=p.rows, cols=p.cols, pitch_x_um=p.pitch_x_um, pitch_y_um=p.pitch_y_um,
-                   short_fraction=p.crosstalk_short_fraction, short_length_um=p.crosstalk_short_length_um,
-                   floor_fraction=p.crosstalk_floor_fraction, floor_length_um=p.crosstalk_floor_length_um,
-                   scale=p.crosstalk_scale)
+        return cls(
+            rows=p.rows,
+            cols=p.cols,
+            pitch_x_um=p.pitch_x_um,
+            pitch_y_um=p.pitch_y_um,
+            short_fraction=p.crosstalk_short_fraction,
+            short_length_um=p.crosstalk_short_length_um,
+            floor_fraction=p.crosstalk_floor_fraction,
+            floor_length_um=p.crosstalk_floor_length_um,
+            scale=p.crosstalk_scale,
+        )
 
     @property
     def n_rings(self) -> int:
@@ -95,7 +129,9 @@ class GridCrosstalk:
     def to_dense(self, *, max_rings: int = 4096) -> np.ndarray:
         """The dense (N, N) matrix, for tests and small banks only."""
         if self.n_rings > max_rings:
-            raise ValueError(f"refusing to build a dense {self.n_rings} x {self.n_rings} matrix (max {max_rings} rings)")
+            raise ValueError(
+                f"refusing to build a dense {self.n_rings} x {self.n_rings} matrix (max {max_rings} rings)"
+            )
         r = np.arange(self.rows)
         c = np.arange(self.cols)
         di = r[:, None, None, None] - r[None, None, :, None] + self.rows - 1

@@ -28,8 +28,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ConstantTemperature", "StepTemperature", "RampTemperature", "SampledTemperature", "SumTemperature",
-           "random_walk", "parse_profile", "PROFILE_HELP"]
+__all__ = [
+    "ConstantTemperature",
+    "StepTemperature",
+    "RampTemperature",
+    "SampledTemperature",
+    "SumTemperature",
+    "random_walk",
+    "parse_profile",
+    "PROFILE_HELP",
+]
 
 
 def _t(t_s):
@@ -109,8 +117,9 @@ class SumTemperature:
         return sum((p.offset_K(t_s) for p in self.parts), 0.0 * _t(t_s))
 
 
-def random_walk(rng: np.random.Generator, *, sigma_K_per_sqrt_s: float, duration_s: float, step_s: float = 1.0,
-                start_K: float = 0.0) -> SampledTemperature:
+def random_walk(
+    rng: np.random.Generator, *, sigma_K_per_sqrt_s: float, duration_s: float, step_s: float = 1.0, start_K: float = 0.0
+) -> SampledTemperature:
     """A slow random walk (K) sampled every ``step_s`` over ``duration_s``, held afterwards.
 
     The increment over a time dt has rms ``sigma_K_per_sqrt_s * sqrt(dt)``.

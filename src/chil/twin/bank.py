@@ -110,9 +110,16 @@ class WeightBank:
         m, n = p.rows, p.cols
         channel = np.asarray(p.wavelengths_nm, dtype=float)
         radius = np.broadcast_to(np.asarray(p.radius_um, dtype=float), (m, n))
-        design = channel[0] + p.design_detuning_nm + ringphys.resonance_shift_from_radius_nm(
-            wavelength_nm=channel[0], delta_radius_um=radius - radius[:, :1], radius_um=radius[:, :1],
-            effective_index=p.effective_index, group_index=p.group_index,
+        design = (
+            channel[0]
+            + p.design_detuning_nm
+            + ringphys.resonance_shift_from_radius_nm(
+                wavelength_nm=channel[0],
+                delta_radius_um=radius - radius[:, :1],
+                radius_um=radius[:, :1],
+                effective_index=p.effective_index,
+                group_index=p.group_index,
+            )
         )
         lambda0 = design + p.fab_resonance_sigma_nm * rng.standard_normal((m, n))
         fsr = ringphys.fsr_nm(wavelength_nm=lambda0, group_index=p.group_index, radius_um=radius)
@@ -124,12 +131,26 @@ class WeightBank:
         pos = ring_positions_um(rows=m, cols=n, pitch_x_um=p.pitch_x_um, pitch_y_um=p.pitch_y_um)
         if p.fab_tilt_nm_per_mm or p.fab_bow_nm_per_mm2:  # drawn last: dies without a gradient are unchanged
             direction = float(rng.uniform(0.0, 2.0 * np.pi)) if p.fab_tilt_nm_per_mm else 0.0
-            lambda0 = lambda0 + die_gradient_nm(positions_um=pos, tilt_nm_per_mm=p.fab_tilt_nm_per_mm,
-                                                bow_nm_per_mm2=p.fab_bow_nm_per_mm2,
-                                                direction_rad=direction).reshape(m, n)
+            lambda0 = lambda0 + die_gradient_nm(
+                positions_um=pos,
+                tilt_nm_per_mm=p.fab_tilt_nm_per_mm,
+                bow_nm_per_mm2=p.fab_bow_nm_per_mm2,
+                direction_rad=direction,
+            ).reshape(m, n)
         xt = crosstalk if crosstalk is not None else _build_crosstalk(p, pos)
-        return cls(params=p, channel_nm=channel, lambda0_nm=lambda0, fsr_nm=fsr, r1=r, r2=r.copy(), a=a,
-                   gamma_nm_per_mA2=gamma, dlambda_dT_nm_per_K=dldt, positions_um=pos, crosstalk=xt)
+        return cls(
+            params=p,
+            channel_nm=channel,
+            lambda0_nm=lambda0,
+            fsr_nm=fsr,
+            r1=r,
+            r2=r.copy(),
+            a=a,
+            gamma_nm_per_mA2=gamma,
+            dlambda_dT_nm_per_K=dldt,
+            positions_um=pos,
+            crosstalk=xt,
+        )
 
     def sub_bank(self, rows: int, cols: int) -> WeightBank:
         """The first ``rows`` x ``cols`` rings of this fabricated bank (same sample, same layout).
@@ -141,15 +162,26 @@ class WeightBank:
         if not (1 <= rows <= m and 1 <= cols <= n):
             raise ValueError(f"sub-bank {rows} x {cols} does not fit in the {m} x {n} bank")
         keep = (np.arange(m)[:, None] * n + np.arange(cols)[None, :])[:rows].ravel()
-        params = self.params.with_overrides(rows=rows, cols=cols, wavelengths_nm=self.params.wavelengths_nm[:cols],
-                                            radius_um=self.params.radius_um[:cols])
+        params = self.params.with_overrides(
+            rows=rows,
+            cols=cols,
+            wavelengths_nm=self.params.wavelengths_nm[:cols],
+            radius_um=self.params.radius_um[:cols],
+        )
         cut = lambda a: np.array(a[:rows, :cols])  # noqa: E731
-        return WeightBank(params=params, channel_nm=self.channel_nm[:cols].copy(), lambda0_nm=cut(self.lambda0_nm),
-                          fsr_nm=cut(self.fsr_nm), r1=cut(self.r1), r2=cut(self.r2), a=cut(self.a),
-                          gamma_nm_per_mA2=cut(self.gamma_nm_per_mA2),
-                          dlambda_dT_nm_per_K=cut(self.dlambda_dT_nm_per_K),
-                          positions_um=self.positions_um[keep].copy(),
-                          crosstalk=DenseCrosstalk(self.crosstalk.matrix[np.ix_(keep, keep)]))
+        return WeightBank(
+            params=params,
+            channel_nm=self.channel_nm[:cols].copy(),
+            lambda0_nm=cut(self.lambda0_nm),
+            fsr_nm=cut(self.fsr_nm),
+            r1=cut(self.r1),
+            r2=cut(self.r2),
+            a=cut(self.a),
+            gamma_nm_per_mA2=cut(self.gamma_nm_per_mA2),
+            dlambda_dT_nm_per_K=cut(self.dlambda_dT_nm_per_K),
+            positions_um=self.positions_um[keep].copy(),
+            crosstalk=DenseCrosstalk(self.crosstalk.matrix[np.ix_(keep, keep)]),
+        )
 
     def with_channels(self, wavelengths_nm) -> WeightBank:
         """The same fabricated bank lit at other channel wavelengths (nm, one per column): tunable lasers."""
@@ -184,8 +216,13 @@ class WeightBank:
         """
         x = self.r1 * self.r2 * self.a
         theta = 2.0 * np.pi * self.channel_nm / self.fsr_nm[..., None]  # (m, n_ring, n_channel)
-        return ((self.r2 * self.a) ** 2 + self.r1**2)[..., None], (2.0 * x)[..., None], (1.0 + x**2)[..., None], \
-            np.cos(theta), np.sin(theta)
+        return (
+            ((self.r2 * self.a) ** 2 + self.r1**2)[..., None],
+            (2.0 * x)[..., None],
+            (1.0 + x**2)[..., None],
+            np.cos(theta),
+            np.sin(theta),
+        )
 
     def weights(self, p_mA2, delta_T_K=0.0) -> np.ndarray:
         """Noise-free weight matrix (..., rows, cols): through-port power at each channel / input."""
@@ -213,8 +250,10 @@ class WeightBank:
         res = self.resonance_nm(p_mA2, delta_T_K)[..., rows, :]  # (..., R, n_ring)
         per_row = max(1, int(np.prod(res.shape[:-2], dtype=int)) * res.shape[-1] * max(wl.size, 1))
         step = max(1, max_elements // per_row)
-        parts = [np.prod(self._through(wl, res[..., k:k + step, :], (rows[k:k + step], slice(None))), axis=-2)
-                 for k in range(0, len(rows), step)]
+        parts = [
+            np.prod(self._through(wl, res[..., k : k + step, :], (rows[k : k + step], slice(None))), axis=-2)
+            for k in range(0, len(rows), step)
+        ]
         return np.concatenate(parts, axis=-2)
 
     def heater_power_mW(self, p_mA2) -> np.ndarray:

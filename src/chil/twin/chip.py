@@ -180,7 +180,7 @@ class TwinChip(Chip):
         per_sweep = int(self.params.spectrum_rows_per_sweep)
         parts = []
         for k in range(0, len(rows), per_sweep):
-            group = rows[k:k + per_sweep]
+            group = rows[k : k + per_sweep]
             self._before_reading()
             t = self.bank.through_spectra(group, wl, self.applied_controls(), self.delta_T_K())  # (…, R, L)
             t = np.moveaxis(t, -2, 0)
@@ -196,8 +196,11 @@ class TwinChip(Chip):
         p = self.params
         if not p.tunable_lasers:
             return None
-        return LaserTuning(min_nm=np.full(self.cols, p.laser_min_nm), max_nm=np.full(self.cols, p.laser_max_nm),
-                           step_nm=p.laser_step_nm)
+        return LaserTuning(
+            min_nm=np.full(self.cols, p.laser_min_nm),
+            max_nm=np.full(self.cols, p.laser_max_nm),
+            step_nm=p.laser_step_nm,
+        )
 
     def set_channel_wavelengths(self, wavelengths_nm) -> None:
         """Tune channel j's laser to ``wavelengths_nm[j]`` (nm, rounded to the step); the bank is evaluated

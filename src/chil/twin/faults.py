@@ -18,8 +18,19 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Fault", "InstrumentTimeout", "OpenHeater", "StuckHeater", "DetectorSaturation", "BadReadings",
-           "LaserDropout", "CouplingLoss", "TemperatureJump", "Timeout", "ring_mask"]
+__all__ = [
+    "Fault",
+    "InstrumentTimeout",
+    "OpenHeater",
+    "StuckHeater",
+    "DetectorSaturation",
+    "BadReadings",
+    "LaserDropout",
+    "CouplingLoss",
+    "TemperatureJump",
+    "Timeout",
+    "ring_mask",
+]
 
 
 class InstrumentTimeout(TimeoutError):
@@ -121,8 +132,9 @@ class DetectorSaturation(Fault):
 class BadReadings(Fault):
     """Power-meter channels of ``rows`` return ``value`` (NaN or inf) with ``probability`` per reading."""
 
-    def __init__(self, *, rows, value: float = np.nan, probability: float = 1.0,
-                 rng: np.random.Generator | None = None):
+    def __init__(
+        self, *, rows, value: float = np.nan, probability: float = 1.0, rng: np.random.Generator | None = None
+    ):
         if np.isfinite(value):
             raise ValueError(f"a bad reading is NaN or +-inf, got {value}")
         if not 0 < probability <= 1:

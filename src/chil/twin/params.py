@@ -68,38 +68,70 @@ class BankParams:
     radius_um: tuple = _f((20.00, 20.01, 20.02, 20.03), "um", "design radius of the ring in each column", "paper")
     group_index: float = _f(4.2, "", "group index of the ring waveguide", "bogaerts2012", 1.0, 10.0)
     effective_index: float = _f(
-        2.4, "", "effective index (sets resonance shift per radius step)", "bogaerts2012", 1.0, 4.0,
+        2.4,
+        "",
+        "effective index (sets resonance shift per radius step)",
+        "bogaerts2012",
+        1.0,
+        4.0,
     )
     loss_dB_per_cm: float = _f(3.0, "dB/cm", "ring propagation loss", "bogaerts2012", 0.0, 100.0)
     q_loaded: float = _f(10_000.0, "", "loaded Q of every ring (sets the self-coupling)", "paper", 100.0, 1e6)
     q_spread_rel: float = _f(0.05, "", "relative rms spread of loaded Q across rings", "chrostowski2014", 0.0, 0.5)
     design_detuning_nm: float = _f(
-        -0.5, "nm", "zero-current resonance of column-0 rings relative to their laser (negative = blue)", "design",
-        -5.0, 0.0,
+        -0.5,
+        "nm",
+        "zero-current resonance of column-0 rings relative to their laser (negative = blue)",
+        "design",
+        -5.0,
+        0.0,
     )
     fab_resonance_sigma_nm: float = _f(
         0.15, "nm", "rms within-die spread of zero-current resonances", "chrostowski2014", 0.0, 2.0
     )
     fab_tilt_nm_per_mm: float = _f(
-        0.0, "nm/mm", "systematic linear resonance tilt across the die, in a direction drawn per die (0 = off; "
-        "~0.1 typical)", "zortman2010", 0.0, 10.0,
+        0.0,
+        "nm/mm",
+        "systematic linear resonance tilt across the die, in a direction drawn per die (0 = off; ~0.1 typical)",
+        "zortman2010",
+        0.0,
+        10.0,
     )
     fab_bow_nm_per_mm2: float = _f(
-        0.0, "nm/mm^2", "systematic quadratic resonance bow about the centre of the ring array (0 = off)",
-        "zortman2010", -10.0, 10.0,
+        0.0,
+        "nm/mm^2",
+        "systematic quadratic resonance bow about the centre of the ring array (0 = off)",
+        "zortman2010",
+        -10.0,
+        10.0,
     )
     # --- thermal tuning and crosstalk ---------------------------------------------------------
     gamma_nm_per_mA2: float = _f(0.0247, "nm/mA^2", "thermal tuning efficiency (shift per I^2)", "paper", 1e-4, 1.0)
     gamma_spread_rel: float = _f(0.03, "", "relative rms spread of tuning efficiency across rings", "assumed", 0.0, 0.5)
     heater_resistance_ohm: float = _f(380.0, "ohm", "heater resistance", "paper", 1.0, 1e5)
     pitch_x_um: float = _f(
-        50.0, "um", "centre-to-centre ring pitch along a row (40 um ring + heater routing)", "design", 5.0, 1e4,
+        50.0,
+        "um",
+        "centre-to-centre ring pitch along a row (40 um ring + heater routing)",
+        "design",
+        5.0,
+        1e4,
     )
     pitch_y_um: float = _f(
-        60.0, "um", "centre-to-centre pitch between rows (two bus waveguides per row)", "design", 5.0, 1e4,
+        60.0,
+        "um",
+        "centre-to-centre pitch between rows (two bus waveguides per row)",
+        "design",
+        5.0,
+        1e4,
     )
     crosstalk_short_fraction: float = _f(
-        0.0281, "", "amplitude of the short-range crosstalk term", "jacques2019", 0.0, 1.0,
+        0.0281,
+        "",
+        "amplitude of the short-range crosstalk term",
+        "jacques2019",
+        0.0,
+        1.0,
     )
     crosstalk_short_length_um: float = _f(34.0, "um", "decay length of the short-range term", "jacques2019", 0.1, 1e4)
     crosstalk_floor_fraction: float = _f(0.00658, "", "amplitude of the long-range floor", "jacques2019", 0.0, 1.0)
@@ -107,11 +139,21 @@ class BankParams:
     crosstalk_scale: float = _f(1.0, "", "multiplier on the whole crosstalk kernel", "calibrated", 0.0, 20.0)
     # --- ambient temperature ------------------------------------------------------------------
     dlambda_dT_nm_per_K: float = _f(
-        0.08, "nm/K", "resonance shift per kelvin of chip temperature", "bogaerts2012", 0.0, 1.0,
+        0.08,
+        "nm/K",
+        "resonance shift per kelvin of chip temperature",
+        "bogaerts2012",
+        0.0,
+        1.0,
     )
     dlambda_dT_spread_rel: float = _f(0.01, "", "relative rms spread of dlambda/dT across rings", "assumed", 0.0, 0.5)
     ambient_reference_C: float = _f(
-        22.0, "degC", "temperature at which the bank was characterised", "paper", -50.0, 150.0,
+        22.0,
+        "degC",
+        "temperature at which the bank was characterised",
+        "paper",
+        -50.0,
+        150.0,
     )
     ambient_offset_K: float = _f(0.0, "K", "chip temperature offset from the reference", "design", -50.0, 50.0)
     ambient_wander_K_per_sqrt_s: float = _f(
@@ -120,34 +162,68 @@ class BankParams:
     # --- instruments --------------------------------------------------------------------------
     laser_power_dBm: float = _f(10.0, "dBm", "laser output power per channel", "paper", -30.0, 30.0)
     insertion_loss_dB: float = _f(
-        20.0, "dB", "fibre-to-detector loss: 2 x 7 dB gratings + 6 dB 4:1 combiner", "paper", 0.0, 60.0,
+        20.0,
+        "dB",
+        "fibre-to-detector loss: 2 x 7 dB gratings + 6 dB 4:1 combiner",
+        "paper",
+        0.0,
+        60.0,
     )
     relative_power_noise: float = _f(
-        0.0018, "", "rms relative fluctuation of each channel's power per reading (laser + polarisation)", "calibrated",
-        0.0, 0.5,
+        0.0018,
+        "",
+        "rms relative fluctuation of each channel's power per reading (laser + polarisation)",
+        "calibrated",
+        0.0,
+        0.5,
     )
     detector_noise_mW: float = _f(2e-8, "mW", "rms additive noise floor of the power meter", "n7744c", 0.0, 1.0)
     n_average: int = _f(1, "", "readings averaged per measurement", "design", 1, 100_000)
     osa_noise: float = _f(1e-3, "", "rms additive noise on a normalised OSA spectrum", "assumed", 0.0, 0.5)
     i_max_mA: float = _f(10.0, "mA", "heater current limit per channel", "assumed", 0.0, 1000.0)
     total_power_budget_mW: float = _f(
-        1000.0, "mW", "total electrical heater power budget of the bank", "assumed", 0.0, 1e7,
+        1000.0,
+        "mW",
+        "total electrical heater power budget of the bank",
+        "assumed",
+        0.0,
+        1e7,
     )
     settle_time_s: float = _f(0.01, "s", "settle time charged per heater update", "assumed", 0.0, 100.0)
     integration_time_s: float = _f(0.001, "s", "power-meter averaging time per reading", "n7744c", 1e-6, 100.0)
     spectrum_time_s: float = _f(
-        0.5, "s", "time of one spectrum sweep (ASE + OSA, or a laser sweep)", "assumed", 0.0, 1000.0,
+        0.5,
+        "s",
+        "time of one spectrum sweep (ASE + OSA, or a laser sweep)",
+        "assumed",
+        0.0,
+        1000.0,
     )
     spectrum_rows_per_sweep: int = _f(
-        1, "", "rows one spectrum sweep measures (1: ASE + OSA on one port at a time, as in the paper; >= rows: a "
-        "swept laser and a multiport power meter read every row at once)", "paper", 1, 4096,
+        1,
+        "",
+        "rows one spectrum sweep measures (1: ASE + OSA on one port at a time, as in the paper; >= rows: a "
+        "swept laser and a multiport power meter read every row at once)",
+        "paper",
+        1,
+        4096,
     )
     tunable_lasers: int = _f(1, "", "1: the channel lasers are tunable (as the paper's); 0: fixed", "paper", 0, 1)
     laser_min_nm: float = _f(
-        1480.0, "nm", "shortest wavelength every channel's laser tunes to", "n7776c", 1200.0, 1700.0,
+        1480.0,
+        "nm",
+        "shortest wavelength every channel's laser tunes to",
+        "n7776c",
+        1200.0,
+        1700.0,
     )
     laser_max_nm: float = _f(
-        1640.0, "nm", "longest wavelength every channel's laser tunes to", "n7776c", 1200.0, 1700.0,
+        1640.0,
+        "nm",
+        "longest wavelength every channel's laser tunes to",
+        "n7776c",
+        1200.0,
+        1700.0,
     )
     laser_step_nm: float = _f(0.0001, "nm", "wavelength setting resolution of the lasers", "n7776c", 0.0, 1.0)
     laser_settle_time_s: float = _f(1.0, "s", "time charged per retuning of the channel lasers", "assumed", 0.0, 1000.0)
@@ -204,8 +280,10 @@ def validate_params(p: BankParams) -> None:
     if np.any(np.diff(p.wavelengths_nm) <= 0):
         raise ValueError("wavelengths_nm must be strictly increasing (one channel per column)")
     if not p.laser_min_nm < p.laser_max_nm:
-        raise ValueError(f"laser tuning range is empty: laser_min_nm = {p.laser_min_nm} must be below "
-                         f"laser_max_nm = {p.laser_max_nm} (use tunable_lasers=0 for fixed lasers)")
+        raise ValueError(
+            f"laser tuning range is empty: laser_min_nm = {p.laser_min_nm} must be below "
+            f"laser_max_nm = {p.laser_max_nm} (use tunable_lasers=0 for fixed lasers)"
+        )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -224,9 +302,16 @@ def paper_4x4(**overrides) -> BankParams:
 GENERATED_DESIGN_DETUNING_NM = -1.0
 
 
-def generated_bank(*, rows: int, cols: int, channel_spacing_nm: float = 0.7, first_wavelength_nm: float = 1542.2,
-                   fsr_guard_nm: float | None = None, power_budget_per_ring_mW: float = 62.5,
-                   **overrides) -> BankParams:
+def generated_bank(
+    *,
+    rows: int,
+    cols: int,
+    channel_spacing_nm: float = 0.7,
+    first_wavelength_nm: float = 1542.2,
+    fsr_guard_nm: float | None = None,
+    power_budget_per_ring_mW: float = 62.5,
+    **overrides,
+) -> BankParams:
     """A larger bank with a physically consistent channel plan.
 
     Channels are spaced ``channel_spacing_nm`` apart and must fit in one FSR of the ring,
@@ -253,8 +338,9 @@ def generated_bank(*, rows: int, cols: int, channel_spacing_nm: float = 0.7, fir
     radius0 = base.radius_um[0]
     fsr0 = first_wavelength_nm**2 / (group_index * 2 * np.pi * radius0 * 1e3)
     if fsr_guard_nm is None:  # initialisation scan reaches 0.8 nm red of the last channel
-        fsr_guard_nm = 0.8 + abs(kw["design_detuning_nm"]) + 3 * kw.get("fab_resonance_sigma_nm",
-                                                                      base.fab_resonance_sigma_nm)
+        fsr_guard_nm = (
+            0.8 + abs(kw["design_detuning_nm"]) + 3 * kw.get("fab_resonance_sigma_nm", base.fab_resonance_sigma_nm)
+        )
     fsr_needed = max(span_nm * 1.1, channel_spacing_nm * (cols - 1) + fsr_guard_nm)
     if fsr_needed > fsr0:
         radius0 = first_wavelength_nm**2 / (group_index * 2 * np.pi * 1e3 * fsr_needed)
@@ -308,8 +394,9 @@ def parse_param(text: str) -> tuple[str, object]:
             value = float(raw)
     except ValueError:
         kind = "comma-separated numbers" if isinstance(f.default, tuple) else type(f.default).__name__
-        raise ValueError(f"--param {text!r}: {name} expects {kind} in {f.metadata['unit'] or 'no unit'}, "
-                         f"got {raw!r}") from None
+        raise ValueError(
+            f"--param {text!r}: {name} expects {kind} in {f.metadata['unit'] or 'no unit'}, got {raw!r}"
+        ) from None
     return name, value
 
 
@@ -318,12 +405,14 @@ def param_table(params: BankParams | None = None) -> list[dict]:
     params = params or BankParams()
     rows = []
     for f in dataclasses.fields(params):
-        rows.append({
-            "name": f.name,
-            "value": getattr(params, f.name),
-            "unit": f.metadata["unit"],
-            "description": f.metadata["description"],
-            "source": f.metadata["source"],
-            "range": (f.metadata["low"], f.metadata["high"]),
-        })
+        rows.append(
+            {
+                "name": f.name,
+                "value": getattr(params, f.name),
+                "unit": f.metadata["unit"],
+                "description": f.metadata["description"],
+                "source": f.metadata["source"],
+                "range": (f.metadata["low"], f.metadata["high"]),
+            }
+        )
     return rows

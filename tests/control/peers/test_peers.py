@@ -70,13 +70,24 @@ def test_compare_command_writes_records(tmp_path):
     from chil.cli.main import cli
 
     out = tmp_path / "b"
-    r = CliRunner().invoke(cli, ["compare", "--out", str(out), "--sizes", "2", "--trials", "2",
-                                 "--methods", "chil,lut,finite-difference"])
+    r = CliRunner().invoke(
+        cli, ["compare", "--out", str(out), "--sizes", "2", "--trials", "2", "--methods", "chil,lut,finite-difference"]
+    )
     assert r.exit_code == 0, r.output
     recs = json.loads((out / "compare.json").read_text())["records"]
     assert [x["method"] for x in recs] == ["chil", "lut", "finite-difference"]
-    keys = {"method", "rows", "cols", "bits", "true_bits", "iterations", "measurements", "bench_time_s", "cpu_time_s",
-            "delta_T_C"}
+    keys = {
+        "method",
+        "rows",
+        "cols",
+        "bits",
+        "true_bits",
+        "iterations",
+        "measurements",
+        "bench_time_s",
+        "cpu_time_s",
+        "delta_T_C",
+    }
     for x in recs:
         assert keys <= set(x) and x["rows"] * x["cols"] == 2
         assert x["measurements"] > x["calibration_measurements"] > 0

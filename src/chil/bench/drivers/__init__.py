@@ -22,9 +22,23 @@ from .meter import check_power
 from .qontrol import QONTROL_MODELS, QontrolQ8
 from .thorlabs_pm100 import ThorlabsPM100
 
-__all__ = ["DRIVERS", "DriverInfo", "HeaterLimit", "HeaterSource", "heater_current", "check_power",
-           "KeysightB2900", "QontrolQ8", "Keithley2600B", "Keithley2400Heater", "KeysightN77xx", "Keysight816x",
-           "ThorlabsPM100", "N7776C", "KeysightN776x"]
+__all__ = [
+    "DRIVERS",
+    "DriverInfo",
+    "HeaterLimit",
+    "HeaterSource",
+    "heater_current",
+    "check_power",
+    "KeysightB2900",
+    "QontrolQ8",
+    "Keithley2600B",
+    "Keithley2400Heater",
+    "KeysightN77xx",
+    "Keysight816x",
+    "ThorlabsPM100",
+    "N7776C",
+    "KeysightN776x",
+]
 
 
 @dataclass(frozen=True)
@@ -85,16 +99,23 @@ def _models(models, default):
     return {"model": ("choice", tuple(models), default)}
 
 
-DRIVERS = {d.name: d for d in (
-    DriverInfo("keysight-b2900", KeysightB2900, "source", _models(B2900_MODELS, "B2902A")),
-    DriverInfo("qontrol-q8iv", QontrolQ8, "source", {"channels": ("int", (1, 512), 8)}, {"model": "Q8iv"}),
-    DriverInfo("qontrol-q8b", QontrolQ8, "source", {"channels": ("int", (1, 512), 8)}, {"model": "Q8b"}),
-    DriverInfo("keithley-2600b", Keithley2600B, "source",
-               {**_models(K2600B_MODELS, "2602B"), "nodes": ("int-list", (1, 64), [1])}),
-    DriverInfo("keithley-2400", Keithley2400Heater, "source"),
-    *(DriverInfo(f"keysight-{m.lower()}", KeysightN77xx, "meter", fixed={"model": m}) for m in N77XX_PORTS),
-    DriverInfo("keysight-816x", Keysight816x, "meter", {"slots": ("slots", tuple(PM_MODULES), {1: "81635A"})}),
-    DriverInfo("thorlabs-pm100", ThorlabsPM100, "meter"),
-    DriverInfo("keysight-n7776c", N7776C, "laser"),
-    *(DriverInfo(f"keysight-{m.lower()}", KeysightN776x, "attenuator", fixed={"model": m}) for m in N776X_CHANNELS),
-)}
+DRIVERS = {
+    d.name: d
+    for d in (
+        DriverInfo("keysight-b2900", KeysightB2900, "source", _models(B2900_MODELS, "B2902A")),
+        DriverInfo("qontrol-q8iv", QontrolQ8, "source", {"channels": ("int", (1, 512), 8)}, {"model": "Q8iv"}),
+        DriverInfo("qontrol-q8b", QontrolQ8, "source", {"channels": ("int", (1, 512), 8)}, {"model": "Q8b"}),
+        DriverInfo(
+            "keithley-2600b",
+            Keithley2600B,
+            "source",
+            {**_models(K2600B_MODELS, "2602B"), "nodes": ("int-list", (1, 64), [1])},
+        ),
+        DriverInfo("keithley-2400", Keithley2400Heater, "source"),
+        *(DriverInfo(f"keysight-{m.lower()}", KeysightN77xx, "meter", fixed={"model": m}) for m in N77XX_PORTS),
+        DriverInfo("keysight-816x", Keysight816x, "meter", {"slots": ("slots", tuple(PM_MODULES), {1: "81635A"})}),
+        DriverInfo("thorlabs-pm100", ThorlabsPM100, "meter"),
+        DriverInfo("keysight-n7776c", N7776C, "laser"),
+        *(DriverInfo(f"keysight-{m.lower()}", KeysightN776x, "attenuator", fixed={"model": m}) for m in N776X_CHANNELS),
+    )
+}

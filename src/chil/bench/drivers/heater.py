@@ -29,8 +29,7 @@ from chil.chip import LimitError
 
 from ..errors import InstrumentError
 
-__all__ = ["HeaterLimit", "heater_current", "heater_current_control", "HeaterOutput", "HeaterSource",
-           "raise_errors"]
+__all__ = ["HeaterLimit", "heater_current", "heater_current_control", "HeaterOutput", "HeaterSource", "raise_errors"]
 
 
 class HeaterLimit:
@@ -58,17 +57,20 @@ class HeaterLimit:
         try:
             v = float(value_mA)
         except (TypeError, ValueError):
-            raise LimitError(f"{self.where}: current must be a number in mA, got {value_mA!r}; nothing was written") \
-                from None
+            raise LimitError(
+                f"{self.where}: current must be a number in mA, got {value_mA!r}; nothing was written"
+            ) from None
         if not math.isfinite(v):
             raise LimitError(f"{self.where}: current {v} mA is not finite; nothing was written")
         toward_zero = v * self.present_mA >= 0 and abs(v) <= abs(self.present_mA) * (1 + 1e-12)
         if abs(v) > self.ceiling_mA * (1 + 1e-9) and not toward_zero:
             ring = f" (ring {self.ring})" if self.ring is not None else ""
             what = "its ring's limit" if self.limit_mA is not None and self.limit_mA < self.range_mA else "its range"
-            raise LimitError(f"{self.where}{ring}: {v:.6g} mA exceeds {what} {self.ceiling_mA:.6g} mA "
-                             f"(present current {self.present_mA:.6g} mA; only steps toward zero are allowed above "
-                             "the limit); nothing was written")
+            raise LimitError(
+                f"{self.where}{ring}: {v:.6g} mA exceeds {what} {self.ceiling_mA:.6g} mA "
+                f"(present current {self.present_mA:.6g} mA; only steps toward zero are allowed above "
+                "the limit); nothing was written"
+            )
         self.present_mA = v
         return v
 
@@ -85,15 +87,24 @@ def heater_current(value, limit: HeaterLimit):
     return limit.check(value)
 
 
-def heater_current_control(get_command: str | None, set_command: str, docs: str, *, wire_per_mA: float = 1e-3,
-                           **kwargs):
+def heater_current_control(
+    get_command: str | None, set_command: str, docs: str, *, wire_per_mA: float = 1e-3, **kwargs
+):
     """An ``Instrument.control`` for a heater current in mA, validated by the channel's :class:`HeaterLimit`.
 
     wire_per_mA : the instrument's unit per mA (1e-3 for a source that takes A, 1.0 for one that takes mA).
     """
-    return Instrument.control(get_command, set_command, docs, validator=heater_current, values=None,
-                              set_process=lambda v: v * wire_per_mA, get_process=lambda v: v / wire_per_mA,
-                              dynamic=True, **kwargs)
+    return Instrument.control(
+        get_command,
+        set_command,
+        docs,
+        validator=heater_current,
+        values=None,
+        set_process=lambda v: v * wire_per_mA,
+        get_process=lambda v: v / wire_per_mA,
+        dynamic=True,
+        **kwargs,
+    )
 
 
 class HeaterOutput:
@@ -117,8 +128,9 @@ class HeaterOutput:
         """
         if self.output_enabled:
             if self.source_mode != "current":
-                raise InstrumentError(f"{self.limit.where} is on in voltage mode; switch it off by hand before "
-                                      "connecting")
+                raise InstrumentError(
+                    f"{self.limit.where} is on in voltage mode; switch it off by hand before connecting"
+                )
             self.compliance_V = compliance_V
             return
         self.current_mA = 0.0
@@ -172,5 +184,7 @@ def raise_errors(instrument) -> None:
     """pymeasure ``check_errors()`` (drains the queue), raising InstrumentError if it held any error."""
     errors = instrument.check_errors()
     if errors:
-        raise InstrumentError(f"{instrument.name} reported: " + "; ".join(
-            ", ".join(str(x) for x in e) if isinstance(e, (list, tuple)) else str(e) for e in errors))
+        raise InstrumentError(
+            f"{instrument.name} reported: "
+            + "; ".join(", ".join(str(x) for x in e) if isinstance(e, (list, tuple)) else str(e) for e in errors)
+        )

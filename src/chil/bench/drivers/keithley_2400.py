@@ -25,26 +25,45 @@ class Keithley2400Output(HeaterOutput, Channel):
     """The single output of a 2400 (id "1")."""
 
     source_mode = Channel.control(
-        ":SOUR:FUNC?", ":SOUR:FUNC %s", """Control the source function: 'current' or 'voltage'.""",
-        validator=strict_discrete_set, values={"current": "CURR", "voltage": "VOLT"}, map_values=True, cast=str)
+        ":SOUR:FUNC?",
+        ":SOUR:FUNC %s",
+        """Control the source function: 'current' or 'voltage'.""",
+        validator=strict_discrete_set,
+        values={"current": "CURR", "voltage": "VOLT"},
+        map_values=True,
+        cast=str,
+    )
 
     current_mA = heater_current_control(
-        ":SOUR:CURR?", ":SOUR:CURR %.6E", """Control the current setpoint in mA (sent in A), within the HeaterLimit.""")
+        ":SOUR:CURR?", ":SOUR:CURR %.6E", """Control the current setpoint in mA (sent in A), within the HeaterLimit."""
+    )
 
     measured_current_mA = Channel.measurement(
-        ":MEAS:CURR?", """Measure the output current, mA.""", get_process_list=lambda v: v[1] * 1e3)
+        ":MEAS:CURR?", """Measure the output current, mA.""", get_process_list=lambda v: v[1] * 1e3
+    )
 
     compliance_V = Channel.control(
-        ":SENS:VOLT:PROT?", ":SENS:VOLT:PROT %g", """Control the compliance voltage, V (0..210).""",
-        validator=strict_range, values=(0.0, 210.0))
+        ":SENS:VOLT:PROT?",
+        ":SENS:VOLT:PROT %g",
+        """Control the compliance voltage, V (0..210).""",
+        validator=strict_range,
+        values=(0.0, 210.0),
+    )
 
     compliance_tripped = Channel.measurement(
-        ":SENS:VOLT:PROT:TRIP?", """Get whether the output is in compliance (bool).""",
-        get_process=lambda v: bool(int(v)))
+        ":SENS:VOLT:PROT:TRIP?",
+        """Get whether the output is in compliance (bool).""",
+        get_process=lambda v: bool(int(v)),
+    )
 
     output_enabled = Channel.control(
-        ":OUTP?", ":OUTP %d", """Control the output (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":OUTP?",
+        ":OUTP %d",
+        """Control the output (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
 
 class Keithley2400Heater(HeaterSource, Keithley2400):

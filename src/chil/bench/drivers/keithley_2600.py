@@ -28,9 +28,17 @@ from .heater import HeaterOutput, HeaterSource, heater_current_control
 __all__ = ["Keithley2600B", "Keithley2600BChannel", "K2600B_MODELS"]
 
 #: model -> (SMUs per unit, DC current range mA, voltage range V), 2600B data sheet.
-K2600B_MODELS = {"2601B": ("a", 3000.0, 40.0), "2602B": ("ab", 3000.0, 40.0), "2604B": ("ab", 3000.0, 40.0),
-                 "2611B": ("a", 1500.0, 200.0), "2612B": ("ab", 1500.0, 200.0), "2614B": ("ab", 1500.0, 200.0),
-                 "2634B": ("ab", 1500.0, 200.0), "2635B": ("a", 1500.0, 200.0), "2636B": ("ab", 1500.0, 200.0)}
+K2600B_MODELS = {
+    "2601B": ("a", 3000.0, 40.0),
+    "2602B": ("ab", 3000.0, 40.0),
+    "2604B": ("ab", 3000.0, 40.0),
+    "2611B": ("a", 1500.0, 200.0),
+    "2612B": ("ab", 1500.0, 200.0),
+    "2614B": ("ab", 1500.0, 200.0),
+    "2634B": ("ab", 1500.0, 200.0),
+    "2635B": ("a", 1500.0, 200.0),
+    "2636B": ("ab", 1500.0, 200.0),
+}
 
 
 def _tsp_bool(v) -> bool:
@@ -48,31 +56,50 @@ class Keithley2600BChannel(HeaterOutput, Channel):
         return command.format_map({"ch": self.tsp_name})
 
     source_mode = Channel.control(
-        "print({ch}.source.func)", "{ch}.source.func = %d",
+        "print({ch}.source.func)",
+        "{ch}.source.func = %d",
         """Control the source function: 'current' (OUTPUT_DCAMPS) or 'voltage' (OUTPUT_DCVOLTS).""",
-        validator=strict_discrete_set, values={"current": 0, "voltage": 1}, map_values=True,
-        get_process=lambda v: int(round(v)))
+        validator=strict_discrete_set,
+        values={"current": 0, "voltage": 1},
+        map_values=True,
+        get_process=lambda v: int(round(v)),
+    )
 
     current_mA = heater_current_control(
-        "print({ch}.source.leveli)", "{ch}.source.leveli = %.6e",
-        """Control the current setpoint in mA (sent in A), within the channel's HeaterLimit.""")
+        "print({ch}.source.leveli)",
+        "{ch}.source.leveli = %.6e",
+        """Control the current setpoint in mA (sent in A), within the channel's HeaterLimit.""",
+    )
 
     measured_current_mA = Channel.measurement(
-        "print({ch}.measure.i())", """Measure the output current, mA.""", get_process=lambda v: v * 1e3)
+        "print({ch}.measure.i())", """Measure the output current, mA.""", get_process=lambda v: v * 1e3
+    )
 
     compliance_V = Channel.control(
-        "print({ch}.source.limitv)", "{ch}.source.limitv = %g",
+        "print({ch}.source.limitv)",
+        "{ch}.source.limitv = %g",
         """Control the compliance (voltage limit) while sourcing current, V.""",
-        validator=strict_range, values=(0.0, 40.0), dynamic=True)
+        validator=strict_range,
+        values=(0.0, 40.0),
+        dynamic=True,
+    )
 
     compliance_tripped = Channel.measurement(
-        "print({ch}.source.compliance)", """Get whether the SMU is limited by its compliance (bool).""",
-        cast=str, get_process=_tsp_bool)
+        "print({ch}.source.compliance)",
+        """Get whether the SMU is limited by its compliance (bool).""",
+        cast=str,
+        get_process=_tsp_bool,
+    )
 
     output_enabled = Channel.control(
-        "print({ch}.source.output)", "{ch}.source.output = %d", """Control the output (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True,
-        get_process=lambda v: int(round(v)))
+        "print({ch}.source.output)",
+        "{ch}.source.output = %d",
+        """Control the output (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+        get_process=lambda v: int(round(v)),
+    )
 
 
 class Keithley2600B(HeaterSource, Instrument):
@@ -99,8 +126,9 @@ class Keithley2600B(HeaterSource, Instrument):
 
     def _print_all(self, ids, expression: str, *, cast=float) -> list:
         names = [self.heater(i).tsp_name for i in ids]
-        values = self.values("print(" + ", ".join(expression.format(ch=n) for n in names) + ")", separator="\t",
-                             cast=cast)
+        values = self.values(
+            "print(" + ", ".join(expression.format(ch=n) for n in names) + ")", separator="\t", cast=cast
+        )
         if len(values) != len(names):
             raise InstrumentError(f"{self.name}: print of {len(names)} values returned {len(values)}")
         return values

@@ -32,8 +32,7 @@ from .meter import RANGES_DBM
 __all__ = ["Keysight816x", "Sensor816x", "PM_MODULES"]
 
 #: power-meter module -> heads (channels per slot).
-PM_MODULES = {"81635A": 2, "81634B": 1, "81636B": 1, "81630B": 1, "81633B": 1, "81632B": 1, "81618A": 1,
-              "81619A": 2}
+PM_MODULES = {"81635A": 2, "81634B": 1, "81636B": 1, "81630B": 1, "81633B": 1, "81632B": 1, "81618A": 1, "81619A": 2}
 
 
 class Sensor816x(Channel):
@@ -47,41 +46,77 @@ class Sensor816x(Channel):
         return command.format_map({"n": self.slot, "m": self.head})
 
     wavelength_nm = Channel.control(
-        ":SENS{n}:CHAN{m}:POW:WAV?", ":SENS{n}:CHAN{m}:POW:WAV %.6E",
+        ":SENS{n}:CHAN{m}:POW:WAV?",
+        ":SENS{n}:CHAN{m}:POW:WAV %.6E",
         """Control the calibration wavelength, nm (m on the wire).""",
-        validator=strict_range, values=(800.0, 1700.0), set_process=lambda v: v * 1e-9,
-        get_process=lambda v: v * 1e9)
+        validator=strict_range,
+        values=(800.0, 1700.0),
+        set_process=lambda v: v * 1e-9,
+        get_process=lambda v: v * 1e9,
+    )
 
     averaging_time_s = Channel.control(
-        ":SENS{n}:CHAN{m}:POW:ATIM?", ":SENS{n}:CHAN{m}:POW:ATIM %.6E", """Control the averaging time, s.""",
-        validator=strict_range, values=(1e-4, 10.0))
+        ":SENS{n}:CHAN{m}:POW:ATIM?",
+        ":SENS{n}:CHAN{m}:POW:ATIM %.6E",
+        """Control the averaging time, s.""",
+        validator=strict_range,
+        values=(1e-4, 10.0),
+    )
 
     unit = Channel.control(
-        ":SENS{n}:CHAN{m}:POW:UNIT?", ":SENS{n}:CHAN{m}:POW:UNIT %d", """Control the unit: 'dBm' or 'W'.""",
-        validator=strict_discrete_set, values={"dBm": 0, "W": 1}, map_values=True)
+        ":SENS{n}:CHAN{m}:POW:UNIT?",
+        ":SENS{n}:CHAN{m}:POW:UNIT %d",
+        """Control the unit: 'dBm' or 'W'.""",
+        validator=strict_discrete_set,
+        values={"dBm": 0, "W": 1},
+        map_values=True,
+    )
 
     range_dBm = Channel.control(
-        ":SENS{n}:CHAN{m}:POW:RANG?", ":SENS{n}:CHAN{m}:POW:RANG %dDBM", """Control the fixed range, dBm.""",
-        validator=strict_discrete_set, values=RANGES_DBM)
+        ":SENS{n}:CHAN{m}:POW:RANG?",
+        ":SENS{n}:CHAN{m}:POW:RANG %dDBM",
+        """Control the fixed range, dBm.""",
+        validator=strict_discrete_set,
+        values=RANGES_DBM,
+    )
 
     auto_range = Channel.control(
-        ":SENS{n}:CHAN{m}:POW:RANG:AUTO?", ":SENS{n}:CHAN{m}:POW:RANG:AUTO %d", """Control auto ranging (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":SENS{n}:CHAN{m}:POW:RANG:AUTO?",
+        ":SENS{n}:CHAN{m}:POW:RANG:AUTO %d",
+        """Control auto ranging (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
     trigger_input = Channel.control(
-        ":TRIG{n}:CHAN{m}:INP?", ":TRIG{n}:CHAN{m}:INP %s", """Control the input-trigger response: 'IGN' or 'SME'.""",
-        validator=strict_discrete_set, values={"IGN": "IGN", "SME": "SME", "CME": "CME"}, map_values=True,
-        cast=str, get_process=lambda v: v.strip().upper()[:3])
+        ":TRIG{n}:CHAN{m}:INP?",
+        ":TRIG{n}:CHAN{m}:INP %s",
+        """Control the input-trigger response: 'IGN' or 'SME'.""",
+        validator=strict_discrete_set,
+        values={"IGN": "IGN", "SME": "SME", "CME": "CME"},
+        map_values=True,
+        cast=str,
+        get_process=lambda v: v.strip().upper()[:3],
+    )
 
     continuous = Channel.control(
-        ":INIT{n}:CHAN{m}:CONT?", ":INIT{n}:CHAN{m}:CONT %d", """Control continuous triggering (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":INIT{n}:CHAN{m}:CONT?",
+        ":INIT{n}:CHAN{m}:CONT %d",
+        """Control continuous triggering (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
     power_W = Channel.measurement(":READ{n}:CHAN{m}:POW?", """Measure the power now (triggered by the query), W.""")
 
     function_state = Channel.measurement(
-        ":SENS{n}:CHAN{m}:FUNC:STAT?", """Get the function mode and progress.""",
-        cast=str, get_process_list=lambda v: ",".join(s.strip() for s in v))
+        ":SENS{n}:CHAN{m}:FUNC:STAT?",
+        """Get the function mode and progress.""",
+        cast=str,
+        get_process_list=lambda v: ",".join(s.strip() for s in v),
+    )
 
     def set_logging(self, points: int, averaging_time_s: float) -> None:
         """``...:FUNCtion:PARameter:LOGGing`` ``points`` samples of ``averaging_time_s``."""

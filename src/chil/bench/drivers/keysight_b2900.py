@@ -22,38 +22,58 @@ from .heater import HeaterOutput, HeaterSource, heater_current_control
 __all__ = ["KeysightB2900", "B2900Channel", "B2900_MODELS"]
 
 #: model -> (channels, current range mA, voltage range V), B2900 data sheet.
-B2900_MODELS = {m: (int(m[-2]), 3030.0, 210.0) for m in
-                ("B2901A", "B2902A", "B2911A", "B2912A", "B2901B", "B2902B", "B2911B", "B2912B")}
+B2900_MODELS = {
+    m: (int(m[-2]), 3030.0, 210.0)
+    for m in ("B2901A", "B2902A", "B2911A", "B2912A", "B2901B", "B2902B", "B2911B", "B2912B")
+}
 
 
 class B2900Channel(HeaterOutput, Channel):
     """One SMU channel ``c`` (1 or 2) sourcing current into a heater."""
 
     source_mode = Channel.control(
-        ":SOUR{ch}:FUNC:MODE?", ":SOUR{ch}:FUNC:MODE %s",
+        ":SOUR{ch}:FUNC:MODE?",
+        ":SOUR{ch}:FUNC:MODE %s",
         """Control the source function: 'current' (heaters) or 'voltage'.""",
-        validator=strict_discrete_set, values={"current": "CURR", "voltage": "VOLT"}, map_values=True, cast=str)
+        validator=strict_discrete_set,
+        values={"current": "CURR", "voltage": "VOLT"},
+        map_values=True,
+        cast=str,
+    )
 
     current_mA = heater_current_control(
-        ":SOUR{ch}:CURR?", ":SOUR{ch}:CURR %.6E",
+        ":SOUR{ch}:CURR?",
+        ":SOUR{ch}:CURR %.6E",
         """Control the current setpoint in mA (sent in A): within the channel's HeaterLimit
-        (the ring's limit, the 3.03 A range, or any step toward zero).""")
+        (the ring's limit, the 3.03 A range, or any step toward zero).""",
+    )
 
     measured_current_mA = Channel.measurement(
-        ":MEAS:CURR? (@{ch})", """Measure the output current in mA.""", get_process=lambda v: v * 1e3)
+        ":MEAS:CURR? (@{ch})", """Measure the output current in mA.""", get_process=lambda v: v * 1e3
+    )
 
     compliance_V = Channel.control(
-        ":SENS{ch}:VOLT:PROT?", ":SENS{ch}:VOLT:PROT %g",
+        ":SENS{ch}:VOLT:PROT?",
+        ":SENS{ch}:VOLT:PROT %g",
         """Control the compliance voltage while sourcing current, V (0..210).""",
-        validator=strict_range, values=(0.0, 210.0))
+        validator=strict_range,
+        values=(0.0, 210.0),
+    )
 
     compliance_tripped = Channel.measurement(
-        ":SENS{ch}:VOLT:PROT:TRIP?", """Get whether the output is limited by its compliance voltage (bool).""",
-        get_process=lambda v: bool(int(v)))
+        ":SENS{ch}:VOLT:PROT:TRIP?",
+        """Get whether the output is limited by its compliance voltage (bool).""",
+        get_process=lambda v: bool(int(v)),
+    )
 
     output_enabled = Channel.control(
-        ":OUTP{ch}?", ":OUTP{ch} %d", """Control the output relay (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":OUTP{ch}?",
+        ":OUTP{ch} %d",
+        """Control the output relay (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
 
 class KeysightB2900(HeaterSource, SCPIMixin, Instrument):

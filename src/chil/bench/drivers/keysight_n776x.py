@@ -24,17 +24,31 @@ class N776xChannel(Channel):
     """One attenuator channel ``[n]``."""
 
     attenuation_dB = Channel.control(
-        ":INP{ch}:ATT?", ":INP{ch}:ATT %.3f", """Control the attenuation, dB (0..max_attenuation_dB).""",
-        validator=strict_range, values=(0.0, 40.0))
+        ":INP{ch}:ATT?",
+        ":INP{ch}:ATT %.3f",
+        """Control the attenuation, dB (0..max_attenuation_dB).""",
+        validator=strict_range,
+        values=(0.0, 40.0),
+    )
 
     wavelength_nm = Channel.control(
-        ":INP{ch}:WAV?", ":INP{ch}:WAV %.6E", """Control the calibration wavelength, nm (1260..1640; m on the wire).""",
-        validator=strict_range, values=(1260.0, 1640.0), set_process=lambda v: v * 1e-9,
-        get_process=lambda v: v * 1e9)
+        ":INP{ch}:WAV?",
+        ":INP{ch}:WAV %.6E",
+        """Control the calibration wavelength, nm (1260..1640; m on the wire).""",
+        validator=strict_range,
+        values=(1260.0, 1640.0),
+        set_process=lambda v: v * 1e-9,
+        get_process=lambda v: v * 1e9,
+    )
 
     shutter_open = Channel.control(
-        ":OUTP{ch}:STAT?", ":OUTP{ch}:STAT %d", """Control the shutter: True passes light, False blocks it.""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":OUTP{ch}:STAT?",
+        ":OUTP{ch}:STAT %d",
+        """Control the shutter: True passes light, False blocks it.""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
 
 class KeysightN776x(SCPIMixin, Instrument):

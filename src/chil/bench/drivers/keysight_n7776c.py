@@ -58,15 +58,26 @@ class N7776C(KeysightN7776C):
             super().__init__(adapter, name, **kwargs)
 
     sweep_cycles = Instrument.control(
-        "sour0:wav:swe:cycl?", "sour0:wav:swe:cycl %d", """Control the number of sweep cycles (1..999).""",
-        validator=strict_range, values=(1, 999), cast=int)
+        "sour0:wav:swe:cycl?",
+        "sour0:wav:swe:cycl %d",
+        """Control the number of sweep cycles (1..999).""",
+        validator=strict_range,
+        values=(1, 999),
+        cast=int,
+    )
 
     expected_triggers = Instrument.measurement(
-        "sour0:wav:swe:exp?", """Get the number of triggers the configured sweep will generate.""", cast=int)
+        "sour0:wav:swe:exp?", """Get the number of triggers the configured sweep will generate.""", cast=int
+    )
 
     power_unit = Instrument.control(
-        "SOUR0:POW:UNIT?", "SOUR0:POW:UNIT %d", """Control the power unit: 'dBm' or 'W'.""",
-        validator=strict_range, values=(0, 1), cast=int)
+        "SOUR0:POW:UNIT?",
+        "SOUR0:POW:UNIT %d",
+        """Control the power unit: 'dBm' or 'W'.""",
+        validator=strict_range,
+        values=(0, 1),
+        cast=int,
+    )
 
     @property
     def power_dBm(self) -> float:
@@ -101,14 +112,18 @@ class N7776C(KeysightN7776C):
         if not stop_nm > start_nm:
             raise ValueError(f"sweep stop_nm = {stop_nm} must be above start_nm = {start_nm}; nothing was written")
         if speed_nm_s not in self.sweep_speeds_nm_s:
-            raise ValueError(f"sweep speed {speed_nm_s} nm/s is not one the laser accepts "
-                             f"({', '.join(f'{s:g}' for s in self.sweep_speeds_nm_s)} nm/s); nothing was written")
+            raise ValueError(
+                f"sweep speed {speed_nm_s} nm/s is not one the laser accepts "
+                f"({', '.join(f'{s:g}' for s in self.sweep_speeds_nm_s)} nm/s); nothing was written"
+            )
         if not step_nm >= self.wavelength_step_nm:
             raise ValueError(f"sweep step {step_nm} nm is below {self.wavelength_step_nm} nm; nothing was written")
         points = int(round((stop_nm - start_nm) / step_nm)) + 1
         if points > self.max_sweep_triggers:
-            raise ValueError(f"a sweep of {points} triggers exceeds the laser's {self.max_sweep_triggers}; "
-                             "use a coarser step or a shorter range; nothing was written")
+            raise ValueError(
+                f"a sweep of {points} triggers exceeds the laser's {self.max_sweep_triggers}; "
+                "use a coarser step or a shorter range; nothing was written"
+            )
         self.sweep_mode = "CONT"
         self.sweep_wl_start = start_nm
         self.sweep_wl_stop = stop_nm
@@ -124,8 +139,10 @@ class N7776C(KeysightN7776C):
         ``next_step()``; returns the number of points. Validated before anything is written."""
         lo, hi = self.wavelength_range_nm
         if not (lo <= start_nm < stop_nm <= hi) or not step_nm >= self.wavelength_step_nm:
-            raise ValueError(f"stepped sweep {start_nm}..{stop_nm} nm by {step_nm} nm is outside [{lo}, {hi}] nm or "
-                             f"below the {self.wavelength_step_nm} nm step; nothing was written")
+            raise ValueError(
+                f"stepped sweep {start_nm}..{stop_nm} nm by {step_nm} nm is outside [{lo}, {hi}] nm or "
+                f"below the {self.wavelength_step_nm} nm step; nothing was written"
+            )
         self.sweep_mode = "MAN"
         self.sweep_wl_start = start_nm
         self.sweep_wl_stop = stop_nm
@@ -159,5 +176,6 @@ class N7776C(KeysightN7776C):
     def check_unlocked(self) -> None:
         """Raise InstrumentError if the laser is locked (``:LOCK?`` 1): it would refuse to switch on."""
         if self.locked:
-            raise InstrumentError(f"{self.name} is locked (:LOCK? = 1): unlock it with its PIN (':LOCK 0,<pin>') "
-                                  "before connecting")
+            raise InstrumentError(
+                f"{self.name} is locked (:LOCK? = 1): unlock it with its PIN (':LOCK 0,<pin>') before connecting"
+            )

@@ -43,41 +43,75 @@ class N77xxPort(Channel):
     """One detector port ``[n]``."""
 
     wavelength_nm = Channel.control(
-        ":SENS{ch}:POW:WAV?", ":SENS{ch}:POW:WAV %.6E",
+        ":SENS{ch}:POW:WAV?",
+        ":SENS{ch}:POW:WAV %.6E",
         """Control the calibration wavelength, nm (1250..1650; m on the wire).""",
-        validator=strict_range, values=(1250.0, 1650.0), set_process=lambda v: v * 1e-9,
-        get_process=lambda v: v * 1e9)
+        validator=strict_range,
+        values=(1250.0, 1650.0),
+        set_process=lambda v: v * 1e-9,
+        get_process=lambda v: v * 1e9,
+    )
 
     averaging_time_s = Channel.control(
-        ":SENS{ch}:POW:ATIM?", ":SENS{ch}:POW:ATIM %.6E", """Control the averaging time, s (1 us .. 10 s).""",
-        validator=strict_range, values=(1e-6, 10.0))
+        ":SENS{ch}:POW:ATIM?",
+        ":SENS{ch}:POW:ATIM %.6E",
+        """Control the averaging time, s (1 us .. 10 s).""",
+        validator=strict_range,
+        values=(1e-6, 10.0),
+    )
 
     unit = Channel.control(
-        ":SENS{ch}:POW:UNIT?", ":SENS{ch}:POW:UNIT %d", """Control the power unit: 'dBm' or 'W'.""",
-        validator=strict_discrete_set, values={"dBm": 0, "W": 1}, map_values=True)
+        ":SENS{ch}:POW:UNIT?",
+        ":SENS{ch}:POW:UNIT %d",
+        """Control the power unit: 'dBm' or 'W'.""",
+        validator=strict_discrete_set,
+        values={"dBm": 0, "W": 1},
+        map_values=True,
+    )
 
     range_dBm = Channel.control(
-        ":SENS{ch}:POW:RANG?", ":SENS{ch}:POW:RANG %dDBM",
+        ":SENS{ch}:POW:RANG?",
+        ":SENS{ch}:POW:RANG %dDBM",
         """Control the fixed power range, dBm: -30, -20, -10, 0 or +10.""",
-        validator=strict_discrete_set, values=RANGES_DBM)
+        validator=strict_discrete_set,
+        values=RANGES_DBM,
+    )
 
     auto_range = Channel.control(
-        ":SENS{ch}:POW:RANG:AUTO?", ":SENS{ch}:POW:RANG:AUTO %d", """Control automatic ranging (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":SENS{ch}:POW:RANG:AUTO?",
+        ":SENS{ch}:POW:RANG:AUTO %d",
+        """Control automatic ranging (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
     trigger_input = Channel.control(
-        ":TRIG{ch}:INP?", ":TRIG{ch}:INP %s",
+        ":TRIG{ch}:INP?",
+        ":TRIG{ch}:INP %s",
         """Control the response to an input trigger: 'IGN' ignore, 'SME' one sample, 'CME' whole function.""",
-        validator=strict_discrete_set, values={"IGN": "IGN", "SME": "SME", "CME": "CME", "MME": "MME"},
-        map_values=True, cast=str, get_process=lambda v: v.strip().upper()[:3])
+        validator=strict_discrete_set,
+        values={"IGN": "IGN", "SME": "SME", "CME": "CME", "MME": "MME"},
+        map_values=True,
+        cast=str,
+        get_process=lambda v: v.strip().upper()[:3],
+    )
 
     continuous = Channel.control(
-        ":INIT{ch}:CONT?", ":INIT{ch}:CONT %d", """Control continuous software triggering (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        ":INIT{ch}:CONT?",
+        ":INIT{ch}:CONT %d",
+        """Control continuous software triggering (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
     function_state = Channel.measurement(
-        ":SENS{ch}:FUNC:STAT?", """Get the function mode and progress, e.g. 'LOGGING_STABILITY,COMPLETE'.""",
-        cast=str, get_process_list=lambda v: ",".join(s.strip() for s in v))
+        ":SENS{ch}:FUNC:STAT?",
+        """Get the function mode and progress, e.g. 'LOGGING_STABILITY,COMPLETE'.""",
+        cast=str,
+        get_process_list=lambda v: ",".join(s.strip() for s in v),
+    )
 
     def set_logging(self, points: int, averaging_time_s: float) -> None:
         """``:SENS[n]:FUNC:PAR:LOGG``: ``points`` (1..1 000 000) samples of ``averaging_time_s`` (1 us..10 s)."""

@@ -39,6 +39,7 @@ def check_power(values_W, *, range_dBm: float | None, where: str) -> np.ndarray:
         bad |= v > 10 ** (range_dBm / 10) * 1e-3 * RANGE_HEADROOM
     if np.any(bad):
         k = int(np.argmax(bad.ravel()))
-        raise OverRangeError(f"{where}: reading {k} is over range ({v.ravel()[k]:.4g} W); raise the power range "
-                             "or attenuate the input")
+        raise OverRangeError(
+            f"{where}: reading {k} is over range ({v.ravel()[k]:.4g} W); raise the power range or attenuate the input"
+        )
     return v

@@ -43,18 +43,27 @@ class QontrolChannel(HeaterOutput, Channel):
     """One Qontrol output channel (id 0, 1, ...), always in current mode for a heater."""
 
     current_mA = heater_current_control(
-        "I{ch}?", "I{ch}=%.4f",
+        "I{ch}?",
+        "I{ch}=%.4f",
         """Control the channel current in mA (current mode); a read returns the *measured* current.
         Validated by the channel's HeaterLimit (ring limit, full scale, or any step toward zero).""",
-        wire_per_mA=1.0, check_set_errors=True)
+        wire_per_mA=1.0,
+        check_set_errors=True,
+    )
 
     measured_current_mA = Channel.measurement("I{ch}?", """Measure the channel current, mA.""")
 
     voltage_V = Channel.measurement("V{ch}?", """Measure the channel voltage, V.""")
 
     compliance_V = Channel.control(
-        "VMAX{ch}?", "VMAX{ch}=%.3f", """Control the channel's voltage limit (compliance) in current mode, V.""",
-        validator=strict_range, values=(0.0, 12.0), check_set_errors=True, dynamic=True)
+        "VMAX{ch}?",
+        "VMAX{ch}=%.3f",
+        """Control the channel's voltage limit (compliance) in current mode, V.""",
+        validator=strict_range,
+        values=(0.0, 12.0),
+        check_set_errors=True,
+        dynamic=True,
+    )
 
     source_mode = "current"
 

@@ -36,20 +36,40 @@ class ThorlabsPM100(ThorlabsPM100USB):
             super().__init__(adapter, name, **kwargs)
 
     unit = Instrument.control(
-        "SENS:POW:UNIT?", "SENS:POW:UNIT %s", """Control the power unit: 'W' or 'dBm'.""",
-        validator=strict_discrete_set, values={"W": "W", "dBm": "DBM"}, map_values=True, cast=str)
+        "SENS:POW:UNIT?",
+        "SENS:POW:UNIT %s",
+        """Control the power unit: 'W' or 'dBm'.""",
+        validator=strict_discrete_set,
+        values={"W": "W", "dBm": "DBM"},
+        map_values=True,
+        cast=str,
+    )
 
     auto_range = Instrument.control(
-        "SENS:POW:RANG:AUTO?", "SENS:POW:RANG:AUTO %d", """Control automatic ranging (bool).""",
-        validator=strict_discrete_set, values={True: 1, False: 0}, map_values=True)
+        "SENS:POW:RANG:AUTO?",
+        "SENS:POW:RANG:AUTO %d",
+        """Control automatic ranging (bool).""",
+        validator=strict_discrete_set,
+        values={True: 1, False: 0},
+        map_values=True,
+    )
 
     range_W = Instrument.control(
-        "SENS:POW:RANG?", "SENS:POW:RANG %.6E", """Control the upper limit of the power range, W.""",
-        validator=strict_range, values=(1e-9, 10.0))
+        "SENS:POW:RANG?",
+        "SENS:POW:RANG %.6E",
+        """Control the upper limit of the power range, W.""",
+        validator=strict_range,
+        values=(1e-9, 10.0),
+    )
 
     averaging_count = Instrument.control(
-        "SENS:AVER?", "SENS:AVER %d", """Control the number of samples averaged per reading (about 3 ms each).""",
-        validator=strict_range, values=(1, 100_000), cast=int)
+        "SENS:AVER?",
+        "SENS:AVER %d",
+        """Control the number of samples averaged per reading (about 3 ms each).""",
+        validator=strict_range,
+        values=(1, 100_000),
+        cast=int,
+    )
 
     @property
     def wavelength_nm(self) -> float:

@@ -45,18 +45,27 @@ class _MeterBase(ScpiEmulator):
         self.stale = False
         p = self.PREFIX
         self.COMMANDS = (
-            (f"SENSe{p}:POWer:WAVelength", "_set_wl"), (f"SENSe{p}:POWer:WAVelength?", "_get_wl"),
-            (f"SENSe{p}:POWer:ATIMe", "_set_atime"), (f"SENSe{p}:POWer:ATIMe?", "_get_atime"),
-            (f"SENSe{p}:POWer:UNIT", "_set_unit"), (f"SENSe{p}:POWer:UNIT?", "_get_unit"),
-            (f"SENSe{p}:POWer:RANGe[:UPPer]", "_set_range"), (f"SENSe{p}:POWer:RANGe[:UPPer]?", "_get_range"),
-            (f"SENSe{p}:POWer:RANGe:AUTO", "_set_auto"), (f"SENSe{p}:POWer:RANGe:AUTO?", "_get_auto"),
-            (f"TRIGger{p}:INPut", "_set_trig"), (f"TRIGger{p}:INPut?", "_get_trig"),
-            (f"INITiate{p}:CONTinuous", "_set_cont"), (f"INITiate{p}:CONTinuous?", "_get_cont"),
+            (f"SENSe{p}:POWer:WAVelength", "_set_wl"),
+            (f"SENSe{p}:POWer:WAVelength?", "_get_wl"),
+            (f"SENSe{p}:POWer:ATIMe", "_set_atime"),
+            (f"SENSe{p}:POWer:ATIMe?", "_get_atime"),
+            (f"SENSe{p}:POWer:UNIT", "_set_unit"),
+            (f"SENSe{p}:POWer:UNIT?", "_get_unit"),
+            (f"SENSe{p}:POWer:RANGe[:UPPer]", "_set_range"),
+            (f"SENSe{p}:POWer:RANGe[:UPPer]?", "_get_range"),
+            (f"SENSe{p}:POWer:RANGe:AUTO", "_set_auto"),
+            (f"SENSe{p}:POWer:RANGe:AUTO?", "_get_auto"),
+            (f"TRIGger{p}:INPut", "_set_trig"),
+            (f"TRIGger{p}:INPut?", "_get_trig"),
+            (f"INITiate{p}:CONTinuous", "_set_cont"),
+            (f"INITiate{p}:CONTinuous?", "_get_cont"),
             (f"INITiate{p}[:IMMediate]", "_init"),
-            (f"READ{p}[:SCALar]:POWer[:DC]?", "_read"), (f"FETCh{p}[:SCALar]:POWer[:DC]?", "_fetch"),
+            (f"READ{p}[:SCALar]:POWer[:DC]?", "_read"),
+            (f"FETCh{p}[:SCALar]:POWer[:DC]?", "_fetch"),
             (f"SENSe{p}:FUNCtion:PARameter:LOGGing", "_set_logg"),
             (f"SENSe{p}:FUNCtion:PARameter:LOGGing?", "_get_logg"),
-            (f"SENSe{p}:FUNCtion:STATe", "_set_func"), (f"SENSe{p}:FUNCtion:STATe?", "_get_func"),
+            (f"SENSe{p}:FUNCtion:STATe", "_set_func"),
+            (f"SENSe{p}:FUNCtion:STATe?", "_get_func"),
             (f"SENSe{p}:FUNCtion:RESult?", "_get_result"),
         ) + tuple(self.EXTRA)
         super().__init__(bench, spec)
@@ -269,8 +278,11 @@ class Mainframe816xEmulator(_MeterBase):
     """8163/8164/8166 mainframe with power-meter modules: channels ``slot.head``; ``:TRIG:CONF``."""
 
     IDN = "Keysight Technologies,8164B,VIRTUAL,chil"
-    EXTRA = (("TRIGger:CONFiguration", "_set_conf"), ("TRIGger:CONFiguration?", "_get_conf"),
-             ("SLOT#:IDN?", "_slot_idn"))
+    EXTRA = (
+        ("TRIGger:CONFiguration", "_set_conf"),
+        ("TRIGger:CONFiguration?", "_get_conf"),
+        ("SLOT#:IDN?", "_slot_idn"),
+    )
 
     def __init__(self, bench, spec):
         self.trigger_conf = "DEF"

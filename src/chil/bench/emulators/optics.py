@@ -34,21 +34,39 @@ class N7776CEmulator(ScpiEmulator):
     IDN = "Keysight Technologies,N7776C,VIRTUAL,chil"
     p = "SOURce#:WAVelength:SWEep"
     COMMANDS = (
-        ("LOCK", "_set_lock"), ("LOCK?", "_get_lock"),
-        ("SOURce#:POWer:STATe", "_set_on"), ("SOURce#:POWer:STATe?", "_get_on"),
-        ("SOURce#:POWer:UNIT", "_set_unit"), ("SOURce#:POWer:UNIT?", "_get_unit"),
+        ("LOCK", "_set_lock"),
+        ("LOCK?", "_get_lock"),
+        ("SOURce#:POWer:STATe", "_set_on"),
+        ("SOURce#:POWer:STATe?", "_get_on"),
+        ("SOURce#:POWer:UNIT", "_set_unit"),
+        ("SOURce#:POWer:UNIT?", "_get_unit"),
         ("SOURce#:POWer[:LEVel][:IMMediate][:AMPLitude]", "_set_pow"),
         ("SOURce#:POWer[:LEVel][:IMMediate][:AMPLitude]?", "_get_pow"),
-        ("SOURce#:WAVelength[:CW]", "_set_wl"), ("SOURce#:WAVelength[:CW]?", "_get_wl"),
-        (f"{p}:MODE", "_set_mode"), (f"{p}:MODE?", "_get_mode"), (f"{p}:STARt", "_set_start"),
-        (f"{p}:STOP", "_set_stop"), (f"{p}:STEP[:WIDTh]", "_set_step"), (f"{p}:SPEed", "_set_speed"),
-        (f"{p}:SPEed?", "_get_speed"), (f"{p}:CYCLes", "_set_cycles"), (f"{p}:CYCLes?", "_get_cycles"),
-        (f"{p}:LLOGging", "_set_llog"), (f"{p}:LLOGging?", "_get_llog"), (f"{p}:REPeat", "_noop"),
-        (f"{p}:CHECkparams?", "_check"), (f"{p}:EXPectedtriggers?", "_expected"),
-        (f"{p}[:STATe]", "_set_sweep"), (f"{p}[:STATe]?", "_get_sweep"),
-        (f"{p}:STEP:NEXT", "_step_next"), (f"{p}:STEP:PREVious", "_step_prev"),
-        ("TRIGger#:OUTPut", "_set_trig"), ("TRIGger#:OUTPut?", "_get_trig"), ("TRIGger#:INPut", "_noop"),
-        ("SOURce#:READout:DATA?", "_read_data"), ("SOURce#:READout:POINts?", "_read_points"),
+        ("SOURce#:WAVelength[:CW]", "_set_wl"),
+        ("SOURce#:WAVelength[:CW]?", "_get_wl"),
+        (f"{p}:MODE", "_set_mode"),
+        (f"{p}:MODE?", "_get_mode"),
+        (f"{p}:STARt", "_set_start"),
+        (f"{p}:STOP", "_set_stop"),
+        (f"{p}:STEP[:WIDTh]", "_set_step"),
+        (f"{p}:SPEed", "_set_speed"),
+        (f"{p}:SPEed?", "_get_speed"),
+        (f"{p}:CYCLes", "_set_cycles"),
+        (f"{p}:CYCLes?", "_get_cycles"),
+        (f"{p}:LLOGging", "_set_llog"),
+        (f"{p}:LLOGging?", "_get_llog"),
+        (f"{p}:REPeat", "_noop"),
+        (f"{p}:CHECkparams?", "_check"),
+        (f"{p}:EXPectedtriggers?", "_expected"),
+        (f"{p}[:STATe]", "_set_sweep"),
+        (f"{p}[:STATe]?", "_get_sweep"),
+        (f"{p}:STEP:NEXT", "_step_next"),
+        (f"{p}:STEP:PREVious", "_step_prev"),
+        ("TRIGger#:OUTPut", "_set_trig"),
+        ("TRIGger#:OUTPut?", "_get_trig"),
+        ("TRIGger#:INPut", "_noop"),
+        ("SOURce#:READout:DATA?", "_read_data"),
+        ("SOURce#:READout:POINts?", "_read_points"),
     )
 
     def __init__(self, bench, spec):
@@ -231,9 +249,12 @@ class N776xEmulator(ScpiEmulator):
     """N7761A/N7762A/N7764A: attenuation, calibration wavelength and shutter per channel."""
 
     COMMANDS = (
-        ("INPut#:ATTenuation", "_set_att"), ("INPut#:ATTenuation?", "_get_att"),
-        ("INPut#:WAVelength", "_set_wl"), ("INPut#:WAVelength?", "_get_wl"),
-        ("OUTPut#[:STATe]", "_set_out"), ("OUTPut#[:STATe]?", "_get_out"),
+        ("INPut#:ATTenuation", "_set_att"),
+        ("INPut#:ATTenuation?", "_get_att"),
+        ("INPut#:WAVelength", "_set_wl"),
+        ("INPut#:WAVelength?", "_get_wl"),
+        ("OUTPut#[:STATe]", "_set_out"),
+        ("OUTPut#[:STATe]?", "_get_out"),
     )
     MAX_DB = 40.0
 

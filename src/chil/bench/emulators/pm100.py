@@ -22,12 +22,19 @@ class PM100Emulator(ScpiEmulator):
     IDN = "Thorlabs,PM100USB,VIRTUAL,chil"
     COMMANDS = (
         ("SYSTem:SENSor:IDN?", "_sensor"),
-        ("SENSe:CORRection:WAVelength", "_set_wl"), ("SENSe:CORRection:WAVelength?", "_get_wl"),
-        ("MEASure[:SCALar]:POWer?", "_meas"), ("READ?", "_meas"), ("CONFigure[:SCALar]:POWer", "_noop"),
-        ("SENSe:POWer:UNIT", "_set_unit"), ("SENSe:POWer:UNIT?", "_get_unit"),
-        ("SENSe:POWer:RANGe[:UPPer]", "_set_range"), ("SENSe:POWer:RANGe[:UPPer]?", "_get_range"),
-        ("SENSe:POWer:RANGe:AUTO", "_set_auto"), ("SENSe:POWer:RANGe:AUTO?", "_get_auto"),
-        ("SENSe:AVERage[:COUNt]", "_set_avg"), ("SENSe:AVERage[:COUNt]?", "_get_avg"),
+        ("SENSe:CORRection:WAVelength", "_set_wl"),
+        ("SENSe:CORRection:WAVelength?", "_get_wl"),
+        ("MEASure[:SCALar]:POWer?", "_meas"),
+        ("READ?", "_meas"),
+        ("CONFigure[:SCALar]:POWer", "_noop"),
+        ("SENSe:POWer:UNIT", "_set_unit"),
+        ("SENSe:POWer:UNIT?", "_get_unit"),
+        ("SENSe:POWer:RANGe[:UPPer]", "_set_range"),
+        ("SENSe:POWer:RANGe[:UPPer]?", "_get_range"),
+        ("SENSe:POWer:RANGe:AUTO", "_set_auto"),
+        ("SENSe:POWer:RANGe:AUTO?", "_get_auto"),
+        ("SENSe:AVERage[:COUNt]", "_set_avg"),
+        ("SENSe:AVERage[:COUNt]?", "_get_avg"),
     )
 
     def __init__(self, bench, spec):

@@ -33,8 +33,10 @@ class QontrolEmulator:
         self.model = spec.info.fixed["model"]
         self.i_full, self.v_full = QONTROL_MODELS[self.model]
         self.n = int(spec.options.get("channels", 8))
-        self.outputs = {str(c): EmulatedOutput(bench, spec.name, str(c), range_A=self.i_full * 1e-3,
-                                               max_V=self.v_full) for c in range(self.n)}
+        self.outputs = {
+            str(c): EmulatedOutput(bench, spec.name, str(c), range_A=self.i_full * 1e-3, max_V=self.v_full)
+            for c in range(self.n)
+        }
         self.reset()
 
     def reset(self) -> None:
@@ -64,9 +66,14 @@ class QontrolEmulator:
         return self._set(cmd, ch, value)
 
     def _get(self, cmd: str, ch: str) -> list[str]:
-        fixed = {"ID": f"{self.model}-00C1", "NCHAN": str(self.n), "VFULL": f"{self.v_full:.1f} V",
-                 "IFULL": f"{self.i_full:.1f} mA", "FIRMWARE": "v2.4.1",
-                 "NUPALL": "\n".join(f"{self.model}-00C{k}: {k}" for k in range(max(1, self.n // 8)))}
+        fixed = {
+            "ID": f"{self.model}-00C1",
+            "NCHAN": str(self.n),
+            "VFULL": f"{self.v_full:.1f} V",
+            "IFULL": f"{self.i_full:.1f} mA",
+            "FIRMWARE": "v2.4.1",
+            "NUPALL": "\n".join(f"{self.model}-00C{k}: {k}" for k in range(max(1, self.n // 8))),
+        }
         if cmd in fixed and not ch:
             return [fixed[cmd]]
         if cmd not in ("I", "V", "VMAX") or not ch:

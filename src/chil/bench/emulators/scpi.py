@@ -26,9 +26,30 @@ import re
 __all__ = ["ScpiError", "ScpiEmulator", "number", "boolean", "header_regex", "split_message"]
 
 _NUM = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z/]*)\s*$")
-_UNIT = {"": 1.0, "M": 1.0, "NM": 1e-9, "PM": 1e-12, "UM": 1e-6, "S": 1.0, "MS": 1e-3, "US": 1e-6, "A": 1.0,
-         "MA": 1e-3, "UA": 1e-6, "V": 1.0, "MV": 1e-3, "DB": 1.0, "DBM": 1.0, "NM/S": 1e-9, "M/S": 1.0, "W": 1.0,
-         "MW": 1e-3, "UW": 1e-6, "NW": 1e-9, "PW": 1e-12}
+_UNIT = {
+    "": 1.0,
+    "M": 1.0,
+    "NM": 1e-9,
+    "PM": 1e-12,
+    "UM": 1e-6,
+    "S": 1.0,
+    "MS": 1e-3,
+    "US": 1e-6,
+    "A": 1.0,
+    "MA": 1e-3,
+    "UA": 1e-6,
+    "V": 1.0,
+    "MV": 1e-3,
+    "DB": 1.0,
+    "DBM": 1.0,
+    "NM/S": 1e-9,
+    "M/S": 1.0,
+    "W": 1.0,
+    "MW": 1e-3,
+    "UW": 1e-6,
+    "NW": 1e-9,
+    "PW": 1e-12,
+}
 
 
 class ScpiError(Exception):
@@ -112,9 +133,18 @@ class ScpiEmulator:
     def __init__(self, bench, spec):
         self.bench, self.spec = bench, spec
         self.errors: list[str] = []
-        common = (("*IDN?", "_idn"), ("*CLS", "_cls"), ("*RST", "_rst"), ("*OPC?", "_opc_q"), ("*OPC", "_noop"),
-                  ("*WAI", "_noop"), ("*ESR?", "_esr"), ("*STB?", "_stb"), ("SYSTem:ERRor[:NEXT]?", "_syst_err"),
-                  ("SYSTem:ERRor:COUNt?", "_err_count"))
+        common = (
+            ("*IDN?", "_idn"),
+            ("*CLS", "_cls"),
+            ("*RST", "_rst"),
+            ("*OPC?", "_opc_q"),
+            ("*OPC", "_noop"),
+            ("*WAI", "_noop"),
+            ("*ESR?", "_esr"),
+            ("*STB?", "_stb"),
+            ("SYSTem:ERRor[:NEXT]?", "_syst_err"),
+            ("SYSTem:ERRor:COUNt?", "_err_count"),
+        )
         self._table = [(header_regex(p), getattr(self, m)) for p, m in common + tuple(self.COMMANDS)]
         self.reset()
 

@@ -95,14 +95,17 @@ class B2900Emulator(ScpiEmulator):
     """Keysight B2901A/B2902A/B2911A/B2912A (1 or 2 channels, +/-3.03 A, 210 V)."""
 
     COMMANDS = (
-        ("SOURce#:FUNCtion[:MODE]", "_set_mode"), ("SOURce#:FUNCtion[:MODE]?", "_get_mode"),
+        ("SOURce#:FUNCtion[:MODE]", "_set_mode"),
+        ("SOURce#:FUNCtion[:MODE]?", "_get_mode"),
         ("SOURce#:CURRent[:LEVel][:IMMediate][:AMPLitude]", "_set_curr"),
         ("SOURce#:CURRent[:LEVel][:IMMediate][:AMPLitude]?", "_get_curr"),
         ("SENSe#:VOLTage[:DC]:PROTection[:LEVel]", "_set_comp"),
         ("SENSe#:VOLTage[:DC]:PROTection[:LEVel]?", "_get_comp"),
         ("SENSe#:VOLTage[:DC]:PROTection:TRIPped?", "_get_trip"),
-        ("OUTPut#[:STATe]", "_set_out"), ("OUTPut#[:STATe]?", "_get_out"),
-        ("MEASure:CURRent[:DC]?", "_meas_curr"), ("MEASure:VOLTage[:DC]?", "_meas_volt"),
+        ("OUTPut#[:STATe]", "_set_out"),
+        ("OUTPut#[:STATe]?", "_get_out"),
+        ("MEASure:CURRent[:DC]?", "_meas_curr"),
+        ("MEASure:VOLTage[:DC]?", "_meas_volt"),
     )
 
     def __init__(self, bench, spec):
@@ -110,8 +113,10 @@ class B2900Emulator(ScpiEmulator):
 
         n, range_mA, max_V = B2900_MODELS[spec.options.get("model", "B2902A")]
         self.IDN = f"Keysight Technologies,{spec.options.get('model', 'B2902A')},VIRTUAL,chil"
-        self.outputs = {str(c): EmulatedOutput(bench, spec.name, str(c), range_A=range_mA * 1e-3, max_V=max_V)
-                        for c in range(1, n + 1)}
+        self.outputs = {
+            str(c): EmulatedOutput(bench, spec.name, str(c), range_A=range_mA * 1e-3, max_V=max_V)
+            for c in range(1, n + 1)
+        }
         super().__init__(bench, spec)
 
     def reset(self) -> None:
@@ -171,14 +176,17 @@ class Keithley2400Emulator(ScpiEmulator):
 
     IDN = "KEITHLEY INSTRUMENTS INC.,MODEL 2400,VIRTUAL,chil"
     COMMANDS = (
-        ("SOURce:FUNCtion[:MODE]", "_set_mode"), ("SOURce:FUNCtion[:MODE]?", "_get_mode"),
+        ("SOURce:FUNCtion[:MODE]", "_set_mode"),
+        ("SOURce:FUNCtion[:MODE]?", "_get_mode"),
         ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]", "_set_curr"),
         ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]?", "_get_curr"),
         ("SENSe:VOLTage[:DC]:PROTection[:LEVel]", "_set_comp"),
         ("SENSe:VOLTage[:DC]:PROTection[:LEVel]?", "_get_comp"),
         ("SENSe:VOLTage[:DC]:PROTection:TRIPped?", "_get_trip"),
-        ("OUTPut[:STATe]", "_set_out"), ("OUTPut[:STATe]?", "_get_out"),
-        ("MEASure:CURRent[:DC]?", "_meas"), ("FORMat:ELEMents", "_noop"),
+        ("OUTPut[:STATe]", "_set_out"),
+        ("OUTPut[:STATe]?", "_get_out"),
+        ("MEASure:CURRent[:DC]?", "_meas"),
+        ("FORMat:ELEMents", "_noop"),
     )
 
     def __init__(self, bench, spec):

@@ -21,8 +21,10 @@ from .sources import EmulatedOutput
 __all__ = ["Keithley2600Emulator"]
 
 _SMU = r"(?:node\[(\d+)\]\.)?smu([ab])"
-_ATTR = re.compile(rf"^{_SMU}\.(source\.(?:leveli|levelv|limitv|func|output|compliance)|measure\.[iv]\(\)|"
-                   r"OUTPUT_DCAMPS|OUTPUT_DCVOLTS|OUTPUT_OFF|OUTPUT_ON)$")
+_ATTR = re.compile(
+    rf"^{_SMU}\.(source\.(?:leveli|levelv|limitv|func|output|compliance)|measure\.[iv]\(\)|"
+    r"OUTPUT_DCAMPS|OUTPUT_DCVOLTS|OUTPUT_OFF|OUTPUT_ON)$"
+)
 _ASSIGN = re.compile(rf"^{_SMU}\.source\.(leveli|levelv|limitv|func|output)\s*=\s*(.+)$")
 _CONST = {"OUTPUT_DCAMPS": 0, "OUTPUT_DCVOLTS": 1, "OUTPUT_OFF": 0, "OUTPUT_ON": 1}
 
@@ -53,8 +55,11 @@ class Keithley2600Emulator:
         model = spec.options.get("model", "2602B")
         smus, range_mA, v_max = K2600B_MODELS[model]
         self.IDN = f"Keithley Instruments Inc., Model {model}, VIRTUAL, chil"
-        self.outputs = {f"{n}{s}": EmulatedOutput(bench, spec.name, f"{n}{s}", range_A=range_mA * 1e-3, max_V=v_max)
-                        for n in spec.options.get("nodes", [1]) for s in smus}
+        self.outputs = {
+            f"{n}{s}": EmulatedOutput(bench, spec.name, f"{n}{s}", range_A=range_mA * 1e-3, max_V=v_max)
+            for n in spec.options.get("nodes", [1])
+            for s in smus
+        }
         self.errors: list[tuple] = []
 
     def reset(self) -> None:
@@ -144,10 +149,16 @@ class Keithley2600Emulator:
             return (self._number(expr),)
         o, attr = self._smu(m.group(1), m.group(2)), m.group(3)
         r = o.load_ohm
-        values = {"source.leveli": o.set_A, "source.levelv": o.set_V, "source.limitv": o.comp_V,
-                  "source.func": 0 if o.mode == "CURR" else 1, "source.output": 1 if o.on else 0,
-                  "source.compliance": o.tripped(), "measure.i()": o.actual_A(),
-                  "measure.v()": o.actual_A() * r if r < float("inf") else (o.comp_V if o.tripped() else 0.0)}
+        values = {
+            "source.leveli": o.set_A,
+            "source.levelv": o.set_V,
+            "source.limitv": o.comp_V,
+            "source.func": 0 if o.mode == "CURR" else 1,
+            "source.output": 1 if o.on else 0,
+            "source.compliance": o.tripped(),
+            "measure.i()": o.actual_A(),
+            "measure.v()": o.actual_A() * r if r < float("inf") else (o.comp_V if o.tripped() else 0.0),
+        }
         return (values[attr] if attr in values else _CONST[attr],)
 
 

@@ -30,7 +30,7 @@ def walsh_codes(n: int) -> np.ndarray:
     if n < 1:
         raise ValueError(f"need at least one code, got n = {n}")
     length = 1 << int(np.ceil(np.log2(n + 1)))
-    return hadamard(length)[:, 1: n + 1].astype(float)
+    return hadamard(length)[:, 1 : n + 1].astype(float)
 
 
 class Dither:
@@ -70,6 +70,13 @@ class Dither:
         g = s.g + self.codes[s.phase - 1] * w / (self.amplitude_mA2 * length)
         if s.phase < length:
             return GradientState(p_mA2=s.p_mA2, phase=s.phase + 1, w_base=s.w_base, g=g)
-        p = newton_step(s.p_mA2, s.w_base, self.target, np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
-                        eta=self.eta, g_floor_per_mA2=self.model.g_min_per_mA2, limits=self.limits)
+        p = newton_step(
+            s.p_mA2,
+            s.w_base,
+            self.target,
+            np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
+            eta=self.eta,
+            g_floor_per_mA2=self.model.g_min_per_mA2,
+            limits=self.limits,
+        )
         return GradientState(p_mA2=p)

@@ -84,9 +84,18 @@ class FiniteDifference:
         dp = np.asarray(p_mA2)[..., i, j] - s.p_mA2[..., i, j]
         w_ij = np.asarray(w, float)[..., i, j]
         with np.errstate(divide="ignore", invalid="ignore"):
-            g[..., i, j] = np.where(np.isfinite(w_ij), w_ij - s.w_base[..., i, j], np.nan) / np.where(dp != 0, dp, np.nan)
+            g[..., i, j] = np.where(np.isfinite(w_ij), w_ij - s.w_base[..., i, j], np.nan) / np.where(
+                dp != 0, dp, np.nan
+            )
         if s.phase < self.n:
             return GradientState(p_mA2=s.p_mA2, phase=s.phase + 1, w_base=s.w_base, g=g)
-        p = newton_step(s.p_mA2, s.w_base, self.target, np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
-                        eta=self.eta, g_floor_per_mA2=self.model.g_min_per_mA2, limits=self.limits)
+        p = newton_step(
+            s.p_mA2,
+            s.w_base,
+            self.target,
+            np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
+            eta=self.eta,
+            g_floor_per_mA2=self.model.g_min_per_mA2,
+            limits=self.limits,
+        )
         return GradientState(p_mA2=p)

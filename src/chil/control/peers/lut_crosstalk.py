@@ -49,8 +49,15 @@ def _slope_at(lut: LookupTable, p_mA2):
     return g
 
 
-def build_crosstalk_lut(chip: Chip, model: OneRingModel, *, k: int = 50, probe_mA2: float = 4.0, bias_weight: float = 0.5,
-                        n_average: int = 4) -> CrosstalkLut:
+def build_crosstalk_lut(
+    chip: Chip,
+    model: OneRingModel,
+    *,
+    k: int = 50,
+    probe_mA2: float = 4.0,
+    bias_weight: float = 0.5,
+    n_average: int = 4,
+) -> CrosstalkLut:
     """Tables (k N readings) plus the measured crosstalk matrix (N (cols + 1) readings)."""
     if chip.batch_shape:
         raise ValueError("calibrate on an unbatched chip (batch_shape == ()); trials share the calibration")

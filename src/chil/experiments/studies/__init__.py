@@ -13,9 +13,9 @@ and ``study_table(record)`` renders the study's Markdown table from that file, s
 from __future__ import annotations
 
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 __all__ = ["Study", "STUDIES", "get_study", "run_study", "study_table", "STUDY_SCHEMA"]
 

@@ -29,7 +29,12 @@ VARIANTS = {
     "crosstalk x 0.5": dict(crosstalk_scale=0.5),
     "no crosstalk": dict(crosstalk_scale=0.0),
 }
-RUNS: tuple[tuple[str, dict], ...] = (("chil", {}), ("chil", {"max_step_mA2": None}), ("chil", {"eta": 1.0}), ("chil-fast", {}))
+RUNS: tuple[tuple[str, dict], ...] = (
+    ("chil", {}),
+    ("chil", {"max_step_mA2": None}),
+    ("chil", {"eta": 1.0}),
+    ("chil-fast", {}),
+)
 
 
 def run(*, seed: int, targets: int, iterations: int, variants: tuple) -> list:

@@ -19,10 +19,11 @@ _PLANS: dict[str, dict] = {
 def run(*, banks: tuple) -> list:
     out = []
     for rows, cols in zip(banks[0::2], banks[1::2], strict=True):
-        for label, kw in {
+        kernels: dict[str, dict] = {
             "default": {},
             "LARGE_DIE": {"crosstalk_floor_length_um": LARGE_DIE["crosstalk_floor_length_um"]},
-        }.items():
+        }
+        for label, kw in kernels.items():
             f = floor_heating_factor(GridCrosstalk.from_params(generated_bank(rows=rows, cols=cols, **kw)))
             out.append({"bank": f"{rows} x {cols}", "kernel": label, **f})
     for label, kw in _PLANS.items():

@@ -22,15 +22,36 @@ def run(*, rows: int, cols: int, seeds: tuple, methods: tuple) -> list:
         target = random_targets(np.random.default_rng(seed + 1), (rows, cols))  # as chil program --seed S
         for method in methods:
             res = program(chip, target, prep.model, method=method, p0_mA2=prep.init.p_mA2, calibration=prep.calibration)
-            out.append({"rows": rows, "cols": cols, "seed": seed, "method": method, "status": res.status.name,
-                        "bits": res.bits, "true_bits": float(bit_precision(chip.true_weights(res.p_mA2), target)),
-                        "iterations_to_9bit": int(np.max(res.iterations_to(9.0))), "reached": res.reached})
+            out.append(
+                {
+                    "rows": rows,
+                    "cols": cols,
+                    "seed": seed,
+                    "method": method,
+                    "status": res.status.name,
+                    "bits": res.bits,
+                    "true_bits": float(bit_precision(chip.true_weights(res.p_mA2), target)),
+                    "iterations_to_9bit": int(np.max(res.iterations_to(9.0))),
+                    "reached": res.reached,
+                }
+            )
     return out
 
 
 STUDY = Study(
-    "generated-banks", "generated banks from a cold chip: the default method and the paper's rule per seed", run,
+    "generated-banks",
+    "generated banks from a cold chip: the default method and the paper's rule per seed",
+    run,
     options={"rows": 8, "cols": 8, "seeds": (0, 1, 2, 3, 4, 5), "methods": ("chil-fast", "chil")},
-    columns=(("rows", "rows", "d"), ("cols", "cols", "d"), ("seed", "seed", "d"), ("method", "method", ""),
-             ("bits", "measured bits", ".2f"), ("true_bits", "true bits", ".2f"),
-             ("iterations_to_9bit", "iterations to 9 bit", "d"), ("status", "status", ""), ("reached", "reached", "")))
+    columns=(
+        ("rows", "rows", "d"),
+        ("cols", "cols", "d"),
+        ("seed", "seed", "d"),
+        ("method", "method", ""),
+        ("bits", "measured bits", ".2f"),
+        ("true_bits", "true bits", ".2f"),
+        ("iterations_to_9bit", "iterations to 9 bit", "d"),
+        ("status", "status", ""),
+        ("reached", "reached", ""),
+    ),
+)

@@ -46,14 +46,20 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
             iterations.append(int(res.iterations_to(9.0)))
         programming = chip.counters.since(calibration)
         trips = chip.message_stats()["total"]["queries"] - trips0
-    return {"bench_file": path.name, "rings": config.rows * config.cols, "method": DEFAULT_METHOD,
-            "bits": float(bit_precision(np.stack(measured), goal, axis=None)),
-            "true_bits": float(bit_precision(np.stack(true), goal, axis=None)),
-            "median_iterations_to_9bit": float(np.median(iterations)),
-            "calibration_bench_time_s": calibration.bench_time_s,
-            "programming_bench_time_s_per_target": programming.bench_time_s / targets,
-            "scpi_round_trips_per_target": trips / targets, "wall_s": time.perf_counter() - t0,
-            "limit_violations": len(vb.violations), "max_step_mA": vb.max_step_mA}
+    return {
+        "bench_file": path.name,
+        "rings": config.rows * config.cols,
+        "method": DEFAULT_METHOD,
+        "bits": float(bit_precision(np.stack(measured), goal, axis=None)),
+        "true_bits": float(bit_precision(np.stack(true), goal, axis=None)),
+        "median_iterations_to_9bit": float(np.median(iterations)),
+        "calibration_bench_time_s": calibration.bench_time_s,
+        "programming_bench_time_s_per_target": programming.bench_time_s / targets,
+        "scpi_round_trips_per_target": trips / targets,
+        "wall_s": time.perf_counter() - t0,
+        "limit_violations": len(vb.violations),
+        "max_step_mA": vb.max_step_mA,
+    }
 
 
 def run(*, targets: int, seed: int, files: tuple) -> list:
@@ -62,12 +68,20 @@ def run(*, targets: int, seed: int, files: tuple) -> list:
 
 
 STUDY = Study(
-    "virtual-bench", "model, initialisation and the default method over PyVISA on the virtual bench, per example file",
-    run, options={"targets": 3, "seed": 0, "files": ()},
-    columns=(("bench_file", "bench file", ""), ("rings", "rings", "d"), ("method", "method", ""),
-             ("bits", "measured bits", ".2f"), ("true_bits", "true bits", ".2f"),
-             ("median_iterations_to_9bit", "median iterations to 9 bit", "g"),
-             ("calibration_bench_time_s", "calibration bench time (s)", ".2f"),
-             ("programming_bench_time_s_per_target", "programming bench time per target (s)", ".2f"),
-             ("scpi_round_trips_per_target", "SCPI round trips per target", ".0f"),
-             ("limit_violations", "limit violations", "d")))
+    "virtual-bench",
+    "model, initialisation and the default method over PyVISA on the virtual bench, per example file",
+    run,
+    options={"targets": 3, "seed": 0, "files": ()},
+    columns=(
+        ("bench_file", "bench file", ""),
+        ("rings", "rings", "d"),
+        ("method", "method", ""),
+        ("bits", "measured bits", ".2f"),
+        ("true_bits", "true bits", ".2f"),
+        ("median_iterations_to_9bit", "median iterations to 9 bit", "g"),
+        ("calibration_bench_time_s", "calibration bench time (s)", ".2f"),
+        ("programming_bench_time_s_per_target", "programming bench time per target (s)", ".2f"),
+        ("scpi_round_trips_per_target", "SCPI round trips per target", ".0f"),
+        ("limit_violations", "limit violations", "d"),
+    ),
+)
