@@ -182,11 +182,12 @@ def drive(
         stop=stop,
         ruled_out=ruled_out,
     )
-    if timeout is not None:
+    if timeout is not None:  # an instrument failure ends every trial FAULT, whatever else was diagnosed
+        res = dataclasses.replace(res, status=Status.FAULT, trial_status=tuple(Status.FAULT for _ in res.trial_status))
         res = dataclasses.replace(
             res,
-            message=f"{res.message}; instrument timeout after iteration {len(res.history) - 1}: "
-            f"{timeout}; heaters set to their safe state",
+            message=f"{compose_message(res, monitor.config)}; instrument timeout after iteration "
+            f"{len(res.history) - 1}: {timeout}; heaters set to their safe state",
         )
     return res
 

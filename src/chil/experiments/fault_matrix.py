@@ -38,12 +38,31 @@ class FaultMatrixConfig:
     method: str = DEFAULT_METHOD  # the programming method under test (its health monitor is the driver's)
 
 
-def _iteration_s(params) -> float:
-    return params.settle_time_s + params.cols * params.integration_time_s * params.n_average
+#: Onset of the faults that start during a run: after this many iterates of the method under test (the
+#: bench-clock times come from the same run without the fault, so every method is hit at the same point of
+#: its own convergence, whatever its averaging costs per iterate).
+ONSET_ITERATE = {"coupling-loss": 2, "coupling-loss-late": 6, "temperature-jump": 2, "timeout": 3}
+
+
+def _clock(prep, targets, cfg: FaultMatrixConfig, stream: int) -> list:
+    """Bench time (s) after each iterate of the fault-free run of ``cfg.method`` on ``targets``."""
+    chip = trial_chip(prep, len(targets), seed=cfg.seed + 100 * stream)
+    times: list = []
+    program(
+        chip,
+        targets,
+        prep.model,
+        method=cfg.method,
+        p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
+        max_iterations=cfg.max_iterations,
+        callback=lambda state: times.append(chip.counters.bench_time_s),
+    )
+    return times
 
 
 def _scenarios():
-    """name -> (how it is injected, factory(params, t0_s, rng) -> fault or None)."""
+    """name -> (how it is injected, factory(params, onset_s, rng) -> fault or None); ``onset_s`` is the bench
+    time at which a fault of ``ONSET_ITERATE`` starts (the trial chip's start time for the others)."""
     shape = (4, 4)
     return {
         "none": ("no fault (reference)", lambda p, t0, rng: None),
@@ -74,20 +93,24 @@ def _scenarios():
             lambda p, t0, rng: F.LaserDropout(channels=[1], probability=0.2, rng=rng),
         ),
         "coupling-loss": (
-            "`CouplingLoss(loss_dB=3)` from the 6th iteration",
-            lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=t0 + 6 * _iteration_s(p)),
+            "`CouplingLoss(loss_dB=3)` after the 2nd iterate",
+            lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=t0),
+        ),
+        "coupling-loss-late": (
+            "`CouplingLoss(loss_dB=3)` after the 6th iterate",
+            lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=t0),
         ),
         "coupling-loss-at-start": (
             "`CouplingLoss(loss_dB=3)` before the first reading",
             lambda p, t0, rng: F.CouplingLoss(loss_dB=3.0, start_s=0.0),
         ),
         "temperature-jump": (
-            "`TemperatureJump(jump_K=-30)` from the 6th iteration",
-            lambda p, t0, rng: F.TemperatureJump(jump_K=-30.0, start_s=t0 + 6 * _iteration_s(p)),
+            "`TemperatureJump(jump_K=-30)` after the 2nd iterate",
+            lambda p, t0, rng: F.TemperatureJump(jump_K=-30.0, start_s=t0),
         ),
         "timeout": (
-            "`Timeout()` from the 5th iteration",
-            lambda p, t0, rng: F.Timeout(start_s=t0 + 5 * _iteration_s(p)),
+            "`Timeout()` after the 3rd iterate",
+            lambda p, t0, rng: F.Timeout(start_s=t0),
         ),
     }
 
@@ -97,8 +120,10 @@ SCENARIOS = tuple(_scenarios())
 
 def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> tuple[dict, dict]:
     how, factory = _scenarios()[name]
+    onset = _clock(prep, targets, cfg, stream)[ONSET_ITERATE[name] - 1] + 1e-9 if name in ONSET_ITERATE else None
     chip = trial_chip(prep, len(targets), seed=cfg.seed + 100 * stream)
-    fault = factory(chip.params, chip.counters.bench_time_s, np.random.default_rng([cfg.seed, stream]))
+    t0 = chip.counters.bench_time_s if onset is None else onset
+    fault = factory(chip.params, t0, np.random.default_rng([cfg.seed, stream]))
     if fault is not None:
         chip.faults.append(fault)
     res = program(
@@ -112,8 +137,8 @@ def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> 
     healthy = res.healthy if res.healthy is not None else np.ones(targets.shape, bool)
     true_w = chip.true_weights()
     true_healthy = float(bit_precision(true_w[healthy], targets[healthy], axis=None)) if healthy.any() else None
-    rings = collections.Counter(k[1:] for k in res.flagged_rings)
-    reasons = collections.Counter(v.split(":")[0] for v in res.flagged_rings.values())
+    rings = collections.Counter(tuple(int(i) for i in k[1:]) for k in res.flagged_rings)
+    reasons = collections.Counter(v.split(":")[0].split(";")[0] for v in res.flagged_rings.values())
     statuses = collections.Counter(s.name for s in res.trial_status)
     meta = {
         "scenario": name,

@@ -10,6 +10,7 @@ are what it measures).
 
 from __future__ import annotations
 
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +33,13 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
     config = load_bench(path)
     vb = VirtualBench(config, virtual_twin(config))
     t0 = time.perf_counter()
-    with VirtualBenchServer(vb) as server, BenchChip(config.with_addresses(server.addresses)) as chip:
+    scratch = tempfile.TemporaryDirectory()  # the bench's own run record: not the study's, not the working folder
+    record = str(Path(scratch.name) / "bench-run.json")
+    with (
+        scratch,
+        VirtualBenchServer(vb) as server,
+        BenchChip(config.with_addresses(server.addresses), record_path=record) as chip,
+    ):
         model = build_model(chip)
         init = initialise(chip, model)
         calibration = chip.counters.snapshot()
