@@ -280,7 +280,7 @@ def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, b
         iterations=np.where(rs.active, rs.k, rs.iterations),
         p_mA2=np.where(hold, rs.p_mA2, np.where(stopping[..., None, None], settle_p, p)),
         best_rmse=np.where(rs.active & improved, r, rs.best_rmse),
-        since_best=np.where(suspect, rs.since_best, np.where(improved, 0, rs.since_best + 1)),
+        since_best=np.where(suspect | rs.monitor_state.verify, rs.since_best, np.where(improved, 0, rs.since_best + 1)),
         best_p=np.where(hold, rs.best_p, best_p),
         best_w=np.where(hold, rs.best_w, np.where(reached, w_clean, best_w)),
         time_prev_s=bench_time_s,
