@@ -7,9 +7,10 @@ A generated table sits between two markers in a Markdown page:
     <!-- /table -->
 
 The record's schema picks the renderer (``chil.study/1``: the study's own columns, with the
-command that wrote the record). ``registry:methods`` names no file: the table of programming
-methods is written from ``chil.control.registry.METHODS``. Nothing between markers is ever
-edited by hand.
+command that wrote the record). A ``.md`` path is a table a command wrote as Markdown (e.g.
+``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
+the table of programming methods is written from ``chil.control.registry.METHODS``. Nothing
+between markers is ever edited by hand.
 
 Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
 """
@@ -47,6 +48,8 @@ def methods_table() -> str:
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()
+    if path.endswith(".md"):
+        return (ROOT / path).read_text().strip() + "\n"
     record = json.loads((ROOT / path).read_text())
     schema = record.get("schema")
     if schema not in RENDERERS:
