@@ -9,7 +9,8 @@ A generated table sits between two markers in a Markdown page:
 The record's schema picks the renderer (``chil.study/1``: the study's own columns, with the
 command that wrote the record). A ``.md`` path is a table a command wrote as Markdown (e.g.
 ``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
-the table of programming methods is written from ``chil.control.registry.METHODS``. Nothing
+the table of programming methods is written from ``chil.control.registry.METHODS``, and
+``command:params`` is what ``chil params --markdown`` prints. Nothing
 between markers is ever edited by hand.
 
 Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
@@ -48,6 +49,12 @@ def methods_table() -> str:
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()
+    if path == "command:params":  # what `chil params --markdown` prints (the paper-4x4 preset)
+        from chil.cli.common import build_params
+        from chil.cli.params_cmds import params_markdown
+        from chil.twin.params import param_table
+
+        return params_markdown(param_table(build_params("paper-4x4", None, None, ())))
     if path.endswith(".md"):
         return (ROOT / path).read_text().strip() + "\n"
     record = json.loads((ROOT / path).read_text())

@@ -18,7 +18,7 @@ def register(cli):
 @handle_errors
 def params_cmd(presets, markdown, preset, rows, cols, seed, params):
     """List every physical parameter: name, value, unit, source."""
-    from chil.twin.params import PRESETS, SOURCES, param_table
+    from chil.twin.params import PRESETS, param_table
 
     if presets:
         for name in PRESETS:
@@ -27,14 +27,20 @@ def params_cmd(presets, markdown, preset, rows, cols, seed, params):
         return
     table = param_table(build_params(preset, rows, cols, params))
     if markdown:
-        click.echo("| name | value | unit | description | source | allowed range |\n|---|---|---|---|---|---|")
-        for r in table:
-            click.echo(
-                f"| `{r['name']}` | {r['value']} | {r['unit']} | {r['description']} | {r['source']} | {r['range']} |"
-            )
-        click.echo("\nSources:\n")
-        for k, v in SOURCES.items():
-            click.echo(f"- **{k}**: {v}")
+        click.echo(params_markdown(table), nl=False)
         return
     for r in table:
         click.echo(f"{r['name']:30s} {str(r['value']):40s} {r['unit']:10s} [{r['source']}] {r['description']}")
+
+
+def params_markdown(table) -> str:
+    """The parameter table and its sources as Markdown (docs/parameters.md, via scripts/write_tables.py)."""
+    from chil.twin.params import SOURCES
+
+    lines = ["| name | value | unit | description | source | allowed range |", "|---|---|---|---|---|---|"]
+    for r in table:
+        lines.append(
+            f"| `{r['name']}` | {r['value']} | {r['unit']} | {r['description']} | {r['source']} | {r['range']} |"
+        )
+    lines += ["", "Sources:", ""] + [f"- **{k}**: {v}" for k, v in SOURCES.items()]
+    return "\n".join(lines) + "\n"
