@@ -20,6 +20,8 @@ CHIPS = {
     ),
     "paper-2x1": (lambda: paper_4x4(rows=2, cols=1, wavelengths_nm=(1542.2,), radius_um=(20.0,)), 2),
     "gen-8x8": (lambda: generated_bank(rows=8, cols=8), 3),
+    # the fault matrix's chip (chil faults --seed 0): ring (2, 3) sits cold on laser 2
+    "paper-s0": (lambda: paper_4x4(), 0),
 }
 
 

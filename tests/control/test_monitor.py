@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+import catalogue
 from chil.control import program
 from chil.control.result import Status
 from chil.experiments.pipeline import trial_chip
@@ -75,6 +76,22 @@ def test_dead_heater_other_rings_reach_9_bits_and_dead_ring_is_named(paper_prepa
     assert sum("no response" in res.flagged_rings[k] for k in _rings(res, dead)) >= 8
     assert res.status is Status.FAULT and str((0,) + dead) in res.message
     assert not np.any(res.healthy[:, 3, 0]) and res.bits_healthy >= 9.0
+
+
+def test_dead_ring_shadowing_its_neighbour_does_not_derail_the_rest():
+    """Ring (2, 3) of the fault matrix's chip sits at its zero-current resonance on laser 2: dead, it
+    shadows channel 2 of row 2, so ring (2, 2) cannot reach high targets (optics). The other rows keep
+    converging (the default method holds a ring whose channel another dip shadows, and leaves the
+    readings of a ring that did not respond to its heater out of its crosstalk fit), and the dead ring
+    is named in every trial."""
+    prep = catalogue.prepared("paper-s0")
+    dead = (2, 3)
+    res, chip, targets = _run(prep, F.OpenHeater([dead], shape=SHAPE), n=20, seed=11)
+    others = np.ones(SHAPE, bool)
+    others[2] = False  # row 2 shares the shadowed bus waveguide
+    assert bit_precision(res.weights[:, others], targets[:, others], axis=None) >= 9.0
+    assert bit_precision(chip.true_weights()[:, others], targets[:, others], axis=None) >= 9.0
+    assert len(_rings(res, dead)) == 20
 
 
 def test_stuck_heater_is_flagged_and_not_driven(paper_prepared):

@@ -36,6 +36,7 @@ of the fit.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,7 +58,7 @@ from .method import Ask, StartHint
 from .model import OneRingModel
 from .rowshape import RowShape
 
-__all__ = ["CoupledChil", "CoupledState", "MEMORY", "BOTTOM_WEIGHT"]
+__all__ = ["CoupledChil", "CoupledState", "MEMORY", "BOTTOM_WEIGHT", "SHADOW_TAIL"]
 
 #: Iterates kept (their controls, detunings and reading variances): the last step is what each tell adds.
 MEMORY = 2
@@ -68,6 +69,9 @@ READING_ERROR = (0.002, 2e-5)
 MODEL_ERROR = (0.02, 0.003)
 #: A first reading below this (of a cold start, no branch hint) is taken as the ring's dip bottom.
 BOTTOM_WEIGHT = 0.1
+#: The row's other dips pass at most this much of a channel's light when one of them sits on it (a tail
+#: of a healthy neighbour one channel spacing away passes > 0.9).
+SHADOW_TAIL = 0.5
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,7 @@ class CoupledState:
     expected: np.ndarray | None = None
     jump: np.ndarray | None = None
     branch_known: bool = False
+    shadowed: np.ndarray | None = None  # rings whose channel another ring's dip shadowed at the last reading
 
 
 class CoupledChil:
@@ -222,7 +227,7 @@ class CoupledChil:
         return dataclasses.replace(none, coef=np.broadcast_to(self.prior_coupling.coef, none.coef.shape).copy())
 
     def ask(self, s: CoupledState) -> Ask:
-        return Ask(p_mA2=s.p_mA2, n_average=s.n_average, expected=s.expected, jump=s.jump)
+        return Ask(p_mA2=s.p_mA2, n_average=s.n_average, expected=s.expected, jump=s.jump, held=s.shadowed)
 
     def tell(self, s: CoupledState, p_mA2, w) -> CoupledState:
         p, w = np.asarray(p_mA2, dtype=float), np.asarray(w, dtype=float)
@@ -231,6 +236,12 @@ class CoupledChil:
         s, bottom = self._start(s, w, usable, first)
         shape = self.row_shape(s.depth)
         d_abs, tails = shape.detuning_nm(np.where(usable, w, 0.5), s.branch, with_tails=True)
+        # another ring's dip on this ring's channel (a dead or stray ring): the reading is mostly that dip,
+        # and this ring's own detuning cannot be told from it; the ring is held
+        shadowed = tails < SHADOW_TAIL  # once seen, for the rest of the run: the inferences of two rings that
+        if s.shadowed is not None:  # shadow each other feed each other, and a held ring must stay held
+            shadowed = shadowed | s.shadowed
+        usable = usable & ~shadowed
         d = s.branch * d_abs
         d = np.where(bottom, 0.0, np.where(usable | first, d, s.hist_d[..., -1, :, :]))
         var = np.where(bottom, (0.02 * self.shape.fwhm_nm) ** 2, self._variance(shape, w, d))
@@ -266,6 +277,7 @@ class CoupledChil:
             n_average=n_avg,
             expected=shape.weight(d_plan),
             jump=np.any(switched, axis=(-2, -1)),
+            shadowed=shadowed if np.any(shadowed) else None,
         )
 
     # ------------------------------------------------------------------ readings
@@ -308,12 +320,14 @@ class CoupledChil:
         ok = (s.n_hist >= 2)[..., None, None] & np.isfinite(var)
         dp = np.where(ok, s.hist_p[..., -1, :, :] - s.hist_p[..., -2, :, :], 0.0)
         dd = np.where(ok, s.hist_d[..., -2, :, :] - s.hist_d[..., -1, :, :], 0.0)
-        # a ring that barely moved under a clear step of its own heater (open or stuck heater, a dead
-        # driver channel) would teach the fit a wrong crosstalk: its step is left out
+        # a ring that barely moved under a clear step of its own heater (open or stuck heater, frozen or
+        # saturated reading) would teach the fit a wrong crosstalk, and whether its heat reached the
+        # others is unknown: the trial's whole step is left out of the fit
         own = self.model.gamma_nm_per_mA2 * dp
         inert = (np.abs(own) > 3.0 * self.flip_min_nm) & (dd * np.sign(own) < 0.25 * np.abs(own))
-        weight = np.where(ok & ~inert, 1.0 / np.where(ok, var, 1.0), 0.0)
-        return dp, np.where(inert, 0.0, dd), weight
+        clean = ~np.any(inert, axis=(-2, -1), keepdims=True)
+        weight = np.where(ok & clean, 1.0 / np.where(ok, var, 1.0), 0.0)
+        return dp, dd, weight
 
     def _learn(self, s: CoupledState) -> tuple[CoupledState, Coupling, np.ndarray]:
         """Add the newest step to the fit: the coupling from every step so far, the per-ring efficiencies from
@@ -350,7 +364,8 @@ class CoupledChil:
         if not np.any(used):
             return pair
         r = np.where(used, resid, np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"):
+        with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # a trial with no ring in the fit: all-NaN
             med = np.nanmedian(r, axis=(-2, -1), keepdims=True)
             mad = 1.4826 * np.nanmedian(np.abs(r - med), axis=(-2, -1), keepdims=True)
             sigma = np.where(used, 1.0 / np.sqrt(np.where(used, weight, 1.0)), np.inf)
@@ -413,7 +428,8 @@ class CoupledChil:
             + np.where(np.isfinite(s.hist_var[..., -1, :, :]), s.hist_var[..., -1, :, :], 0.0)
         )
         has = (s.n_hist > 0)[..., None, None] & usable & np.isfinite(s.hist_var[..., -1, :, :])
-        change = has & (misfit[0] - best_misfit > np.maximum(self.flip_min_nm, 3.0 * sigma))
+        # a ring that was not moved (held by the driver, or by this method) cannot tell its branch from a move
+        change = has & (np.abs(dp) > 1e-9) & (misfit[0] - best_misfit > np.maximum(self.flip_min_nm, 3.0 * sigma))
         best = np.where(change, best, 0)
         flip_now = (best == 1) | (best == 3)
         flip_prev = best >= 2

@@ -247,6 +247,8 @@ def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, b
     ms, w_clean, usable, counted, suspect = monitor.observe(
         rs.monitor_state, p, w, active=rs.active, expected=ask.expected, jump=ask.jump
     )
+    if ask.held is not None:  # rings the method cannot steer now do not decide when the trial stops
+        counted = counted & ~np.asarray(ask.held, bool)
     r = health.masked_rmse(w_clean, target, counted)
     status = stop_status(
         stop,

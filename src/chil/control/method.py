@@ -42,6 +42,9 @@ class Ask:
         health monitor's common-mode check; None: no prediction.
     jump : per-trial mask of deliberate jumps (e.g. a branch switch): the no-progress clock of
         those trials restarts and their next reading is not suspected of a common-mode change.
+    held : rings the method holds because it cannot steer them now (e.g. another ring's dip sits on
+        their channel); like rings held at a heater limit, they are left out of the precision that
+        decides when a trial stops. None: none.
     """
 
     p_mA2: np.ndarray
@@ -50,6 +53,7 @@ class Ask:
     probe: bool = False
     expected: np.ndarray | None = None
     jump: np.ndarray | None = None
+    held: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
