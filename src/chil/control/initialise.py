@@ -37,8 +37,16 @@ from .model import OneRingModel
 from .result import ProgramResult
 from .spectra import dip_widths_nm, find_dips, nearest_dips
 from .stop import StopRule
+from .weights import read_weights
 
-__all__ = ["initialise", "initialise_tracked", "InitResult", "zero_current_resonances"]
+__all__ = ["initialise", "initialise_tracked", "InitResult", "zero_current_resonances", "ALIGNED_WEIGHT"]
+
+#: With ``check_by_reading``, spectral corrections stop once every ring reads below this weight: each
+#: ring is then within about 1.5 line widths of its laser (a Lorentzian dip of depth A passes w at
+#: (FWHM / 2) sqrt(A / (1 - w) - 1) from resonance), and the readings-only W = 0 alignment (the
+#: paper's rule) takes it from there. A common-mode heating of the whole bank (large dies) leaves
+#: every ring above it, and the spectral rounds run as before.
+ALIGNED_WEIGHT = 0.9
 
 
 @dataclass(frozen=True)
@@ -124,11 +132,21 @@ def initialise(
     max_iterations: int = 20,
     eta: float = 0.5,
     plan=None,
+    cold=None,
+    record_aligned: bool = True,
+    check_by_reading: bool = False,
 ) -> InitResult:
     """Find initialisation controls that put every ring on its laser (W = 0).
 
     ``plan``: a :class:`chil.control.plan.ChannelPlan` already applied to the chip
     (``apply_plan``); every ring then starts from its identified resonance (:func:`initialise_planned`).
+    ``cold``: (grid, spectra) of one spectrum per row already taken at zero current (e.g. the ones the
+    one-ring model was made from), not measured again. ``spectral_rounds``: spectral corrections before
+    the W = 0 alignment (0: align from the cold estimate P = (laser - lambda0) / gamma by readings only).
+    ``record_aligned=False`` skips the spectra of the aligned bank, which only document the result
+    (``spectra_aligned`` is then empty). ``check_by_reading``: before each spectral round, one reading
+    of every ring; when every weight is below ``ALIGNED_WEIGHT`` the readings-only W = 0 alignment
+    takes over and no more spectra are taken.
     """
     if plan is not None:
         return initialise_planned(
@@ -141,23 +159,50 @@ def initialise(
             eta=eta,
         )
     start = chip.counters.snapshot()
-    grid = _grid(chip)
-    lam0, cold = zero_current_resonances(chip, grid)
+    if cold is None:
+        grid = _grid(chip)
+        lam0, cold = zero_current_resonances(chip, grid)
+    else:
+        grid, cold = (np.asarray(a, dtype=float) for a in cold)
+        lam0 = np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
     gamma = model.gamma_nm_per_mA2
     p = np.broadcast_to(chip.limits.clip((chip.channel_wavelengths_nm - lam0) / gamma), chip.control_shape).copy()
     for _ in range(int(spectral_rounds)):
         chip.set_controls(p)
+        if check_by_reading and np.all(read_weights(chip) < ALIGNED_WEIGHT):
+            break
         p, worst_nm = _spectral_correction(chip, p, gamma, grid)
         p = chip.limits.clip(p)
         if worst_nm < spectral_tolerance_nm:
             break
     return align_to_lasers(
-        chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=6
+        chip,
+        model,
+        p,
+        lam0=lam0,
+        grid=grid,
+        cold=cold,
+        start=start,
+        max_iterations=max_iterations,
+        eta=eta,
+        patience=6,
+        record_aligned=record_aligned,
     )
 
 
 def align_to_lasers(
-    chip: Chip, model: OneRingModel, p0_mA2, *, lam0, grid, cold, start, max_iterations: int, eta: float, patience: int
+    chip: Chip,
+    model: OneRingModel,
+    p0_mA2,
+    *,
+    lam0,
+    grid,
+    cold,
+    start,
+    max_iterations: int,
+    eta: float,
+    patience: int,
+    record_aligned: bool = True,
 ) -> InitResult:
     """Last step of every initialisation: the paper's ChiL with target W = 0 from ``p0_mA2``, then the
     aligned spectra (Supplementary 5: the paper's rule, whatever method programs the chip later)."""
@@ -172,7 +217,7 @@ def align_to_lasers(
     )
     if not np.array_equal(chip.controls(), align.p_mA2):
         chip.set_controls(align.p_mA2)
-    aligned = _row_spectra(chip, grid)
+    aligned = _row_spectra(chip, grid) if record_aligned else np.empty((0, grid.size))
     return InitResult(
         p_mA2=align.p_mA2,
         lambda0_nm=lam0,

@@ -29,8 +29,8 @@ import time
 
 import numpy as np
 
-from chil.control import METHODS, build_model, get_method, initialise
-from chil.control.initialise import initialise_tracked
+from chil.control import METHODS, get_method
+from chil.control.preparation import prepare_chip
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
 
@@ -74,22 +74,17 @@ def compare_params(rows: int, cols: int):
 
 
 def compare_prepare(rows: int, cols: int, *, seed: int = 0) -> Prepared:
-    """Model and initialisation: the paper's procedure on the paper chip, the tracked one on generated banks."""
+    """Model and initialisation as ``chil program`` prepares a chip (:func:`chil.control.preparation.prepare_chip`,
+    the fast preparation: one cold sweep, readings where they suffice; tracked on generated banks)."""
     return compare_prepare_timed(rows, cols, seed=seed)[0]
 
 
 def compare_prepare_timed(rows: int, cols: int, *, seed: int = 0) -> tuple[Prepared, dict]:
     """``compare_prepare`` and the CPU time (s, this process) of its parts: {"model": ..., "init": ...}."""
-    params = compare_params(rows, cols)
-    chip = make_twin(params, seed=seed)
+    chip = make_twin(compare_params(rows, cols), seed=seed)
     start = chip.counters.snapshot()
-    t0 = time.process_time()
-    model = build_model(chip)
-    t1 = time.process_time()
-    init = initialise(chip, model) if rows <= 4 and cols <= 4 else initialise_tracked(chip, model)
-    t2 = time.process_time()
-    prep = Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
-    return prep, {"model": t1 - t0, "init": t2 - t1}
+    model, init, cpu = prepare_chip(chip)
+    return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start)), cpu
 
 
 #: Quantities of a record that ``ratio_to_chil`` divides by the paper's rule's.

@@ -24,6 +24,7 @@ from chil.control import (
     program,
 )
 from chil.control.plan import ChannelPlan, apply_plan
+from chil.control.preparation import prepare_chip
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
 from chil.twin import BankParams, TwinChip, make_twin
@@ -63,14 +64,30 @@ def prepare(
     ambient=None,
     spectral_rounds: int = 4,
     plan=None,
+    preparation: str = "paper",
 ) -> Prepared:
-    """Fabricate (seed), build the one-ring model (unless given) and initialise from a cold chip."""
+    """Fabricate (seed), build the one-ring model (unless given) and initialise from a cold chip: the
+    reproduction pipeline, with the paper's preparation by default (``preparation``: see
+    :mod:`chil.control.preparation`)."""
     chip = make_twin(params, seed=seed, ambient=ambient)
-    return prepare_on(chip, model=model, spectral_rounds=spectral_rounds, plan=plan)
+    return prepare_on(chip, model=model, spectral_rounds=spectral_rounds, plan=plan, preparation=preparation)
 
 
-def prepare_on(chip, *, model: OneRingModel | None = None, spectral_rounds: int = 4, plan=None) -> Prepared:
-    """Model (unless given) and initialisation on any Chip (twin or bench), through its interface only.
+def prepare_on(
+    chip,
+    *,
+    model: OneRingModel | None = None,
+    spectral_rounds: int = 4,
+    plan=None,
+    preparation: str = "fast",
+) -> Prepared:
+    """Model (unless given) and initialisation on any Chip (twin or bench), through its interface only:
+    what ``chil program`` runs before programming.
+
+    preparation : "fast" (the default: one cold spectrum per row for the model and the
+        initialisation, readings instead of spectra where a reading shows the rings near their
+        lasers) or "paper" (Supplementary 4-5 as the paper's figures use them); see
+        :mod:`chil.control.preparation`. Ignored with a plan (bring-up has its own).
 
     plan : None or "none" (initialise at the present channels, rings assigned to dips by the
         paper's procedure); "auto" (bring-up: identify every ring, choose and set the channel
@@ -96,6 +113,9 @@ def prepare_on(chip, *, model: OneRingModel | None = None, spectral_rounds: int 
 
         apply_plan(chip, plan)
         model = model_for_plan(chip, plan)[0] if model is None else model
+    if plan is None:
+        model, init, _ = prepare_chip(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+        return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
     model = build_model(chip) if model is None else model
     init = initialise(chip, model, spectral_rounds=spectral_rounds, plan=plan)
     return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start), plan=plan)

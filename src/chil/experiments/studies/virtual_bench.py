@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from chil.control import DEFAULT_METHOD, build_model, initialise, program
+from chil.control import DEFAULT_METHOD, program
+from chil.experiments.pipeline import prepare_on
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 
@@ -40,8 +41,8 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
         VirtualBenchServer(vb) as server,
         BenchChip(config.with_addresses(server.addresses), record_path=record) as chip,
     ):
-        model = build_model(chip)
-        init = initialise(chip, model)
+        prep = prepare_on(chip)  # what `chil program --bench` runs first
+        model, init = prep.model, prep.init
         calibration = chip.counters.snapshot()
         trips0 = chip.message_stats()["total"]["queries"]
         goal = random_targets(np.random.default_rng([seed, 1]), (targets, config.rows, config.cols))

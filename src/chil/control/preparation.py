@@ -1,0 +1,77 @@
+"""Preparing a cold chip for programming: the one-ring model and the initialisation, in as few spectra as
+the chip needs.
+
+Two preparations, both through the chip interface only:
+
+* ``"paper"`` -- Supplementary 4-5 as chil reproduces them: the one-ring model (its own cold sweep and
+  readings, :func:`chil.control.model.build_model`), then the initialisation (cold spectra of every
+  row, up to ``spectral_rounds`` spectral corrections, the paper's rule to W = 0, and the spectra of
+  the aligned bank for the record). The paper's figures use it.
+* ``"fast"`` (the default of ``chil program`` and :func:`chil.experiments.pipeline.prepare_on`) -- the
+  same physics with fewer spectra: one cold spectrum per row serves both the model and the
+  initialisation; before each spectral correction one reading checks whether every ring is already
+  near its laser (:data:`chil.control.initialise.ALIGNED_WEIGHT`), and if so the readings-only W = 0
+  alignment takes over; the aligned bank's spectra are not taken. Banks larger than the paper's
+  4 x 4, where the heaters' common-mode crosstalk moves every ring at once, use the tracked
+  initialisation (:func:`chil.control.initialise.initialise_tracked`) instead.
+
+On the paper's 4 x 4 twin (0.5 s per row spectrum, ASE + OSA) the fast preparation takes 8 spectra
+fewer and most of the bench time to 9 bits goes away (docs/performance.md); the precision reached is
+the same.
+"""
+
+from __future__ import annotations
+
+import time
+
+from chil.chip import Chip
+
+from .initialise import InitResult, _grid, initialise, initialise_tracked, zero_current_resonances
+from .model import OneRingModel, build_model
+
+__all__ = ["PREPARATIONS", "prepare_chip", "uses_tracked_initialisation"]
+
+#: The preparations :func:`prepare_chip` knows.
+PREPARATIONS = ("fast", "paper")
+
+#: Banks with more rings than this use the tracked initialisation in the fast preparation.
+TRACKED_ABOVE_RINGS = 16
+
+
+def uses_tracked_initialisation(chip: Chip) -> bool:
+    """Whether the fast preparation initialises ``chip`` with the tracked procedure (large banks)."""
+    return chip.rows * chip.cols > TRACKED_ABOVE_RINGS
+
+
+def prepare_chip(
+    chip: Chip, *, model: OneRingModel | None = None, preparation: str = "fast", spectral_rounds: int = 4
+) -> tuple[OneRingModel, InitResult, dict]:
+    """The one-ring model (unless given) and the initialisation of a cold ``chip``.
+
+    Returns (model, initialisation, CPU seconds of this process per part: {"model", "init"}).
+    """
+    if preparation not in PREPARATIONS:
+        raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
+    t0 = time.process_time()
+    if preparation == "paper":
+        model = build_model(chip) if model is None else model
+        t1 = time.process_time()
+        init = initialise(chip, model, spectral_rounds=spectral_rounds)
+    elif uses_tracked_initialisation(chip):
+        model = build_model(chip) if model is None else model
+        t1 = time.process_time()
+        init = initialise_tracked(chip, model, rounds=spectral_rounds)
+    else:
+        grid = _grid(chip)
+        _, cold = zero_current_resonances(chip, grid)
+        model = build_model(chip, spectra=cold, grid=grid) if model is None else model
+        t1 = time.process_time()
+        init = initialise(
+            chip,
+            model,
+            spectral_rounds=spectral_rounds,
+            cold=(grid, cold),
+            record_aligned=False,
+            check_by_reading=True,
+        )
+    return model, init, {"model": t1 - t0, "init": time.process_time() - t1}
