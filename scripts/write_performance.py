@@ -446,6 +446,10 @@ def notes_section() -> str:
         "t_multi_proto": _budget(multi, "prototype", "total_bench_time_s"),
         "it_proto": _budget(osa, "prototype", "median_iterations_to_9bit"),
         "it_coupling": _budget(osa, "prototype+coupling", "median_iterations_to_9bit"),
+        "t_osa_default": _budget(osa, "default", "total_bench_time_s"),
+        "s_osa_default": _budget(osa, "default", "spectra", "model") + _budget(osa, "default", "spectra", "init"),
+        "t_multi_default": _budget(multi, "default", "total_bench_time_s"),
+        "t_vb_default": _budget("virtual bench", "default", "total_bench_time_s"),
     }
     variants = load("docs/data/compare/variants.json")["records"]
     first = [r["methods"]["chil-fast"]["bits_per_iteration"][1] for r in variants if _aligned(r)]
@@ -480,34 +484,37 @@ uses more of what each reading says:
   clock: the reading noise of one step is the error of the next).
 
 The first step still pays for the crosstalk nobody has measured yet ({v["lo"]:.1f}-{v["hi"]:.1f} measured
-bits after it on the aligned rows of the physics table); the second learns it from that step. Handing the
-crosstalk that the prototype initialisation measures to the first step (`prior_coupling`) takes the median
-on paper-4x4 from {b["it_proto"]:g} to {b["it_coupling"]:g} iterations (calibration table below).
+bits after it on the aligned rows of the physics table); the second learns it from that step.
 
-## What the initialisation must change to reach the 5 s goal (for the bring-up owners)
+Under faults the same controller stays robust (docs/reliability.md): a ring whose channel another ring's
+dip shadows is held and left out of the stop rule (`Ask.held`), and a step in which a ring did not respond
+to its own heater, or whose moves the fit mispredicts by far more than the others', is left out of the
+crosstalk fit.
 
-Measured with the prototype of benchmarks/calibration_budget.py (median over its chips and targets):
+## The preparation `chil program` runs, and the 5 s goal
 
-1. **Reuse the model's cold sweep** for the zero-current resonances (`build_model(..., spectra=, grid=)`
-   takes and `chil.control.model.cold_spectra` returns them): one sweep fewer (0.5 s on a multiport
-   bench, rows x 0.5 s with an OSA).
-2. **One spectral step instead of up to four correction rounds**: apply P = (laser - lambda0) / gamma,
-   read every row once, fit the crosstalk and every ring's efficiency to the resonance shifts
-   (`chil.control.coupling.fit_coupling`, `gain_sums`, `ring_gains`) and take one coupled correction
-   (`solve_coupled`). It aligned {proto["rings"]:,} rings to {proto["init_bits"]:.2f} bits at W = 0
-   ({proto["init_flagged_rings"]} rings flagged; the tracked initialisation: {today["init_bits"]:.2f} bits,
-   {today["init_flagged_rings"]} flagged) with {proto["spectra"]} sweeps in all, against {today["spectra"]:,}
-   spectra today.
-3. **No aligned-spectra sweep at the end** unless asked (a diagnostic; programming does not use it).
-4. Keep the W = 0 alignment by readings (the paper's rule: a handful of iterations of `cols` readings).
-5. **Return the fitted crosstalk** (e.g. `InitResult.coupling`, a `chil.control.coupling.Coupling`) and pass
-   it to `chil-fast` as `prior_coupling` in `chil program` / `prepare_on` / the bench path.
+`chil program`, `chil demo`, `chil track`, the bench path and `prepare_on` prepare a cold chip with
+`chil.control.preparation.prepare_chip` (the `default` pipeline of the calibration table); the paper's
+figures keep the paper's preparation. What it does, from the measurements of the prototype pipelines:
 
-Initialisation bench time on paper-4x4: {b["i_osa_today"]:.2f} s today -> {b["i_osa_proto"]:.2f} s with the
-prototype (one row per sweep; spectra {b["s_osa_today"]:g} -> {b["s_osa_proto"]:g}), and {b["i_multi_today"]:.2f} s ->
-{b["i_multi_proto"]:.2f} s with every row per sweep. Total to 9 bits: {b["t_before"]:.2f} s on main before this
-release, {b["t_readings"]:.2f} s with the readings model, and **{b["t_osa_proto"]:.2f} s** (one row per sweep) /
-**{b["t_multi_proto"]:.2f} s** (every row per sweep) with the prototype.
+1. **The model's cold sweep is the initialisation's**: one spectrum per row, taken once.
+2. **Readings before spectra**: before each spectral correction one reading of every ring; when every
+   weight is below `ALIGNED_WEIGHT` (each ring within about 1.5 line widths of its laser) the W = 0
+   alignment by readings (the paper's rule) takes over and no correction sweep is taken. On the paper
+   chip no correction sweep is needed; on generated banks the heaters' common-mode crosstalk leaves the
+   rings far off and the rounds run (banks above 16 rings use the tracked initialisation).
+3. **No aligned-spectra sweep** at the end (a diagnostic the figures take, programming does not need).
+
+The prototype's coupled spectral correction and its measured crosstalk handed to `chil-fast`
+(`prior_coupling`, {b["it_proto"]:g} -> {b["it_coupling"]:g} iterations) stay in the benchmark: the reading check
+made the correction sweep unnecessary on the 4 x 4 chips, and the prior is not wired into `chil program`.
+
+Total bench time to 9 bits on paper-4x4 (median): {b["t_before"]:.2f} s on main before this release,
+{b["t_readings"]:.2f} s with the readings model alone, **{b["t_osa_default"]:.2f} s** with the default preparation
+(one row per sweep, the twin's default ASE + OSA; {b["s_osa_default"]:g} spectra) and **{b["t_multi_default"]:.2f} s**
+with every row in one sweep; the issue's goal is <= 5 s ({"met" if b["t_osa_default"] <= 5 else "**not met**"} with
+the twin's default instrument times); on the virtual bench of examples/paper-bench.toml:
+{b["t_vb_default"]:.2f} s (wall time in interface calls).
 
 **The twin's default for the bench chil drives** should be `spectrum_rows_per_sweep` >= rows (every row in
 one sweep): chil's bench (examples/paper-bench.toml) sweeps one N7776C laser and logs every output row on

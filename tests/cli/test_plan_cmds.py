@@ -10,7 +10,7 @@ from chil.cli.main import cli
 from chil.control.plan import ChannelPlan
 
 SPREAD = ["--param", "fab_resonance_sigma_nm=0.5", "--param", "spectrum_rows_per_sweep=4", "--seed", "2"]
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper-bench.toml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper-bench.toml"
 
 
 def test_plan_on_the_twin_writes_a_plan_that_loads(tmp_path):
