@@ -19,7 +19,10 @@ per reading). Pipelines:
   a coupled correction step, then the W = 0 alignment by readings (the paper's rule), and no
   aligned-spectra sweep at the end (a diagnostic, not needed to program);
 * ``prototype+coupling``: the same, and the crosstalk the initialisation measured is handed to the
-  default method (``prior_coupling``), so that its first step already compensates it.
+  default method (``prior_coupling``), so that its first step already compensates it;
+* ``default``: what ``chil program`` runs now, :func:`chil.control.preparation.prepare_chip` (one cold
+  sweep for the model and the initialisation, readings instead of spectral rounds where a reading
+  shows the rings near their lasers, no aligned-spectra sweep).
 
 Each on the twin with one row per sweep (the paper's ASE + OSA, ``spectrum_rows_per_sweep=1``) and
 with every row in one sweep (a swept laser and a multiport meter, ``spectrum_rows_per_sweep=4``), on
@@ -34,6 +37,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +51,7 @@ from chil.control.driver import drive
 from chil.control.initialise import InitResult, assign_resonances
 from chil.control.lineshape import scan_grid
 from chil.control.model import cold_spectra
+from chil.control.preparation import prepare_chip
 from chil.control.spectra import dip_widths_nm, find_dips
 from chil.control.stop import StopRule
 from chil.experiments.targets import random_targets
@@ -132,6 +137,8 @@ def _part(c: Counters) -> dict:
 
 
 def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
+    if pipeline == "default":
+        return _run_default(chip, targets, true_weights)
     c0 = chip.counters.snapshot()
     procedure = "paper" if pipeline == "before" else "readings"
     spectra, grid = (None, None)
@@ -160,6 +167,21 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
     return out
 
 
+def _run_default(chip, targets, true_weights) -> dict:
+    """What ``chil program`` runs: :func:`chil.control.preparation.prepare_chip` (the fast preparation)."""
+    model, init, cost = prepare_chip(chip)
+    prog = _program_targets(chip, model, init.p_mA2, targets, true_weights)
+    out = {
+        "pipeline": "default",
+        "model": _part(cost["model_counters"]),
+        "init": _part(cost["init_counters"]),
+        "init_bits": float(init.chil.bits),
+        **prog,
+    }
+    out["total_bench_time_s"] = out["model"]["bench_time_s"] + out["init"]["bench_time_s"] + prog["median_bench_time_s"]
+    return out
+
+
 def chips(seed: int):
     from independent_chip import make_independent
 
@@ -174,7 +196,7 @@ def chips(seed: int):
     yield "independent 4x4 (every row per sweep, 1 s)", lambda: make_independent(4, 4, seed=seed)
 
 
-PIPELINES = ("before", "readings-model", "prototype", "prototype+coupling")
+PIPELINES = ("before", "readings-model", "prototype", "prototype+coupling", "default")
 
 
 def virtual_bench(seed: int, n_targets: int) -> list[dict]:
@@ -188,7 +210,13 @@ def virtual_bench(seed: int, n_targets: int) -> list[dict]:
     out = []
     for pipeline in PIPELINES:
         vb = VirtualBench(config, virtual_twin(config, seed=seed))
-        with VirtualBenchServer(vb) as server, BenchChip(config.with_addresses(server.addresses)) as chip:
+        scratch = tempfile.TemporaryDirectory()  # the bench's own run record, not the working folder's
+        record = str(Path(scratch.name) / "bench-run.json")
+        with (
+            scratch,
+            VirtualBenchServer(vb) as server,
+            BenchChip(config.with_addresses(server.addresses), record_path=record) as chip,
+        ):
             targets = random_targets(np.random.default_rng([seed, 3]), (n_targets, chip.rows, chip.cols))
             rec = run_pipeline(chip, pipeline, targets, lambda p, vb=vb: vb.twin.true_weights())
         out.append({"chip": "virtual bench, examples/paper-bench.toml (laser sweep)", "seed": seed, **rec})

@@ -48,24 +48,27 @@ def prepare_chip(
 ) -> tuple[OneRingModel, InitResult, dict]:
     """The one-ring model (unless given) and the initialisation of a cold ``chip``.
 
-    Returns (model, initialisation, CPU seconds of this process per part: {"model", "init"}).
+    Returns (model, initialisation, cost): ``cost`` holds the CPU seconds of this process per part
+    ({"model", "init"}) and the chip's counters per part ({"model_counters", "init_counters"}; the
+    shared cold sweep of the fast preparation is counted with the model).
     """
     if preparation not in PREPARATIONS:
         raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
+    c0 = chip.counters.snapshot()
     t0 = time.process_time()
     if preparation == "paper":
         model = build_model(chip) if model is None else model
-        t1 = time.process_time()
+        t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise(chip, model, spectral_rounds=spectral_rounds)
     elif uses_tracked_initialisation(chip):
         model = build_model(chip) if model is None else model
-        t1 = time.process_time()
+        t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise_tracked(chip, model, rounds=spectral_rounds)
     else:
         grid = _grid(chip)
         _, cold = zero_current_resonances(chip, grid)
         model = build_model(chip, spectra=cold, grid=grid) if model is None else model
-        t1 = time.process_time()
+        t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise(
             chip,
             model,
@@ -74,4 +77,5 @@ def prepare_chip(
             record_aligned=False,
             check_by_reading=True,
         )
-    return model, init, {"model": t1 - t0, "init": time.process_time() - t1}
+    cost = {"model": t1 - t0, "init": time.process_time() - t1}
+    return model, init, {**cost, "model_counters": c1.since(c0), "init_counters": chip.counters.since(c1)}

@@ -83,7 +83,8 @@ def compare_prepare_timed(rows: int, cols: int, *, seed: int = 0) -> tuple[Prepa
     """``compare_prepare`` and the CPU time (s, this process) of its parts: {"model": ..., "init": ...}."""
     chip = make_twin(compare_params(rows, cols), seed=seed)
     start = chip.counters.snapshot()
-    model, init, cpu = prepare_chip(chip)
+    model, init, cost = prepare_chip(chip)
+    cpu = {"model": cost["model"], "init": cost["init"]}
     return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start)), cpu
 
 
