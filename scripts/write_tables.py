@@ -10,7 +10,8 @@ The record's schema picks the renderer (``chil.study/1``: the study's own column
 command that wrote the record). A ``.md`` path is a table a command wrote as Markdown (e.g.
 ``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
 the table of programming methods is written from ``chil.control.registry.METHODS``, and
-``command:params`` is what ``chil params --markdown`` prints. Nothing
+``command:params`` is what ``chil params --markdown`` prints, and ``demo:RECORD`` the README's caption
+of the demo figure. Pages: README.md and docs/*.md. Nothing
 between markers is ever edited by hand.
 
 Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
@@ -46,6 +47,18 @@ def methods_table() -> str:
     return "\n".join(rows) + "\n"
 
 
+def demo_caption(record: dict) -> str:
+    """The README's caption of the demo figure, from ``chil demo``'s record."""
+    by = {r["method"]: r for r in record["records"]}
+    fast, paper, lut = by["chil-fast"], by["chil"], by["lut"]
+    return (
+        "*`chil demo`: the paper's 4x4 bank on the twin, programmed from a cold chip with only a one-ring model. "
+        f"The default method reaches {fast['bits']:.2f} measured bits ({fast['true_bits']:.2f} true; 9 bits after "
+        f"{fast['iterations_to_9bit']} iterations), the paper's rule {paper['bits']:.2f} ({paper['true_bits']:.2f} true; "
+        f"9 bits after {paper['iterations_to_9bit']}), the crosstalk-blind lookup table {lut['bits']:.2f}.*\n"
+    )
+
+
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()
@@ -55,6 +68,8 @@ def render(path: str) -> str:
         from chil.twin.params import param_table
 
         return params_markdown(param_table(build_params("paper-4x4", None, None, ())))
+    if path.startswith("demo:"):
+        return demo_caption(json.loads((ROOT / path.removeprefix("demo:")).read_text()))
     if path.endswith(".md"):
         return (ROOT / path).read_text().strip() + "\n"
     record = json.loads((ROOT / path).read_text())
@@ -74,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="only report pages whose tables are out of date")
     args = ap.parse_args(argv)
     stale = []
-    for page in sorted((ROOT / "docs").glob("*.md")):
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
         old, new = rewrite(page)
         if new != old:
             stale.append(page.relative_to(ROOT))
