@@ -11,7 +11,7 @@ command that wrote the record). A ``.md`` path is a table a command wrote as Mar
 ``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
 the table of programming methods is written from ``chil.control.registry.METHODS``, and
 ``command:params`` is what ``chil params --markdown`` prints, and ``demo:RECORD`` the README's caption
-of the demo figure. Pages: README.md and docs/*.md. Nothing
+of the demo figure, ``tracking:RECORD`` the per-seed table of ``chil track``. Pages: README.md and docs/*.md. Nothing
 between markers is ever edited by hand.
 
 Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
@@ -59,6 +59,24 @@ def demo_caption(record: dict) -> str:
     )
 
 
+def tracking_table(record: dict) -> str:
+    """Per seed of ``chil track``'s record: true and monitored precision over time, overhead, corrections."""
+    rows = [
+        f"`{record['command']}`",
+        "",
+        "| seed | method | median true bits over time | min true bits | median monitored bits | overhead "
+        "(monitor + correction bench time) | corrections | correction steps |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in record["runs"]:
+        rows.append(
+            f"| {r['seed']} | {r['method']} | {r['median_true_bits_before_correction']:.2f} | "
+            f"{r['min_true_bits_before_correction']:.2f} | {r['median_monitored_bits']:.2f} | "
+            f"{r['overhead_fraction']:.1%} | {r['corrections']:,} | {r['correction_steps']:,} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()
@@ -68,6 +86,8 @@ def render(path: str) -> str:
         from chil.twin.params import param_table
 
         return params_markdown(param_table(build_params("paper-4x4", None, None, ())))
+    if path.startswith("tracking:"):
+        return tracking_table(json.loads((ROOT / path.removeprefix("tracking:")).read_text()))
     if path.startswith("demo:"):
         return demo_caption(json.loads((ROOT / path.removeprefix("demo:")).read_text()))
     if path.endswith(".md"):
