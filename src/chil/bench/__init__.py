@@ -11,7 +11,7 @@
 """
 
 from .chip import BenchChip
-from .config import BenchConfig, ChannelRef, load_bench, parse_bench, with_wavelengths
+from .config import BenchConfig, ChannelRef, with_wavelengths
 from .drivers import (
     N7776C,
     Keithley2400Heater,
@@ -24,6 +24,7 @@ from .drivers import (
     ThorlabsPM100,
 )
 from .errors import BenchInterrupted, HeaterFault, InstrumentError, OverRangeError
+from .parse import load_bench, parse_bench
 
 __all__ = [
     "BenchChip",

@@ -37,11 +37,13 @@ from chil.chip import Chip, ChipLimits, Counters, LaserTuning, check_controls, c
 from chil.files import atomic_write_json
 
 from .adapters import EmulatorAdapter, message_stats, open_visa_adapter
-from .config import BenchConfig, load_bench
+from .closing import close_actions, run_record
+from .config import BenchConfig
 from .detectors import Detectors
 from .errors import BenchInterrupted
 from .heaters import HeaterBank
 from .inputs import Inputs
+from .parse import load_bench
 from .session import RECORD_SCHEMA, TerminationSignals, now_utc
 from .sweep import check_grid, laser_sweep, stepped_sweep
 
@@ -339,24 +341,7 @@ class BenchChip(Chip):
         return out
 
     def _close_actions(self, status: str) -> str:
-        c = self.config
-        actions: list = []
-        if c.on_close == "zero" and self.heaters is not None:
-            actions.append(("heaters to zero", self.heaters.zero))
-        if self.inputs is not None:
-            actions.append(("shutters closed", self.inputs.shut_all))
-        if c.outputs_off and self.heaters is not None:
-            actions.append(("heater outputs off", self.heaters.outputs_off))
-        if c.lasers_off and self.inputs is not None:
-            actions.append(("lasers off", self.inputs.lasers_off))
-        for what, action in actions:
-            try:
-                action()
-                self.events.append({"event": f"close: {what}", "time": now_utc()})
-            except Exception as e:  # keep closing and recording
-                self.events.append({"event": f"close: {what} failed", "error": repr(e)})
-                status = status if status != "ok" else "close failed"
-        return status
+        return close_actions(self, status)
 
     def close(self, *, status: str = "ok", error: str | None = None) -> None:
         """Apply the close actions, release the instruments chil opened, write the run record."""
@@ -379,24 +364,8 @@ class BenchChip(Chip):
             self._write_record(status, error, stats)
 
     def run_record(self, status: str = "running", error: str | None = None, stats: dict | None = None) -> dict:
-        i_mA = self.heater_currents_mA()
-        return {
-            "schema": RECORD_SCHEMA,
-            "bench": self.config.name,
-            "bench_file": self.config.source,
-            "status": status,
-            "error": error,
-            "started_utc": self._started,
-            "ended_utc": now_utc(),
-            "counters": self.counters.as_dict(),
-            "messages": stats,
-            "refused_setpoints": self._refused,
-            "heater_currents_mA": i_mA.tolist(),
-            "p_mA2": (i_mA**2).tolist(),
-            "channel_wavelengths_nm": self.channel_wavelengths_nm.tolist(),
-            "events": self.events,
-            **self.record_extra,
-        }
+        """The bench's run record (schema ``RECORD_SCHEMA``): what ran, counters, messages, events, final currents."""
+        return run_record(self, status, error, stats)
 
     def _write_record(self, status, error, stats):
         if self.record_path:

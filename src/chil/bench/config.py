@@ -1,6 +1,6 @@
 """The bench file (TOML): instruments, wiring, limits, normalisation, safety - as validated data.
 
-``load_bench(path)`` reads and validates a bench file (:mod:`chil.bench.parse` does the
+``chil.bench.parse.load_bench(path)`` reads and validates a bench file (:mod:`chil.bench.parse` does the
 checking; every problem is a ValueError naming the file, the table and the field). Layout (see
 ``examples/*.toml`` and docs/bench.md):
 
@@ -22,9 +22,7 @@ lines (what ``chil plan --bench`` writes back after tuning the lasers).
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
@@ -35,8 +33,6 @@ __all__ = [
     "InstrumentSpec",
     "InputSpec",
     "ChannelRef",
-    "load_bench",
-    "parse_bench",
     "with_wavelengths",
     "DRIVERS",
 ]
@@ -185,25 +181,6 @@ class BenchConfig:
             raise ValueError(f"{len(wl)} wavelengths given for {self.cols} inputs")
         inputs = tuple(replace(i, wavelength_nm=w) for i, w in zip(self.inputs, wl, strict=True))
         return replace(self, inputs=inputs)
-
-
-def load_bench(path) -> BenchConfig:
-    """Read and validate a bench file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"bench file {p} does not exist; start from one of the examples/*.toml bench files")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise ValueError(f"{p}: not valid TOML ({e})") from None
-    return parse_bench(data, source=str(p))
-
-
-def parse_bench(data: dict, *, source: str = "<bench>") -> BenchConfig:
-    """Validate a parsed bench file (a dict as from ``tomllib``)."""
-    from .parse import parse
-
-    return parse(data, source=source)
 
 
 _TABLE = re.compile(r"^\s*\[")

@@ -6,6 +6,7 @@ is allowed (tests/bench/test_bench_config.py has one case per check).
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from .drivers import DRIVERS
 from .drivers.meter import RANGES_DBM
 from .fields import Where
 
-__all__ = ["parse", "FAULT_KINDS"]
+__all__ = ["parse", "load_bench", "parse_bench", "FAULT_KINDS"]
 
 _TABLES = {"name", "instruments", "heaters", "detector", "inputs", "spectrum", "safety", "virtual"}
 _INSTRUMENT_FIELDS = {"driver", "address", "timeout_s"}
@@ -336,3 +337,20 @@ def parse(data: dict, *, source: str = "<bench>") -> BenchConfig:
         **spectrum,
         **_safety(w, data),
     )
+
+
+def load_bench(path) -> BenchConfig:
+    """Read and validate a bench file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"bench file {p} does not exist; start from one of the examples/*.toml bench files")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{p}: not valid TOML ({e})") from None
+    return parse_bench(data, source=str(p))
+
+
+def parse_bench(data: dict, *, source: str = "<bench>") -> BenchConfig:
+    """Validate a parsed bench file (a dict as from ``tomllib``)."""
+    return parse(data, source=source)

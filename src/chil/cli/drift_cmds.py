@@ -25,7 +25,8 @@ def register(cli):
 @handle_errors
 def fig3_cmd(out, quick, seed, no_fault_detection):
     """Fig. 3: tuning curves, precision vs temperature (ChiL, LUT), +-5 degC sweep, recovery."""
-    from chil.experiments.fig3 import Fig3Config, markdown_tables, plot_fig3, run_fig3
+    from chil.experiments.fig3 import Fig3Config, run_fig3
+    from chil.experiments.fig3_plots import markdown_tables, plot_fig3
     from chil.records import atomic_write_json, atomic_write_text
 
     opts = (("health", False),) if no_fault_detection else ()

@@ -36,13 +36,13 @@ of the fit.
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from chil.metrics import bits_from_rmse
 
+from .branches import resolve_branches
 from .coupling import (
     Coupling,
     gain_sums,
@@ -50,6 +50,7 @@ from .coupling import (
     n_features,
     normal_equations,
     ring_gains,
+    robust_pair,
     solve_coupled,
     solve_normal_equations,
 )
@@ -245,7 +246,7 @@ class CoupledChil:
         d = s.branch * d_abs
         d = np.where(bottom, 0.0, np.where(usable | first, d, s.hist_d[..., -1, :, :]))
         var = np.where(bottom, (0.02 * self.shape.fwhm_nm) ** 2, self._variance(shape, w, d))
-        s, d = self._resolve_branches(s, p, d, usable, var)
+        s, d = resolve_branches(s, p, d, usable, var, flip_min_nm=self.flip_min_nm)
         s = self._remember(s, p, d, np.where(usable, var, np.inf))
         s, coupling, gains = self._learn(s)
         d_target = s.aim * shape.target_detuning_nm(self.target, d, tails=tails)
@@ -334,7 +335,7 @@ class CoupledChil:
         every step too, older ones discounted by ``gain_forget`` per step."""
         if not np.any(s.n_hist >= 2):
             return s, s.coupling, s.gains
-        pair = self._robust(self._newest_pair(s), s.coupling, s.gains)
+        pair = robust_pair(self._newest_pair(s), s.coupling, s.gains)
         coupling = s.coupling
         if self.coupling_mode == "learned":
             ng, nh = normal_equations(*pair, coarse=coupling.coarse)
@@ -351,27 +352,6 @@ class CoupledChil:
             s, gain_num=self.gain_forget * s.gain_num + num, gain_den=self.gain_forget * s.gain_den + den
         )
         return s, coupling, ring_gains(s.gain_num, s.gain_den, coupling, prior_mA2=self.gain_prior_mA2)
-
-    @staticmethod
-    def _robust(pair: tuple, coupling: Coupling, gains) -> tuple:
-        """The step's rings whose move the present fit mispredicts far more than the others' are left out
-        of the fit (weight 0): a saturated or frozen reading, a heater that did not heat, a branch read
-        wrongly. The cut is five robust standard deviations (1.4826 MAD) of the step's residuals, per
-        trial, and never below three of the ring's own reading errors."""
-        dp, dd, weight = pair
-        resid = dd - gains * (dp + coupling.apply(dp))
-        used = weight > 0
-        if not np.any(used):
-            return pair
-        r = np.where(used, resid, np.nan)
-        with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # a trial with no ring in the fit: all-NaN
-            med = np.nanmedian(r, axis=(-2, -1), keepdims=True)
-            mad = 1.4826 * np.nanmedian(np.abs(r - med), axis=(-2, -1), keepdims=True)
-            sigma = np.where(used, 1.0 / np.sqrt(np.where(used, weight, 1.0)), np.inf)
-            cut = np.maximum(5.0 * np.nan_to_num(mad, nan=np.inf), 3.0 * sigma)
-        outlier = used & (np.abs(resid - np.nan_to_num(med)) > cut)
-        return dp, dd, np.where(outlier, 0.0, weight)
 
     # ------------------------------------------------------------------ step
     def _step(self, p, d, d_target, aim, coupling: Coupling, gains, usable):
@@ -400,45 +380,6 @@ class CoupledChil:
             held = held | stopped
             dp = dp + change - np.where(held, 0.0, coupling.apply(change))
         return self.limits.clip(p + dp) - p, aim, d_target
-
-    def _resolve_branches(self, s: CoupledState, p, d, usable, var):
-        """Which side of its resonance each ring was on at the last two readings, from how it moved.
-
-        A reading gives |detuning| only; the step's plan says how much the detuning should have
-        decreased (``planned``, scaled to the step really applied). Of the four sign combinations of
-        the previous and the present reading, the one whose change matches the plan best is taken,
-        if it beats the assumed one by more than ``flip_min_nm`` and three reading errors: a ring
-        that moved against the plan is on the other branch now; one whose move only fits if it
-        was on the other branch before (e.g. it started red of its laser and the step brought it
-        across) gets its previous reading corrected, and its older readings are dropped from the fit.
-        Returns (state, signed d).
-        """
-        if s.planned is None or not np.any(s.n_hist > 0):
-            return s, d
-        prev = s.hist_d[..., -1, :, :]
-        dp_plan = s.p_mA2 - s.hist_p[..., -1, :, :]
-        dp = p - s.hist_p[..., -1, :, :]
-        moved = np.abs(dp_plan) > 1e-12
-        planned = s.planned * np.where(moved, dp / np.where(moved, dp_plan, 1.0), 0.0)
-        misfit = [np.abs(a * prev - b * d - planned) for a, b in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
-        best = np.argmin(np.stack(misfit), axis=0)
-        best_misfit = np.min(np.stack(misfit), axis=0)
-        sigma = np.sqrt(
-            np.where(np.isfinite(var), var, 0.0)
-            + np.where(np.isfinite(s.hist_var[..., -1, :, :]), s.hist_var[..., -1, :, :], 0.0)
-        )
-        has = (s.n_hist > 0)[..., None, None] & usable & np.isfinite(s.hist_var[..., -1, :, :])
-        # a ring that was not moved (held by the driver, or by this method) cannot tell its branch from a move
-        change = has & (np.abs(dp) > 1e-9) & (misfit[0] - best_misfit > np.maximum(self.flip_min_nm, 3.0 * sigma))
-        best = np.where(change, best, 0)
-        flip_now = (best == 1) | (best == 3)
-        flip_prev = best >= 2
-        hist_d = s.hist_d.copy()
-        hist_d[..., -1, :, :] = np.where(flip_prev, -prev, prev)
-        hist_var = np.where(
-            flip_prev[..., None, :, :] & (np.arange(MEMORY) < MEMORY - 1)[:, None, None], np.inf, s.hist_var
-        )
-        return dataclasses.replace(s, hist_d=hist_d, hist_var=hist_var), np.where(flip_now, -d, d)
 
     def _first_margin(self, d, d_target, first) -> np.ndarray:
         """At the first step, rings near their dip bottom (branch unknown) aim blue enough to land on the left

@@ -32,6 +32,7 @@ Nothing here sees a chip.
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,6 +40,7 @@ import scipy.fft
 
 __all__ = [
     "NEAR_OFFSETS",
+    "robust_pair",
     "shell_radii",
     "n_features",
     "is_coarse",
@@ -316,3 +318,24 @@ def solve_coupled(
         z = r + np.where(ok, rr_new / np.where(rr > 0, rr, 1.0), 0.0) * z
         rr = np.where(ok, rr_new, 0.0)
     return x
+
+
+def robust_pair(pair: tuple, coupling: Coupling, gains) -> tuple:
+    """``(dP, dd, weight)`` of one step, with weight 0 for the rings whose move the present fit mispredicts
+    far more than the others' (a saturated or frozen reading, a heater that did not heat, a branch read
+    wrongly). The cut is five robust standard deviations (1.4826 MAD) of the step's residuals, per trial,
+    and never below three of the ring's own reading errors."""
+    dp, dd, weight = pair
+    resid = dd - gains * (dp + coupling.apply(dp))
+    used = weight > 0
+    if not np.any(used):
+        return pair
+    r = np.where(used, resid, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a trial with no ring in the fit: all-NaN
+        med = np.nanmedian(r, axis=(-2, -1), keepdims=True)
+        mad = 1.4826 * np.nanmedian(np.abs(r - med), axis=(-2, -1), keepdims=True)
+        sigma = np.where(used, 1.0 / np.sqrt(np.where(used, weight, 1.0)), np.inf)
+        cut = np.maximum(5.0 * np.nan_to_num(mad, nan=np.inf), 3.0 * sigma)
+    outlier = used & (np.abs(resid - np.nan_to_num(med)) > cut)
+    return dp, dd, np.where(outlier, 0.0, weight)

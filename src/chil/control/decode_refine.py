@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .decode_assign import moved_dip_nm
+
 __all__ = ["refine_rings"]
 
 
@@ -34,8 +36,6 @@ def refine_rings(grid, ell, heated, shifts_nm, mu_nm, rings, *, fwhm_nm: float, 
 def _stayed_shifts(grid, ell, heated, mu_nm, rings, fwhm_nm) -> None:
     """Per isolated ring, its own red shift in every pattern that does not heat it (the crosstalk it
     feels, which depends on where it sits on the die): ``r["stayed"]`` (2 B,), NaN where heated."""
-    from .decode import moved_dip_nm
-
     for i, row in enumerate(rings["found"]):
         for j, r in enumerate(row):
             if not r or r["shared"]:
@@ -49,8 +49,6 @@ def _stayed_shifts(grid, ell, heated, mu_nm, rings, fwhm_nm) -> None:
 
 def _moved(grid, ell, heated, shifts_nm, mu_nm, i, j, lam, gain, fwhm_nm):
     """Where ring (i, j) at cold ``lam`` went in every pattern that heats it: (pattern, shift d, position)."""
-    from .decode import moved_dip_nm
-
     out = []
     for b in np.flatnonzero(heated[:, j]):
         d = float(shifts_nm[b])
