@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from chil.chip import Chip, ChipLimits, Counters, LaserTuning, check_controls, check_wavelengths
+from chil.chip import Chip, ChipLimits, Counters, check_controls, check_wavelengths
 from chil.files import atomic_write_json
 
 from .adapters import EmulatorAdapter, message_stats, open_visa_adapter
@@ -48,18 +48,6 @@ from .session import RECORD_SCHEMA, TerminationSignals, now_utc
 from .sweep import check_grid, laser_sweep, stepped_sweep
 
 __all__ = ["BenchChip", "RECORD_SCHEMA"]
-
-
-def _tuning(config: BenchConfig) -> LaserTuning | None:
-    ins = config.inputs
-    if all(i.tuning_range_nm is None for i in ins):
-        return None
-    rng = [i.tuning_range_nm or (i.wavelength_nm, i.wavelength_nm) for i in ins]
-    return LaserTuning(
-        min_nm=np.array([r[0] for r in rng]),
-        max_nm=np.array([r[1] for r in rng]),
-        step_nm=max(i.tuning_step_nm or 0.0 for i in ins),
-    )
 
 
 class BenchChip(Chip):
@@ -84,7 +72,7 @@ class BenchChip(Chip):
         self.rows, self.cols = config.rows, config.cols
         self.batch_shape = ()
         self.channel_wavelengths_nm = config.wavelengths_nm.copy()
-        self.laser_tuning = _tuning(config)
+        self.laser_tuning = config.laser_tuning()
         self.limits = ChipLimits(
             p_max_mA2=config.i_max_mA**2,
             heater_resistance_ohm=config.heater_resistance_ohm,

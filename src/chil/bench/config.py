@@ -26,6 +26,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from chil.chip import LaserTuning
+
 from .drivers import DRIVERS, DriverInfo
 
 __all__ = [
@@ -121,6 +123,17 @@ class BenchConfig:
     lasers_off: bool
     record: str | None
     virtual: dict
+
+    def laser_tuning(self) -> LaserTuning | None:
+        """The lasers' tuning range and step from the ``[[inputs]]`` tables (None when no input tunes)."""
+        if all(i.tuning_range_nm is None for i in self.inputs):
+            return None
+        rng = [i.tuning_range_nm or (i.wavelength_nm, i.wavelength_nm) for i in self.inputs]
+        return LaserTuning(
+            min_nm=np.array([r[0] for r in rng]),
+            max_nm=np.array([r[1] for r in rng]),
+            step_nm=max(i.tuning_step_nm or 0.0 for i in self.inputs),
+        )
 
     @property
     def rows(self) -> int:
