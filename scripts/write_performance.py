@@ -67,7 +67,9 @@ def methods_section() -> str:
             f"`{s.name}`" + (" (default)" if s.name == DEFAULT_METHOD else ""),
             s.summary,
             s.source,
-            f"patience {s.stop.patience}, at most {s.stop.max_iterations}",
+            "one shot"
+            if s.calibrate is not None and not s.options
+            else f"patience {s.stop.patience}, at most {s.stop.max_iterations}",
         )
         for s in REG.values()
     ]
@@ -189,9 +191,9 @@ def compare_section() -> str:
         )
     return """## Every method side by side: `chil compare`
 
-One fabricated chip per size, characterised and initialised once (`build_model`'s default procedure;
-the paper's initialisation on paper-4x4 and on its 2-ring cut, `initialise_tracked` on generated
-banks: 64 = `generated_bank(8, 8)`, 1 024 = `generated_bank(64, 16, **LARGE_DIE)`); every
+One fabricated chip per size, characterised and initialised once the way `chil program` prepares a
+cold chip (`chil.control.preparation.prepare_chip`: the fast preparation on paper-4x4 and on its 2-ring
+cut, the tracked initialisation on generated banks: 64 = `generated_bank(8, 8)`, 1 024 = `generated_bank(64, 16, **LARGE_DIE)`); every
 registered method then programs the same random targets from it and stops at 9 measured bits
 (or by its own patience). "readings" = power-meter readings of the programming run; "with calib."
 adds the model, the initialisation or the lookup tables; bench time = the twin's clock, calibration

@@ -11,7 +11,7 @@ command that wrote the record). A ``.md`` path is a table a command wrote as Mar
 ``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
 the table of programming methods is written from ``chil.control.registry.METHODS``, and
 ``command:params`` is what ``chil params --markdown`` prints, and ``demo:RECORD`` the README's caption
-of the demo figure, ``tracking:RECORD`` the per-seed table of ``chil track``. Pages: README.md and docs/*.md. Nothing
+of the demo figure, ``tracking:RECORD`` the per-seed table of ``chil track``, ``recovery:RECORD`` Fig. 3c-d's recovery table. Pages: README.md and docs/*.md. Nothing
 between markers is ever edited by hand.
 
 Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
@@ -77,6 +77,26 @@ def tracking_table(record: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
+def recovery_table(record: dict) -> str:
+    """Fig. 3c-d recovery per temperature step, from ``chil reproduce fig3``'s record (fig3.json)."""
+    rows = [
+        "| step | median heater updates to 9 bit | seeds reaching 9 bit | seeds whose target is out of reach after "
+        "the step | median bench time to 9 bit | median ChiL iterations after the compensation | target |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in record["recovery"]:
+        n = len(r["seeds"])
+        out = r.get("infeasible_seeds") or []
+        chil_its = [k for k in r["chil_iterations_to_9bit"] if k >= 0]
+        med_chil = f"{sorted(chil_its)[len(chil_its) // 2]:g}" if chil_its else "-"
+        rows.append(
+            f"| {r['step_C']:+.0f} °C | **{r['median_updates_to_9bit']:g}** | {round(r['reached_fraction'] * n)} / {n} | "
+            f"{len(out)}{' (seeds ' + ', '.join(str(s) for s in out) + ')' if out else ''} | "
+            f"{r['median_bench_time_to_9bit_s']:.2f} s | {med_chil} | <= 5 |"
+        )
+    return "\n".join(rows) + "\n"
+
+
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()
@@ -86,6 +106,8 @@ def render(path: str) -> str:
         from chil.twin.params import param_table
 
         return params_markdown(param_table(build_params("paper-4x4", None, None, ())))
+    if path.startswith("recovery:"):
+        return recovery_table(json.loads((ROOT / path.removeprefix("recovery:")).read_text()))
     if path.startswith("tracking:"):
         return tracking_table(json.loads((ROOT / path.removeprefix("tracking:")).read_text()))
     if path.startswith("demo:"):
