@@ -34,8 +34,10 @@ def test_plan_exits_3_and_names_the_rings_when_no_plan_exists(tmp_path):
     assert not ChannelPlan.load(tmp_path / "p.json").feasible
 
 
-def test_plan_with_a_bench_file_writes_the_bench_file_with_the_lasers_set(tmp_path):
+def test_plan_with_a_bench_file_writes_the_bench_file_with_the_lasers_set(tmp_path, monkeypatch):
     from chil.bench import load_bench
+
+    monkeypatch.chdir(tmp_path)  # the bench file's run record (`[safety] record`) is written where chil runs
 
     planned = tmp_path / "planned.toml"
     r = CliRunner().invoke(
@@ -52,6 +54,7 @@ def test_plan_with_a_bench_file_writes_the_bench_file_with_the_lasers_set(tmp_pa
         ],
     )
     assert r.exit_code in (0, 3), r.output
+    assert (tmp_path / "bench-run.json").is_file()  # the bench's run record, next to where chil ran
     plan = ChannelPlan.load(tmp_path / "p.json")
     config = load_bench(planned)
     assert abs(config.wavelengths_nm - plan.wavelengths_nm).max() < 1e-6
