@@ -504,7 +504,7 @@ figures keep the paper's preparation. What it does, from the measurements of the
    weight is below `ALIGNED_WEIGHT` (each ring within about 1.5 line widths of its laser) the W = 0
    alignment by readings (the paper's rule) takes over and no correction sweep is taken. On the paper
    chip no correction sweep is needed; on generated banks the heaters' common-mode crosstalk leaves the
-   rings far off and the rounds run (banks above 16 rings use the tracked initialisation).
+   rings far off and the rounds run (banks above 64 rings use the tracked initialisation).
 3. **No aligned-spectra sweep** at the end (a diagnostic the figures take, programming does not need).
 
 The prototype's coupled spectral correction and its measured crosstalk handed to `chil-fast`

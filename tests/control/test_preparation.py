@@ -40,7 +40,13 @@ def test_the_reading_check_falls_back_to_spectra_when_the_rings_are_far_from_the
     before = chip.counters.spectra
     initialise(chip, model, check_by_reading=True, record_aligned=False)
     assert chip.counters.spectra - before > chip.rows  # cold spectra and at least one spectral round
-    assert uses_tracked_initialisation(chip)  # and the fast preparation uses the tracked one there
+    assert not uses_tracked_initialisation(chip)  # 64 rings: the fast preparation uses this initialisation
+
+
+def test_fast_preparation_tracks_the_initialisation_of_large_banks():
+    from chil.twin import generated_bank, make_twin
+
+    assert uses_tracked_initialisation(make_twin(generated_bank(rows=16, cols=8), seed=0))
 
 
 def test_fast_preparation_on_the_independent_model():

@@ -11,9 +11,9 @@ Two preparations, both through the chip interface only:
   same physics with fewer spectra: one cold spectrum per row serves both the model and the
   initialisation; before each spectral correction one reading checks whether every ring is already
   near its laser (:data:`chil.control.initialise.ALIGNED_WEIGHT`), and if so the readings-only W = 0
-  alignment takes over; the aligned bank's spectra are not taken. Banks larger than the paper's
-  4 x 4, where the heaters' common-mode crosstalk moves every ring at once, use the tracked
-  initialisation (:func:`chil.control.initialise.initialise_tracked`) instead.
+  alignment takes over; the aligned bank's spectra are not taken. Banks of more than 64 rings, where
+  the heaters' common-mode crosstalk moves every ring at once, use the tracked initialisation
+  (:func:`chil.control.initialise.initialise_tracked`) instead.
 
 On the paper's 4 x 4 twin (0.5 s per row spectrum, ASE + OSA) the fast preparation takes 8 spectra
 fewer and most of the bench time to 9 bits goes away (docs/performance.md); the precision reached is
@@ -34,8 +34,10 @@ __all__ = ["PREPARATIONS", "prepare_chip", "uses_tracked_initialisation"]
 #: The preparations :func:`prepare_chip` knows.
 PREPARATIONS = ("fast", "paper")
 
-#: Banks with more rings than this use the tracked initialisation in the fast preparation.
-TRACKED_ABOVE_RINGS = 16
+#: Banks with more rings than this use the tracked initialisation in the fast preparation: below it the
+#: initialisation with the reading check is as fast and holds up better under fabrication spread (the
+#: 8 x 8 yield sweep of docs/bring-up.md), above it the common-mode crosstalk of the die needs tracking.
+TRACKED_ABOVE_RINGS = 64
 
 
 def uses_tracked_initialisation(chip: Chip) -> bool:
