@@ -5,9 +5,9 @@ Run:  python benchmarks/speed_variants.py --out docs/data/compare/variants.json
 
 Methods: the paper's rule (``chil``), the line-shape method that was the default before the crosstalk
 Jacobian (``chil-lineshape``) and the default (``chil-fast``), on the same chip, targets and noise seed.
-Chips: the bank of ``chil compare`` at each size (16 = paper-4x4 with the paper's initialisation, 64 =
-``generated_bank(8, 8)``, 1 024 = ``generated_bank(64, 16, **LARGE_DIE)``, both with the tracked
-initialisation), and the same bank with other physics:
+Chips: the bank of ``chil compare`` at each size (16 = paper-4x4, 64 = ``generated_bank(8, 8)``,
+1 024 = ``generated_bank(64, 16, **LARGE_DIE)``), prepared as ``chil program`` prepares a cold chip
+(:func:`chil.control.preparation.prepare_chip`), and the same bank with other physics:
 
 * ``xt-shape``: another crosstalk kernel (a stronger, longer short-range term and a weaker floor):
   ``crosstalk_short_fraction=0.045, crosstalk_short_length_um=45, crosstalk_floor_fraction=0.003,
@@ -16,7 +16,7 @@ initialisation), and the same bank with other physics:
 * ``noise-2x``: twice the reading and spectrum noise (``relative_power_noise``, ``detector_noise_mW``,
   ``osa_noise``);
 * ``independent``: tests/independent_chip.py (a periodic Lorentzian in frequency, heater nonlinearity,
-  a 1/d^2 crosstalk kernel, shot-like noise, per-row offsets), with ``build_model`` and ``initialise``.
+  a 1/d^2 crosstalk kernel, shot-like noise, per-row offsets), prepared the same way.
 
 Each record: median iterations to 9 measured bits over the trials that reach it, the fraction that
 does, measured and true bits (pooled), readings, the median bits per iteration, and the
@@ -37,8 +37,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from chil.control import build_model, initialise, program  # noqa: E402
-from chil.control.initialise import initialise_tracked  # noqa: E402
+from chil.control import program  # noqa: E402
+from chil.control.preparation import prepare_chip  # noqa: E402
 from chil.experiments.compare import SIZES, compare_params  # noqa: E402
 from chil.experiments.pipeline import Prepared, run_trials, true_bits  # noqa: E402
 from chil.experiments.targets import random_targets  # noqa: E402
@@ -76,8 +76,7 @@ def _summary(res, tb) -> dict:
 def twin_runs(rows, cols, overrides, trials, seed) -> tuple[float, int, dict]:
     chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
     start = chip.counters.snapshot()
-    model = build_model(chip)
-    init = initialise(chip, model) if rows <= 4 and cols <= 4 else initialise_tracked(chip, model)
+    model, init, _ = prepare_chip(chip)  # as `chil program` prepares a cold chip
     prep = Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     out = {}
@@ -91,8 +90,7 @@ def independent_runs(rows, cols, trials, seed) -> tuple[float, int, dict]:
     from independent_chip import make_independent
 
     chip = make_independent(rows, cols, seed=seed)
-    model = build_model(chip)
-    init = initialise(chip, model)
+    model, init, _ = prepare_chip(chip)
     targets = random_targets(np.random.default_rng([seed, 2]), (trials, rows, cols))
     out = {}
     for m in METHODS:

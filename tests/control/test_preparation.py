@@ -19,13 +19,14 @@ def _program(chip, model, init, seed=1):
     return res, float(bit_precision(chip.true_weights(res.p_mA2), target, axis=None))
 
 
-def test_fast_preparation_takes_one_spectrum_per_row_and_reaches_the_same_precision():
+def test_fast_preparation_takes_two_spectra_per_row_and_reaches_the_same_precision():
     fast_chip, paper_chip = catalogue.make("paper"), catalogue.make("paper")
     model_f, init_f, _ = prepare_chip(fast_chip, preparation="fast")
     model_p, init_p, _ = prepare_chip(paper_chip, preparation="paper")
-    assert fast_chip.counters.spectra == fast_chip.rows  # one cold sweep serves the model and the initialisation
-    assert paper_chip.counters.spectra >= 3 * paper_chip.rows
-    assert fast_chip.counters.bench_time_s < 0.5 * paper_chip.counters.bench_time_s
+    # one cold sweep serves the model and the initialisation, one spectral correction, then readings
+    assert fast_chip.counters.spectra == 2 * fast_chip.rows
+    assert paper_chip.counters.spectra >= 4 * paper_chip.rows
+    assert fast_chip.counters.bench_time_s < 0.6 * paper_chip.counters.bench_time_s
     assert init_f.spectra_aligned.size == 0 and init_p.spectra_aligned.shape[0] == paper_chip.rows
     res_f, true_f = _program(fast_chip, model_f, init_f)
     res_p, true_p = _program(paper_chip, model_p, init_p)

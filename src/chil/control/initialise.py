@@ -144,9 +144,11 @@ def initialise(
     one-ring model was made from), not measured again. ``spectral_rounds``: spectral corrections before
     the W = 0 alignment (0: align from the cold estimate P = (laser - lambda0) / gamma by readings only).
     ``record_aligned=False`` skips the spectra of the aligned bank, which only document the result
-    (``spectra_aligned`` is then empty). ``check_by_reading``: before each spectral round, one reading
-    of every ring; when every weight is below ``ALIGNED_WEIGHT`` the readings-only W = 0 alignment
-    takes over and no more spectra are taken.
+    (``spectra_aligned`` is then empty). ``check_by_reading``: before each spectral round after the
+    first, one reading of every ring; when every weight is below ``ALIGNED_WEIGHT`` the readings-only
+    W = 0 alignment takes over and no more spectra are taken. (Skipping the first round too, from
+    the cold estimate alone, was enough on chil's twin but left the independent chip model of the
+    tests a step slower to 9 bits: the first correction stays.)
     """
     if plan is not None:
         return initialise_planned(
@@ -167,9 +169,9 @@ def initialise(
         lam0 = np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
     gamma = model.gamma_nm_per_mA2
     p = np.broadcast_to(chip.limits.clip((chip.channel_wavelengths_nm - lam0) / gamma), chip.control_shape).copy()
-    for _ in range(int(spectral_rounds)):
+    for k in range(int(spectral_rounds)):
         chip.set_controls(p)
-        if check_by_reading and np.all(read_weights(chip) < ALIGNED_WEIGHT):
+        if check_by_reading and k > 0 and np.all(read_weights(chip) < ALIGNED_WEIGHT):
             break
         p, worst_nm = _spectral_correction(chip, p, gamma, grid)
         p = chip.limits.clip(p)

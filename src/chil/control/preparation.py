@@ -9,15 +9,15 @@ Two preparations, both through the chip interface only:
   the aligned bank for the record). The paper's figures use it.
 * ``"fast"`` (the default of ``chil program`` and :func:`chil.experiments.pipeline.prepare_on`) -- the
   same physics with fewer spectra: one cold spectrum per row serves both the model and the
-  initialisation; before each spectral correction one reading checks whether every ring is already
-  near its laser (:data:`chil.control.initialise.ALIGNED_WEIGHT`), and if so the readings-only W = 0
-  alignment takes over; the aligned bank's spectra are not taken. Banks of more than 64 rings, where
-  the heaters' common-mode crosstalk moves every ring at once, use the tracked initialisation
-  (:func:`chil.control.initialise.initialise_tracked`) instead.
+  initialisation; after the first spectral correction, one reading before each further one checks
+  whether every ring is already near its laser (:data:`chil.control.initialise.ALIGNED_WEIGHT`), and
+  if so the readings-only W = 0 alignment takes over; the aligned bank's spectra are not taken.
+  Banks of more than 64 rings, where the heaters' common-mode crosstalk moves every ring at once,
+  use the tracked initialisation (:func:`chil.control.initialise.initialise_tracked`) instead.
 
-On the paper's 4 x 4 twin (0.5 s per row spectrum, ASE + OSA) the fast preparation takes 8 spectra
-fewer and most of the bench time to 9 bits goes away (docs/performance.md); the precision reached is
-the same.
+On the paper's 4 x 4 twin (0.5 s per row spectrum, ASE + OSA) the fast preparation takes 12 spectra
+fewer than the paper's and most of the bench time to 9 bits goes away (docs/performance.md); the
+precision reached is the same.
 """
 
 from __future__ import annotations
