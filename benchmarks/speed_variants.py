@@ -73,10 +73,10 @@ def _summary(res, tb) -> dict:
     }
 
 
-def twin_runs(rows, cols, overrides, trials, seed) -> tuple[float, int, dict]:
+def twin_runs(rows, cols, overrides, trials, seed, preparation="fast") -> tuple[float, int, dict]:
     chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
     start = chip.counters.snapshot()
-    model, init, _ = prepare_chip(chip)  # as `chil program` prepares a cold chip
+    model, init, _ = prepare_chip(chip, preparation=preparation)  # default: as `chil program` prepares a cold chip
     prep = Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     out = {}
@@ -86,11 +86,11 @@ def twin_runs(rows, cols, overrides, trials, seed) -> tuple[float, int, dict]:
     return init.chil.bits, len(init.chil.flagged_rings), out
 
 
-def independent_runs(rows, cols, trials, seed) -> tuple[float, int, dict]:
+def independent_runs(rows, cols, trials, seed, preparation="fast") -> tuple[float, int, dict]:
     from independent_chip import make_independent
 
     chip = make_independent(rows, cols, seed=seed)
-    model, init, _ = prepare_chip(chip)
+    model, init, _ = prepare_chip(chip, preparation=preparation)
     targets = random_targets(np.random.default_rng([seed, 2]), (trials, rows, cols))
     out = {}
     for m in METHODS:
@@ -108,6 +108,7 @@ if __name__ == "__main__":
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--trials", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--preparation", default="fast", help="fast (what chil program runs) or paper")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     records = []
@@ -119,9 +120,9 @@ if __name__ == "__main__":
                 raise SystemExit(f"unknown variant {v!r}; allowed: {', '.join(VARIANTS)}")
             t0 = time.process_time()
             if VARIANTS[v] is None:
-                init_bits, flagged, runs = independent_runs(rows, cols, trials, args.seed)
+                init_bits, flagged, runs = independent_runs(rows, cols, trials, args.seed, args.preparation)
             else:
-                init_bits, flagged, runs = twin_runs(rows, cols, VARIANTS[v], trials, args.seed)
+                init_bits, flagged, runs = twin_runs(rows, cols, VARIANTS[v], trials, args.seed, args.preparation)
             rec = {
                 "rings": n,
                 "rows": rows,
@@ -146,6 +147,7 @@ if __name__ == "__main__":
                     args.out,
                     {
                         "schema": "chil.speed-variants/1",
+                        "preparation": args.preparation,
                         "command": "python " + " ".join(sys.argv),
                         "methods": list(METHODS),
                         "variants": {k: v for k, v in VARIANTS.items()},

@@ -7,6 +7,7 @@ printed next to its table (and stored in the file):
     docs/data/compare/1024/compare.json  chil compare --out docs/data/compare/1024 --sizes 1024 --trials 3 \
                                              --temperatures ""
     docs/data/compare/variants.json      python benchmarks/speed_variants.py --out docs/data/compare/variants.json
+    docs/data/compare/variants-paper-preparation.json   ... --sizes 16,64 --variants independent --preparation paper
     benchmarks/scale_precision.json      python benchmarks/scale_precision.py --rings 16,1024,8192,65536 --trials 4 ...
     benchmarks/iteration_cost.json       OMP_NUM_THREADS=1 ... python benchmarks/iteration_cost.py --out ...
     benchmarks/prepare_profile.json      OMP_NUM_THREADS=1 python benchmarks/prepare_profile.py --rings 1024,65536 ...
@@ -453,6 +454,17 @@ def notes_section() -> str:
         "t_multi_default": _budget(multi, "default", "total_bench_time_s"),
         "t_vb_default": _budget("virtual bench", "default", "total_bench_time_s"),
     }
+    for n in (16, 64):
+        rec = next(
+            r
+            for r in load("docs/data/compare/variants.json")["records"]
+            if r["rings"] == n and r["variant"] == "independent"
+        )
+        b[f"it_indep{n}"] = rec["methods"]["chil-fast"]["median_iterations_to_9bit"]
+    paper_prep = load("docs/data/compare/variants-paper-preparation.json")
+    b["cmd_paper"] = paper_prep["command"]
+    for r in paper_prep["records"]:
+        b[f"it_indep{r['rings']}_paper"] = r["methods"]["chil-fast"]["median_iterations_to_9bit"]
     variants = load("docs/data/compare/variants.json")["records"]
     first = [r["methods"]["chil-fast"]["bits_per_iteration"][1] for r in variants if _aligned(r)]
     v = {"lo": min(first), "hi": max(first)}
@@ -506,6 +518,13 @@ figures keep the paper's preparation. What it does, from the measurements of the
    chip no correction sweep is needed; on generated banks the heaters' common-mode crosstalk leaves the
    rings far off and the rounds run (banks above 64 rings use the tracked initialisation).
 3. **No aligned-spectra sweep** at the end (a diagnostic the figures take, programming does not need).
+
+The trade: on the independent chip model the fast preparation leaves the rings less well centred (its
+dips are deep and noisy), and chil-fast needs {b["it_indep16"]:g} (16 rings) and {b["it_indep64"]:g} (64 rings)
+iterations to 9 bits in the physics table above, and {b["it_indep16_paper"]:g} / {
+        b["it_indep64_paper"]:g} with the paper's
+preparation (`{b["cmd_paper"]}`); the first spectral correction is kept because skipping it too cost that
+model a further iteration.
 
 The prototype's coupled spectral correction and its measured crosstalk handed to `chil-fast`
 (`prior_coupling`, {b["it_proto"]:g} -> {b["it_coupling"]:g} iterations) stay in the benchmark: the reading check
