@@ -76,7 +76,9 @@ class _MeterBase(ScpiEmulator):
         self.ch = {i: MeterChannel() for i in self.ids}
 
     def _id(self, sfx) -> str:
-        raise NotImplementedError
+        """The channel a command's numeric suffix addresses (``sfx``: the suffix groups of the header).
+        Every meter family addresses its channels differently, so each subclass defines it."""
+        raise NotImplementedError(f"{type(self).__name__} must define how a SCPI suffix names a channel")
 
     def _c(self, sfx) -> MeterChannel:
         key = self._id(sfx)
