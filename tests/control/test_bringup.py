@@ -35,3 +35,28 @@ def test_fixed_lasers_report_the_rings_out_of_reach_before_programming():
     bad = plan.feasibility().unreachable
     assert bad and all(r.reason for r in bad)
     np.testing.assert_array_equal(plan.wavelengths_nm, catalogue.make("paper-spread").channel_wavelengths_nm)
+
+
+def test_rings_the_plan_ruled_out_do_not_hold_the_rest_of_the_bank():
+    """Fixed lasers leave a ring of the spread chip red of its laser: the plan rules it out. Given a target
+    below what it reaches at P = 0, it misses; the other rings are programmed as if it were not there (it is
+    not in the stop rule) and the run ends INFEASIBLE, naming it, with the others' precision in
+    ``bits_healthy``."""
+    from chil.control import program
+    from chil.control.bringup import bring_up
+    from chil.experiments.targets import random_targets
+
+    chip = catalogue.make("paper-spread")
+    up = bring_up(chip, tune=False)
+    ruled_out = set(up.plan.unreachable_rings())
+    assert ruled_out
+    target = random_targets(np.random.default_rng(3), (chip.rows, chip.cols))
+    for ring in ruled_out:
+        target[ring] = 0.02
+    res = program(chip, target, up.model, p0_mA2=up.init.p_mA2, plan=up.plan, target_bits=9)
+    assert res.status.name == "INFEASIBLE" and "ruled out" in res.message
+    assert res.iterations <= 4  # stopped once the other rings reached 9 bits, not after `patience`
+    assert res.bits < 6 and res.bits_healthy >= 9
+    missed = {ring for ring in ruled_out if abs(res.weights[ring] - res.target[ring]) > 0.02}
+    assert missed and all(ring in res.flagged_rings for ring in missed), res.flagged_rings
+    assert not any(res.healthy[ring] for ring in missed)

@@ -129,8 +129,10 @@ def drive(
 ) -> ProgramResult:
     """Run ``method`` on ``chip`` towards ``target`` (already checked, control shape) from ``p0_mA2``.
 
-    ``ruled_out``: (row, col) of rings a channel plan found out of reach before the run; a trial whose
-    hardware-flagged rings are all among them ends INFEASIBLE, not FAULT (they were expected not to respond).
+    ``ruled_out``: (row, col) of rings a channel plan found out of reach before the run. They are left out
+    of the stop rule (the rest of the bank does not wait for them); a trial in which one misses its
+    target, or whose hardware-flagged rings are all among them, ends INFEASIBLE, not FAULT (they were
+    expected not to respond).
 
     ``n_average``: readings averaged per measurement; None lets the method choose (chil-fast averages
     more near its noise floor), a number overrides the method.
@@ -157,7 +159,8 @@ def drive(
     with safe_on_error(chip):
         progress = [rs]  # the latest state, kept if an instrument times out
         try:
-            rs = _loop(chip, method, monitor, progress, target, stop, callback, n_average, w0, start)
+            excluded = _ring_mask(ruled_out, target.shape[-2:])
+            rs = _loop(chip, method, monitor, progress, target, stop, callback, n_average, w0, start, excluded)
             _apply(chip, rs.p_mA2)
             budget = stop.max_bench_time_s
             room = budget is None or chip.counters.since(start).bench_time_s + rs.cycle_s <= budget
@@ -198,7 +201,14 @@ def _apply(chip: Chip, p) -> None:
         chip.set_controls(p)
 
 
-def _loop(chip, method, monitor, progress: list, target, stop, callback, n_average, w0, start) -> RunState:
+def _ring_mask(rings, shape) -> np.ndarray:
+    mask = np.zeros(shape, bool)
+    for ring in rings:
+        mask[tuple(ring[-2:])] = True
+    return mask
+
+
+def _loop(chip, method, monitor, progress: list, target, stop, callback, n_average, w0, start, excluded) -> RunState:
     """Ask, apply, read, tell until every trial stopped; ``progress[0]`` always holds the latest state."""
     rs = progress[0]
     pending_w0 = None if w0 is None else np.broadcast_to(np.asarray(w0, dtype=float), chip.control_shape)
@@ -222,7 +232,7 @@ def _loop(chip, method, monitor, progress: list, target, stop, callback, n_avera
                 rs, method_state=select_trials(rs.active, method.tell(rs.method_state, p, w), rs.method_state)
             )
             continue
-        rs = _iterate(method, monitor, rs, p, w, ask, target, stop, chip.counters.since(start).bench_time_s)
+        rs = _iterate(method, monitor, rs, p, w, ask, target, stop, chip.counters.since(start).bench_time_s, excluded)
         rs = dataclasses.replace(rs, n_average=n_average if n_average is not None else ask.n_average)
         progress[0] = rs
         if callback is not None and callback(rs):
@@ -243,13 +253,17 @@ def _out_of_time(rs: RunState, ask, n_average, stop: StopRule, elapsed_s: float)
     return elapsed_s + 2.0 * rs.cycle_s * scale > stop.max_bench_time_s
 
 
-def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, bench_time_s: float) -> RunState:
-    """One iterate: health check, history, stop rule, tell."""
+def _iterate(
+    method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, bench_time_s: float, excluded
+) -> RunState:
+    """One iterate: health check, history, stop rule, tell. ``excluded``: (rows, cols) rings the channel plan
+    ruled out, left out of the stop rule (they cannot reach the target range; they are judged at the end)."""
     ms, w_clean, usable, counted, suspect = monitor.observe(
         rs.monitor_state, p, w, active=rs.active, expected=ask.expected, jump=ask.jump
     )
     if ask.held is not None:  # rings the method cannot steer now do not decide when the trial stops
         counted = counted & ~np.asarray(ask.held, bool)
+    counted = counted & ~excluded
     r = health.masked_rmse(w_clean, target, counted)
     status = stop_status(
         stop,

@@ -144,17 +144,39 @@ def pair_penalty(
     ``per_collision`` for every ring of either column whose other resonance orders (one or two FSR
     away), over its operating range, come within ``guard_nm`` of the other column's channel."""
     la, lb = np.asarray(lam_a, float)[:, None], np.asarray(lam_b, float)[None, :]
-    out = np.where(lb - la >= min_spacing_nm, 0.0, -np.inf)
-    out = out - per_linewidth_closer * np.clip(nominal_spacing_nm - (lb - la), 0.0, None) / phys.fwhm_nm
-    k = np.array([-2, -1, 1, 2], float)
-    for col, here, there in ((a, la, lb), (b, lb, la)):
-        fsr = np.nan_to_num(phys.fsr_nm[:, col], nan=1e9)  # (rows,)
-        top = here[..., None, None] + k[None, None, None, :] * fsr[None, None, :, None]  # resonance at d = 0
-        bottom = top - delta_hi[:, col][None, None, :, None]
-        gap = np.maximum(0.0, np.maximum(bottom - there[..., None, None], there[..., None, None] - top))
-        hits = np.any(gap < guard_nm, axis=-1) & phys.found[None, None, :, col]
-        out = out - per_collision * hits.sum(axis=-1)
+    gap = lb - la  # (Ka, Kb) channel of b less channel of a
+    out = np.where(gap >= min_spacing_nm, 0.0, -np.inf)
+    out = out - per_linewidth_closer * np.clip(nominal_spacing_nm - gap, 0.0, None) / phys.fwhm_nm
+    if guard_nm > 0:
+        for col, sign in ((a, 1.0), (b, -1.0)):
+            out = out - per_collision * _rings_hit(phys, col, delta_hi, guard_nm, sign * gap)
     return out
+
+
+def _order_windows(phys: RingPhysics, col: int, delta_hi, guard_nm: float):
+    """Per ring of column ``col`` (found rings only), the open intervals of D = (other channel - own channel)
+    in which one of its other resonance orders (k = -2, -1, 1, 2 FSR away), over its operating range
+    [channel - delta_hi, channel], comes within ``guard_nm`` of the other channel; overlapping intervals
+    of one ring merged, so that every ring counts once. Returns sorted starts and ends (1-D)."""
+    fsr = np.nan_to_num(phys.fsr_nm[:, col], nan=1e9)[:, None]  # (rows, 1)
+    k = np.array([-2.0, -1.0, 1.0, 2.0])[None, :]
+    start = k * fsr - np.asarray(delta_hi, float)[:, col, None] - guard_nm  # (rows, 4), increasing in k
+    end = k * fsr + guard_nm
+    start, end = start[phys.found[:, col]], end[phys.found[:, col]]
+    for i in range(1, k.size):  # merge each window into the previous one it overlaps (open intervals)
+        joins = start[:, i] < end[:, i - 1]
+        end[:, i] = np.where(joins, np.maximum(end[:, i], end[:, i - 1]), end[:, i])
+        start[:, i] = np.where(joins, start[:, i - 1], start[:, i])
+        start[joins, i - 1] = end[joins, i - 1] = np.inf  # the merged window lives on in column i
+    return np.sort(start.ravel()), np.sort(end.ravel())
+
+
+def _rings_hit(phys: RingPhysics, col: int, delta_hi, guard_nm: float, offset_nm) -> np.ndarray:
+    """Number of found rings of column ``col`` with another order within ``guard_nm`` of a channel at
+    ``offset_nm`` (any shape) from their own channel: O((rows + offsets) log rows), no (offsets x rows) array."""
+    start, end = _order_windows(phys, col, delta_hi, guard_nm)
+    d = np.asarray(offset_nm, float)
+    return np.searchsorted(start, d, side="left") - np.searchsorted(end, d, side="right")
 
 
 def distant_penalty(
