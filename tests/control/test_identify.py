@@ -146,3 +146,26 @@ def test_a_misplaced_ring_is_found_again_by_heating_it_alone():
     err = _err_mod_fsr(fixed.lambda0_nm, chip.bank.lambda0_nm, chip.bank.fsr_nm)
     assert abs(err[1, 2]) < 0.05 and abs(err[3, 0]) < 0.05 and fixed.confidence[1, 2] == 0.9
     np.testing.assert_array_equal(chip.controls(), np.zeros((4, 4)))
+
+
+def test_a_large_die_is_identified_a_block_of_rows_at_a_time_with_the_same_map(monkeypatch):
+    """Above IDENTIFY_BLOCK_ROWS rows every block sees the same coded patterns and reads only its own rows:
+    the same cold resonances as one pass over every row, the same sweeps per row."""
+    import chil.control.identify as ident
+
+    def run(block_rows):
+        monkeypatch.setattr(ident, "IDENTIFY_BLOCK_ROWS", block_rows)
+        chip = catalogue.make("gen-8x8")
+        model = build_model(chip)
+        spectra = chip.counters.spectra
+        return identify(chip, model), chip.counters.spectra - spectra, chip
+
+    whole, n_whole, chip = run(64)
+    blocks, n_blocks, _ = run(3)  # blocks of 3, 3 and 2 rows
+    assert blocks.shape == whole.shape == (8, 8)
+    assert n_blocks == n_whole
+    truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
+    assert np.all(np.abs(_err_mod_fsr(blocks.lambda0_nm, truth, fsr)) < 0.05)
+    np.testing.assert_allclose(blocks.lambda0_nm, whole.lambda0_nm, atol=0.01)
+    assert len(blocks.unassigned_nm) == 8
+    assert blocks.shift_per_mA2_nm == pytest.approx(whole.shift_per_mA2_nm, rel=0.05)

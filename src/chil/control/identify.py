@@ -37,6 +37,7 @@ from chil.chip import Chip, Counters
 from .decode import decode_rows
 from .lineshape import SCAN_STEP_NM, LineShape
 from .model import OneRingModel
+from .ringmap_merge import IDENTIFY_BLOCK_ROWS, merge_ring_maps
 
 __all__ = ["RingMap", "identify", "identification_grid", "column_codes", "probe_patterns"]
 
@@ -215,15 +216,28 @@ def _first_trial(spectra) -> np.ndarray:
 
 
 def identify(
-    chip: Chip, model: OneRingModel, *, grid=None, shift_nm: float | None = None, margin_nm: float | None = None
+    chip: Chip,
+    model: OneRingModel,
+    *,
+    grid=None,
+    shift_nm: float | None = None,
+    margin_nm: float | None = None,
+    rows=None,
 ) -> RingMap:
     """Identify every ring's cold resonance with 2 B + 1 multi-row sweeps (see the module docstring).
 
     ``shift_nm``: the red shift the direct probes give a heated ring (default: chosen after the cold
     sweep between 2.2 and 3.5 line widths, :func:`choose_shifts`; the complementary probes 1.3-1.8 times
-    it, at most 0.8 P_max); ``grid``: the scan grid (default :func:`identification_grid`). Leaves every
-    heater at 0.
+    it, at most 0.8 P_max); ``grid``: the scan grid (default :func:`identification_grid`); ``rows``: the rows
+    to read and identify (default every row; a die of more than ``IDENTIFY_BLOCK_ROWS`` rows is identified a
+    block of rows at a time, :mod:`chil.control.ringmap_merge`). Leaves every heater at 0.
     """
+    if rows is None and chip.rows > IDENTIFY_BLOCK_ROWS:
+        start = chip.counters.snapshot()
+        step = IDENTIFY_BLOCK_ROWS
+        blocks = [range(a, min(a + step, chip.rows)) for a in range(0, chip.rows, step)]
+        maps = [identify(chip, model, grid=grid, shift_nm=shift_nm, margin_nm=margin_nm, rows=b) for b in blocks]
+        return merge_ring_maps(maps, counters=chip.counters.since(start))
     from .decode import cold_linewidth_nm, log_absorption
 
     start = chip.counters.snapshot()
@@ -231,7 +245,7 @@ def identify(
     shape = LineShape.from_model(model)
     gamma = model.gamma_nm_per_mA2
     chip.set_controls(np.zeros(chip.control_shape))
-    spectra = [_first_trial(chip.read_spectra(grid))]
+    spectra = [_first_trial(chip.read_spectra(grid, rows=rows))]
     # the expected shift per mA^2 of a heated ring: the model's gamma, or -- not leaning on gamma -- the rings'
     # measured line width per model line width in P; the real shift is measured from the spectra, searched
     # around the geometric mean of the two; the unheated rings' crosstalk shift up to 0.6 x the larger one
@@ -251,7 +265,7 @@ def identify(
     for pattern in patterns[1:]:
         p = chip.limits.clip(np.broadcast_to(pattern, chip.control_shape))
         chip.set_controls(p)
-        spectra.append(_first_trial(chip.read_spectra(grid)))
+        spectra.append(_first_trial(chip.read_spectra(grid, rows=rows)))
         p_total.append(float(np.sum(p.reshape(-1, chip.rows, chip.cols)[0])))
     chip.set_controls(np.zeros(chip.control_shape))
     decoded = decode_rows(

@@ -30,7 +30,7 @@ from chil.metrics import bit_precision
 from chil.physics.crosstalk_ops import floor_heating_factor
 from chil.twin import generated_bank, make_twin
 
-__all__ = ["iteration_cost", "scale_precision", "SCALE_BANKS", "SCALE_METHODS"]
+__all__ = ["iteration_cost", "scale_precision", "scale_precision_planned", "SCALE_BANKS", "SCALE_METHODS"]
 
 #: Banks of the scale study: rings -> (rows, cols). 65 536 rings = 4096 rows of the 16-channel plan.
 SCALE_BANKS = {16: (4, 4), 1024: (64, 16), 8192: (512, 16), 65536: (4096, 16)}
@@ -160,3 +160,59 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
             ),
         }
     return out
+
+
+def scale_precision_planned(
+    rows: int, cols: int, *, trials: int = 4, seed: int = 0, method: str = DEFAULT_METHOD, **overrides
+) -> dict:
+    """``method`` on a generated rows x cols bank brought up with a channel plan, as ``chil program --plan
+    auto`` does (:func:`chil.experiments.pipeline.prepare_on`): identification, plan, lasers set, initialisation.
+
+    Returns the bring-up's cost (CPU, spectra, bench time), the plan (feasible, the number of rings it ruled
+    out and why), and per trial the pooled true precision over every ring and over the rings the plan kept
+    (``true_bits_per_trial`` / ``true_bits_planned_per_trial``). ``overrides``: generator parameters on top
+    of ``compare.compare_params``.
+    """
+    from chil.experiments.compare import compare_params
+    from chil.experiments.pipeline import prepare_on, run_trials
+    from chil.experiments.targets import random_targets
+
+    chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
+    t0 = time.process_time()
+    prep = prepare_on(chip, plan="auto")
+    prepare_cpu = time.process_time() - t0
+    plan = prep.plan
+    kept = np.asarray(plan.reachable, bool)
+    reasons: dict[str, int] = {}
+    for r in plan.feasibility().unreachable:
+        key = r.reason.split(";")[0].split(":")[0]
+        reasons[key] = reasons.get(key, 0) + 1
+    targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
+    t0 = time.process_time()
+    res, trial_chip = run_trials(prep, targets, method=method, seed=seed + 1, target_bits=9.0)
+    true_w = trial_chip.true_weights(res.p_mA2)
+    it9 = np.atleast_1d(res.iterations_to(9.0))
+    return {
+        "rings": rows * cols,
+        "rows": rows,
+        "cols": cols,
+        "trials": trials,
+        "method": method,
+        "prepare_cpu_s": prepare_cpu,
+        "calibration_spectra": prep.calibration.spectra,
+        "calibration_bench_time_s": prep.calibration.bench_time_s,
+        "plan_feasible": plan.feasible,
+        "plan_unreachable_rings": int((~kept).sum()),
+        "plan_unreachable_reasons": reasons,
+        "plan_unreachable_first": [list(r) for r in plan.unreachable_rings()[:20]],
+        "init_flagged_rings": len(prep.init.chil.flagged_rings),
+        "status": [s.name for s in res.trial_status],
+        "bits_measured": res.bits,
+        "true_bits_per_trial": [float(bit_precision(w, t, axis=None)) for w, t in zip(true_w, targets, strict=True)],
+        "true_bits_planned_per_trial": [
+            float(bit_precision(w[kept], t[kept], axis=None)) for w, t in zip(true_w, targets, strict=True)
+        ],
+        "median_iterations_to_9bit": float(np.median(it9[it9 >= 0])) if np.any(it9 >= 0) else None,
+        "median_iterations": float(np.median(res.iterations)),
+        "program_cpu_s": time.process_time() - t0,
+    }
