@@ -24,7 +24,7 @@ import numpy as np
 from .decode_assign import assign_row, fsr_estimate, moved_dip_nm, ring_entry, row_segments, unexplained_dips
 from .decode_refine import refine_rings
 
-__all__ = ["decode_rows", "log_absorption", "lag_of_peak", "moved_dip_nm"]
+__all__ = ["decode_rows", "log_absorption", "lag_of_peak", "moved_dip_nm", "single_dip_linewidth_nm"]
 
 
 def log_absorption(spectra) -> tuple[np.ndarray, float]:
@@ -80,6 +80,68 @@ def cold_linewidth_nm(grid, spectrum_rows) -> float:
             widths.extend(dip_widths_nm(grid, s, dips).tolist())
     widths = [w for w in widths if w > 0]
     return float(np.percentile(widths, 25)) if widths else float("nan")
+
+
+def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
+    """Full width at half depth (nm) of the rings' own dips in the cold spectra (rows, L).
+
+    A dip is taken as one ring's when its width at half depth agrees (within 10 %) with the width its
+    steepest flank gives a Lorentzian of its depth (2 x 0.6495 x depth / max slope): two or three rings
+    merged into one dip -- common at large fabrication spread -- make it wider at half depth but keep
+    the steep outer flanks of single rings. The median over those single dips; where fewer than three
+    are single, the median of the flank widths (never above the lower quartile of the half-depth widths,
+    which merging only inflates)."""
+    from .lineshape import LORENTZ_MAX_SLOPE
+    from .spectra import find_dips
+
+    g = np.asarray(grid, dtype=float)
+    step = float(g[1] - g[0])
+    half_widths, flank_widths = [], []
+    for s in np.asarray(spectrum_rows, dtype=float):
+        base = float(np.percentile(s, 90))
+        t = s / (base if base > 0 else 1.0)
+        dips = find_dips(g, t)
+        if not len(dips):
+            continue
+        sm = np.convolve(t, np.ones(5) / 5, mode="same")
+        sm[:2], sm[-2:] = t[:2], t[-2:]
+        slope = np.gradient(sm, step)
+        for d in dips:
+            k = int(np.argmin(np.abs(g - d)))
+            a = 1.0 - sm[k]
+            wh = _half_depth_width(g, t, k)
+            lo = hi = k
+            while lo > 0 and sm[lo] < 1.0 - 0.1 * a:
+                lo -= 1
+            while hi < len(sm) - 1 and sm[hi] < 1.0 - 0.1 * a:
+                hi += 1
+            steepest = max(-float(np.min(slope[lo : k + 1])), float(np.max(slope[k : hi + 1])))
+            if wh > 0 and steepest > 0 and a > 0:
+                half_widths.append(float(wh))
+                flank_widths.append(2.0 * LORENTZ_MAX_SLOPE * a / steepest)
+    if not half_widths:
+        return float("nan")
+    half_nm, flank_nm = np.asarray(half_widths), np.asarray(flank_widths)
+    single = np.abs(half_nm / flank_nm - 1.0) < 0.1
+    if np.sum(single) >= 3:
+        return float(np.median(half_nm[single]))
+    return float(min(np.median(flank_nm), np.percentile(half_nm, 25)))
+
+
+def _half_depth_width(g, t, k: int) -> float:
+    """Full width (nm) at half depth of the dip whose minimum is sample ``k`` of ``t`` (unit baseline), the
+    half-depth crossings interpolated between samples."""
+    half = (1.0 + t[k]) / 2
+    lo = hi = k
+    while lo > 0 and t[lo] < half:
+        lo -= 1
+    while hi < len(t) - 1 and t[hi] < half:
+        hi += 1
+    if lo == hi or t[lo] < half or t[hi] < half:
+        return float(g[hi] - g[lo])
+    left = g[lo] + (half - t[lo]) / (t[lo + 1] - t[lo]) * (g[lo + 1] - g[lo]) if t[lo + 1] != t[lo] else g[lo]
+    right = g[hi] - (half - t[hi]) / (t[hi - 1] - t[hi]) * (g[hi] - g[hi - 1]) if t[hi - 1] != t[hi] else g[hi]
+    return float(right - left)
 
 
 def measured_gain(ell, shifts_nm, step, *, low: float = 0.2, high: float = 6.0, mu_max_nm=None) -> float:

@@ -54,8 +54,8 @@ class RingMap:
     depth : absorption (1 - transmission) at the decoded dip.
     shift_per_mA2_nm : measured red shift of a heated ring per mA^2 of its own heater beyond the common
         crosstalk shift of the row, median over rings and patterns.
-    fwhm_nm : the rings' line width: the model's (in mA^2) at the measured shift per mA^2, unless that
-        disagrees by more than 30 % with ``cold_fwhm_nm``, the width of the narrow cold dips (then that).
+    fwhm_nm : the rings' line width: ``cold_fwhm_nm``, the width of the cold dips that hold one ring each;
+        the model's (in mA^2) at the measured shift per mA^2 only where the cold spectra gave none.
     ring_shift_per_mA2_nm : (rows, cols) each ring's own measured shift per mA^2 (NaN where its dip was
         shared; ``shift_per_mA2_nm`` stands in), so the plan knows each heater's reach.
     ring_crosstalk_fraction : (rows, cols) the crosstalk each isolated ring itself felt, as the fraction
@@ -238,7 +238,7 @@ def identify(
         blocks = [range(a, min(a + step, chip.rows)) for a in range(0, chip.rows, step)]
         maps = [identify(chip, model, grid=grid, shift_nm=shift_nm, margin_nm=margin_nm, rows=b) for b in blocks]
         return merge_ring_maps(maps, counters=chip.counters.since(start))
-    from .decode import cold_linewidth_nm, log_absorption
+    from .decode import cold_linewidth_nm, log_absorption, single_dip_linewidth_nm
 
     start = chip.counters.snapshot()
     grid = identification_grid(chip.channel_wavelengths_nm, margin_nm=margin_nm) if grid is None else np.asarray(grid)
@@ -286,6 +286,7 @@ def identify(
         p_total=np.asarray(p_total),
         counters=chip.counters.since(start),
         fwhm_mA2=shape.fwhm_mA2,
+        single_fwhm_nm=single_dip_linewidth_nm(grid, spectra[0]),
     )
 
 
@@ -326,7 +327,17 @@ def probe_patterns(cols: int, probe_mA2: float, *, ratio: float = COMPLEMENT_RAT
 
 
 def _ring_map(
-    decoded: dict, grid, chip: Chip, *, gamma, probe, patterns, p_total, counters, fwhm_mA2: float
+    decoded: dict,
+    grid,
+    chip: Chip,
+    *,
+    gamma,
+    probe,
+    patterns,
+    p_total,
+    counters,
+    fwhm_mA2: float,
+    single_fwhm_nm: float = float("nan"),
 ) -> RingMap:
     orders = decoded["orders_nm"]
     ch = np.asarray(chip.channel_wavelengths_nm, dtype=float)
@@ -341,12 +352,12 @@ def _ring_map(
     fsr_est = float(np.nanmedian(fsr)) if np.any(np.isfinite(fsr)) else float("nan")
     stay = decoded["stay_shift_nm"]  # (2 B, rows)
     shift_per_mA2 = float(decoded["gain"] * gamma)
-    # the line width: the model ring's (in mA^2, from its steepest slope) at the measured shift per mA^2;
-    # the cold dips' own widths are inflated wherever dips merge
-    cold = float(decoded["fwhm_nm"])
-    line_width = float(fwhm_mA2 * shift_per_mA2) if np.isfinite(fwhm_mA2) else cold
-    if np.isfinite(cold) and not 0.7 * cold <= line_width <= 1.3 * cold:  # the model's slope is off
-        line_width = cold
+    # the line width: the cold dips' that hold one ring each (:func:`chil.control.decode.single_dip_linewidth_nm`;
+    # merged dips are wider), measured on every ring of the chip; the model ring's (in mA^2, from its steepest
+    # slope, at the measured shift per mA^2) only where the cold spectra gave none -- one ring, often one
+    # the spread pushed off its laser
+    cold = float(single_fwhm_nm) if np.isfinite(single_fwhm_nm) else float(decoded["fwhm_nm"])
+    line_width = cold if np.isfinite(cold) else float(fwhm_mA2 * shift_per_mA2)
     has_stay = np.asarray([np.any(c == 0) for c in patterns])
     xt = (
         float(np.median(stay[has_stay] / (shift_per_mA2 * p_total[has_stay, None])))

@@ -182,6 +182,7 @@ def scale_precision_planned(
     prep = prepare_on(chip, plan="auto")
     prepare_cpu = time.process_time() - t0
     plan = prep.plan
+    assert plan is not None  # bring-up always makes a plan
     kept = np.asarray(plan.reachable, bool)
     reasons: dict[str, int] = {}
     for r in plan.feasibility().unreachable:

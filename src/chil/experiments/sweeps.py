@@ -176,7 +176,9 @@ def run_task(task: dict) -> dict:
         trial.start_clock_at(chip.counters.bench_time_s)
         p0 = np.broadcast_to(init.p_mA2, shape)
         trial.set_controls(p0)
-        res = program(trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal)
+        res = program(
+            trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal, plan=plan
+        )
         true = float(bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
         row.update(
             bits=res.bits,
