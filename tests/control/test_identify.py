@@ -169,3 +169,18 @@ def test_a_large_die_is_identified_a_block_of_rows_at_a_time_with_the_same_map(m
     np.testing.assert_allclose(blocks.lambda0_nm, whole.lambda0_nm, atol=0.01)
     assert len(blocks.unassigned_nm) == 8
     assert blocks.shift_per_mA2_nm == pytest.approx(whole.shift_per_mA2_nm, rel=0.05)
+
+
+def test_a_ring_crosstalk_far_from_the_others_is_not_believed():
+    """A ring whose dip met another in a coded spectrum can read several times the crosstalk of the others
+    (seen at 0.05 nm of spread: 5.5 x, which put a planned ring 0.7 nm short of its laser); the chip's
+    fraction stands in for it, while the edge rings' smaller own values are kept."""
+    import dataclasses
+
+    chip = catalogue.make("paper-spread")
+    rmap = identify(chip, build_model(chip))
+    own = np.full(rmap.shape, 0.0092)
+    own[0, 0], own[2, 1], own[3, 3] = 0.0078, 0.0509, np.nan
+    out = dataclasses.replace(rmap, ring_crosstalk_fraction=own, crosstalk_fraction=0.0091).ring_crosstalk()
+    assert out[0, 0] == 0.0078 and out[1, 1] == 0.0092
+    assert out[2, 1] == 0.0091 and out[3, 3] == 0.0091

@@ -42,6 +42,10 @@ from .ringmap_merge import IDENTIFY_BLOCK_ROWS, merge_ring_maps
 __all__ = ["RingMap", "identify", "identification_grid", "column_codes", "probe_patterns"]
 
 
+#: Largest ratio of a ring's own measured crosstalk fraction to the chip's median that is taken as real.
+CROSSTALK_SPREAD = 2.5
+
+
 @dataclass(frozen=True)
 class RingMap:
     """Identified cold resonances of every ring (arrays (rows, cols) unless noted; nm).
@@ -106,10 +110,17 @@ class RingMap:
         return np.where(self.ring_shift_measured(), self.ring_shift_per_mA2_nm, self.shift_per_mA2_nm)
 
     def ring_crosstalk(self) -> np.ndarray:
-        """Each ring's crosstalk fraction: its own where measured, else the chip's."""
+        """Each ring's crosstalk fraction: its own where measured and plausible (at most ``CROSSTALK_SPREAD``
+        times the median of the measured ones: rings at the die's edge feel less than central ones, but
+        none feels several times the others -- a ring whose dip met another in a coded spectrum can read
+        that), else the chip's."""
         own = np.asarray(self.ring_crosstalk_fraction, dtype=float)
         fallback = self.crosstalk_fraction if np.isfinite(self.crosstalk_fraction) else 0.0
-        return np.where(np.isfinite(own) & (own >= 0), own, fallback)
+        ok = np.isfinite(own) & (own >= 0)
+        if np.any(ok & (own > 0)):
+            typical = float(np.median(own[ok & (own > 0)]))
+            ok &= own <= CROSSTALK_SPREAD * typical
+        return np.where(ok, own, fallback)
 
     def ring_fsr_nm(self) -> np.ndarray:
         """FSR per ring: its own where seen, else its column's median, else the chip's (nm)."""

@@ -113,7 +113,7 @@ def column_candidates(
     n_use = use.sum(axis=0)
     worst = np.min(np.where(use, np.minimum(lft, cap_nm), cap_nm), axis=0)
     fsr = min(float(np.median(phys.fsr_nm[:, j])), 10.0)
-    n_left = (use & (lft >= 0)).sum(axis=0)  # rings that cover the whole target range on the left branch
+    n_left = (use & (lft >= m0)).sum(axis=0)  # rings that cover the whole target range on the left branch, with margin
     score = (
         1e3 * n_use
         + 300.0 * n_left
