@@ -24,3 +24,21 @@ def test_scale_precision_compares_todays_methods_with_the_default_from_a_cold_ch
     assert it["chil-fast"] <= 3 < it["chil-lineshape"] < it["chil"]
     assert out["chil-fast"]["true_bits"] >= 9.0
     assert len(out["chil-fast"]["bits_per_iteration"]) >= it["chil-fast"] + 1
+
+
+def test_scale_precision_with_a_plan_reports_every_trial_and_the_rings_ruled_out():
+    from chil.experiments.scale import scale_precision_planned
+
+    out = scale_precision_planned(8, 8, trials=2, fab_resonance_sigma_nm=0.3)
+    assert len(out["true_bits_per_trial"]) == len(out["true_bits_planned_per_trial"]) == 2
+    assert (
+        out["plan_unreachable_rings"]
+        == len(out["plan_unreachable_first"])
+        == sum(out["plan_unreachable_reasons"].values())
+    )
+    assert all(b >= 9.0 for b in out["true_bits_planned_per_trial"])
+    # the weak heaters of a 5 mA limit leave rings out of reach: named, counted, and left out of "kept"
+    weak = scale_precision_planned(4, 4, trials=2, fab_resonance_sigma_nm=0.5, i_max_mA=5.0)
+    assert not weak["plan_feasible"] and weak["plan_unreachable_rings"] > 0
+    assert all(0 <= i < 4 and 0 <= j < 4 for i, j in weak["plan_unreachable_first"])
+    assert min(weak["true_bits_planned_per_trial"]) > min(weak["true_bits_per_trial"])
