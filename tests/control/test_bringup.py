@@ -60,3 +60,18 @@ def test_rings_the_plan_ruled_out_do_not_hold_the_rest_of_the_bank():
     missed = {ring for ring in ruled_out if abs(res.weights[ring] - res.target[ring]) > 0.02}
     assert missed and all(ring in res.flagged_rings for ring in missed), res.flagged_rings
     assert not any(res.healthy[ring] for ring in missed)
+
+
+def test_a_ring_the_plan_ruled_out_is_looked_for_over_the_whole_scan():
+    """On this 8 x 8 die (0.5 nm of spread) the coded patterns put three rings of row 0 far from their dips;
+    the plan ruled them out. Heated alone and looked for over the whole scan (not only near where they were
+    put), they are found, and the plan then reaches every ring."""
+    from chil.control.bringup import bring_up
+    from chil.twin import generated_bank, make_twin
+
+    chip = make_twin(generated_bank(rows=8, cols=8, fab_resonance_sigma_nm=0.5), seed=21)
+    up = bring_up(chip)
+    assert up.plan.feasible
+    truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
+    err = (up.ring_map.lambda0_nm - truth + fsr / 2) % fsr - fsr / 2
+    assert np.all(np.abs(err[0, [1, 4, 5]]) < 0.05)

@@ -152,7 +152,7 @@ def bring_up(
         bad = plan.unreachable_rings()
         cols = {j for _, j in bad}
         doubtful = bad + [tuple(int(v) for v in ij) for ij in np.argwhere(rmap.confidence < 0.5) if ij[1] in cols]
-        checked = verify_rings(chip, rmap, doubtful)
+        checked = verify_rings(chip, rmap, doubtful, anywhere=bad)
         again = make_plan(
             chip, prior if prior is not None else OneRingModel.paper(), ring_map=checked, tune=tune, **plan_options
         )

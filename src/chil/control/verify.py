@@ -45,11 +45,14 @@ def _departure(grid, diff_row, shift_nm: float, near_nm: float, window_nm: float
     return float(np.sum(grid[max(m - 20, 0) : m + 21] * w) / np.sum(w))
 
 
-def verify_rings(chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, grid=None) -> RingMap:
+def verify_rings(chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, grid=None, anywhere=()) -> RingMap:
     """``rmap`` with the cold resonance of every ring in ``rings`` ((row, col) pairs) measured again by
     heating it alone (at most one ring per row per sweep); a ring found gets confidence 0.9, one not
-    found keeps its place. Leaves every heater at 0."""
-    rings = sorted({(int(i), int(j)) for i, j in rings})
+    found keeps its place. Each ring's dip is looked for within ``window_nm`` of where the
+    identification put it, those in ``anywhere`` (rings the plan ruled out, whose place may be wrong
+    by more than that) over the whole scan. Leaves every heater at 0."""
+    anywhere = {(int(i), int(j)) for i, j in anywhere}
+    rings = sorted({(int(i), int(j)) for i, j in rings} | anywhere)
     if not rings:
         return rmap
     grid = identification_grid(rmap.channel_wavelengths_nm) if grid is None else np.asarray(grid)
@@ -70,8 +73,9 @@ def verify_rings(chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, gr
         chip.set_controls(chip.limits.clip(np.broadcast_to(p, chip.control_shape)))
         spectra = log_absorption(_first_trial(chip.read_spectra(grid))[None])[0][0]
         for i, j in batch.items():
-            near = lam0[i, j] if found[i, j] else float(np.mean(rmap.channel_wavelengths_nm))
-            width = window_nm if found[i, j] else float(np.ptp(grid))
+            wide = not found[i, j] or (i, j) in anywhere
+            near = float(np.mean(grid)) if wide else lam0[i, j]
+            width = float(np.ptp(grid)) if wide else window_nm
             pos = _departure(grid, spectra[i] - cold[i], s[i, j] * rmap.probe_mA2, near, width)
             if np.isfinite(pos):
                 ch = rmap.channel_wavelengths_nm[j]
