@@ -9,6 +9,7 @@ printed next to its table (and stored in the file):
     docs/data/compare/variants.json      python benchmarks/speed_variants.py --out docs/data/compare/variants.json
     docs/data/compare/variants-paper-preparation.json   ... --sizes 16,64 --variants independent --preparation paper
     benchmarks/scale_precision.json      python benchmarks/scale_precision.py --rings 16,1024,8192,65536 --trials 4 ...
+    benchmarks/scale_precision_plan.json python benchmarks/scale_precision.py --plan auto --rings 8192,65536 ...
     benchmarks/iteration_cost.json       OMP_NUM_THREADS=1 ... python benchmarks/iteration_cost.py --out ...
     benchmarks/prepare_profile.json      OMP_NUM_THREADS=1 python benchmarks/prepare_profile.py --rings 1024,65536 ...
     benchmarks/calibration_budget.json   python benchmarks/calibration_budget.py --targets 8 --seeds 0,1,2 --out ...
@@ -274,6 +275,75 @@ def _outliers(records) -> str:
         "iterations out of the precision it checks, so its iterations to 9 bits can be reached while the "
         "pooled precision of all rings stays below."
     )
+
+
+def scale_plan_section() -> str:
+    d = load("benchmarks/scale_precision_plan.json")
+    rows = []
+    for r in d["records"]:
+        per, kept = r["true_bits_per_trial"], r["true_bits_planned_per_trial"]
+        reasons = "; ".join(f"{n} x {k}" for k, n in r["plan_unreachable_reasons"].items()) or "-"
+        rows.append(
+            [
+                f"{r['rings']:,}",
+                f"{r['rows']} x {r['cols']}",
+                f"{r['prepare_cpu_s']:.0f}",
+                f"{r['calibration_spectra']} / {r['calibration_bench_time_s']:.0f}",
+                "yes" if r["plan_feasible"] else "no",
+                f"{r['plan_unreachable_rings']} ({reasons})",
+                r["init_flagged_rings"],
+                f"{min(per):.2f} - {max(per):.2f}",
+                f"{min(kept):.2f} - {max(kept):.2f}",
+                f"{sum(b >= 9 for b in kept)} / {len(kept)}",
+                f(r["median_iterations_to_9bit"], "g"),
+                ", ".join(sorted(set(r["status"]))),
+            ]
+        )
+    hdr = [
+        "rings",
+        "bank",
+        "bring-up CPU s",
+        "bring-up spectra / bench s",
+        "plan finds every ring",
+        "rings the plan ruled out",
+        "rings flagged at init",
+        "true bits per trial, every ring",
+        "true bits per trial, rings the plan kept",
+        "trials >= 9 bits (kept rings)",
+        "it. to 9 bit",
+        "status",
+    ]
+    return f"""### Large dies with a channel plan
+
+    {d["command"]}
+
+The same generated banks brought up as `chil program --plan auto` does (`prepare_on(chip,
+plan="auto")`: one-ring model, ring identification a block of 512 rows at a time, channel plan, lasers
+set, initialisation from the plan; see [bring-up.md](bring-up.md)), then the default method on 4
+random targets. Precision is pooled over the rings of each trial (true weights); the rings the plan
+ruled out are reported and left out of the stop rule, and "rings the plan kept" is the precision
+over the others. The twin reads one row per sweep, so the identification's bench time is that of
+2 B + 1 sweeps of every row.
+
+{table(hdr, rows)}
+
+{_plan_against_none(d["records"])}"""
+
+
+def _plan_against_none(records) -> str:
+    plain = {r["rings"]: r for r in load("benchmarks/scale_precision.json")["records"]}
+    parts = []
+    for r in records:
+        x = plain.get(r["rings"])
+        if x is None:
+            continue
+        parts.append(
+            f"at {r['rings']:,} rings {min(r['true_bits_planned_per_trial']):.2f}-"
+            f"{max(r['true_bits_planned_per_trial']):.2f} true bits per trial with the plan against "
+            f"{x['chil-fast']['true_bits']:.2f} pooled without it ({x['init_flagged_rings']} ring(s) "
+            "the initialisation could not align at the design channels)"
+        )
+    return ("Against the same banks without a plan (the table above): " + "; ".join(parts) + ".") if parts else ""
 
 
 def iteration_section() -> str:
@@ -570,6 +640,7 @@ def main() -> None:
         variants_section(),
         compare_section(),
         scale_section(),
+        scale_plan_section(),
         iteration_section(),
         profile_section(),
         budget_section(),
