@@ -17,10 +17,9 @@ import argparse
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, program
-from chil.experiments.sweeps import _chip_params, _prepare, oracle_ring_map
-from chil.experiments.targets import random_targets
+from chil.experiments.sweeps import _chip_params, _prepare, oracle_ring_map, task_trials
 from chil.metrics import bit_precision
-from chil.twin import TwinChip, make_twin
+from chil.twin import make_twin
 
 
 def main() -> None:
@@ -47,17 +46,7 @@ def main() -> None:
     print("left-branch margin (nm)\n", np.round(plan.margin_nm, 3))
     print("identification error (pm)\n", np.round(err * 1e3).astype(int))
     print("initialisation flagged", list(init.chil.flagged_rings))
-    shape = (a.trials, n, n)
-    targets = random_targets(np.random.default_rng([a.seed, 2]), shape)
-    trial = TwinChip(
-        chip.bank,
-        np.random.default_rng(np.random.SeedSequence([a.seed + 1, 7919])),
-        batch=a.trials,
-        ambient=chip.ambient,
-    )
-    trial.start_clock_at(chip.counters.bench_time_s)
-    p0 = np.broadcast_to(init.p_mA2, shape)
-    trial.set_controls(p0)
+    trial, targets, p0 = task_trials({**task, "name": "fab_resonance_sigma_nm"}, chip, init)
     extra = {} if a.patience is None else {"patience": a.patience}
     res = program(
         trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal, plan=plan, **extra
@@ -71,7 +60,7 @@ def main() -> None:
         i, j = (int(v) for v in a.ring.split(","))
         q = np.array(res.p_mA2[a.trial])
         q[i, j] = 0.0
-        w = trial.true_weights(np.broadcast_to(q, shape))[a.trial]
+        w = trial.true_weights(np.broadcast_to(q, targets.shape))[a.trial]
         print(
             f"ring ({i},{j}) at P = 0, the row's others where trial {a.trial} left them: true weight {w[i, j]:.3f} "
             f"(target {targets[a.trial, i, j]:.3f}; row targets {np.round(targets[a.trial, i], 3).tolist()})"

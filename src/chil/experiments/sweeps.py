@@ -150,13 +150,33 @@ def oracle_ring_map(chip):
     )
 
 
+def task_trials(task: dict, chip, init):
+    """The trial chip of one sweep task (its trials in lock-step on ``chip``'s bank, at the initialisation
+    controls), its targets (trials, rows, cols) and the start controls: what :func:`run_task` programs."""
+    from chil.experiments.targets import random_targets
+    from chil.twin import TwinChip
+    from chil.twin.ambient import ConstantTemperature
+
+    shape = (task["trials"], task["rows"], task["cols"])
+    targets = random_targets(np.random.default_rng([task["seed"], 2]), shape)
+    ambient = ConstantTemperature(task["value"]) if task["name"] == "ambient_offset_K" else None
+    trial = TwinChip(
+        chip.bank,
+        np.random.default_rng(np.random.SeedSequence([task["seed"] + 1, 7919])),
+        batch=task["trials"],
+        ambient=ambient if ambient is not None else chip.ambient,
+    )
+    trial.start_clock_at(chip.counters.bench_time_s)
+    p0 = np.broadcast_to(init.p_mA2, shape)
+    trial.set_controls(p0)
+    return trial, targets, p0
+
+
 def run_task(task: dict) -> dict:
     """Fabricate, bring up and program one chip (pure function of ``task``); returns one table row."""
     from chil.control import DEFAULT_METHOD, program
-    from chil.experiments.targets import random_targets
     from chil.metrics import bit_precision
-    from chil.twin import TwinChip, make_twin
-    from chil.twin.ambient import ConstantTemperature
+    from chil.twin import make_twin
 
     row = {k: v for k, v in task.items() if k != "fixed"}
     row.update(fixed=";".join(f"{k}={v}" for k, v in sorted(task.get("fixed", {}).items())), method=DEFAULT_METHOD)
@@ -164,18 +184,7 @@ def run_task(task: dict) -> dict:
     try:
         chip = make_twin(_chip_params(task), seed=task["seed"])
         model, init, plan, cal = _prepare(chip, task.get("plan", "none"))
-        shape = (task["trials"], task["rows"], task["cols"])
-        targets = random_targets(np.random.default_rng([task["seed"], 2]), shape)
-        ambient = ConstantTemperature(task["value"]) if task["name"] == "ambient_offset_K" else None
-        trial = TwinChip(
-            chip.bank,
-            np.random.default_rng(np.random.SeedSequence([task["seed"] + 1, 7919])),
-            batch=task["trials"],
-            ambient=ambient if ambient is not None else chip.ambient,
-        )
-        trial.start_clock_at(chip.counters.bench_time_s)
-        p0 = np.broadcast_to(init.p_mA2, shape)
-        trial.set_controls(p0)
+        trial, targets, p0 = task_trials(task, chip, init)
         res = program(
             trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal, plan=plan
         )
