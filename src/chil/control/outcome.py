@@ -94,8 +94,8 @@ def run_result(
         n_rings=int(np.prod(res.target.shape[-2:])),
         missed=np.sum(np.abs(res.weights - res.target) > monitor.config.unreached_error, axis=(-2, -1)),
     )
-    _flag_ruled_out(res, flagged, healthy, ruled_out, monitor.config.unreached_error)
-    missed_ruled_out = _missed_ruled_out(res, ruled_out, monitor.config.unreached_error) & (status != Status.FAULT)
+    missed_ruled_out = _flag_ruled_out(res, flagged, healthy, ruled_out, monitor.config.unreached_error)
+    missed_ruled_out &= status != Status.FAULT
     status = set_status(status, missed_ruled_out, Status.INFEASIBLE)
     _flag_missed(res, flagged, healthy, monitor.config.unreached_error)
     ts = tuple(status.ravel())
@@ -134,20 +134,14 @@ def _label(
     return set_status(status, (n_hw > 0) & (n_hw >= n_inf) & ~chip_wide, Status.FAULT)
 
 
-def _missed_ruled_out(res: ProgramResult, ruled_out: frozenset, error: float) -> np.ndarray:
-    """(trials,) True where a ring the channel plan ruled out ended more than ``error`` from its target."""
+def _flag_ruled_out(res: ProgramResult, flagged: dict, healthy, ruled_out: frozenset, error: float) -> np.ndarray:
+    """Name the rings the channel plan ruled out that missed their targets by more than ``error`` and leave
+    them out of the healthy rings (the precision over the others is ``bits_healthy``); returns (trials,)
+    True where one did."""
     miss = np.abs(res.weights - res.target) > error
     hit = np.zeros(miss.shape[:-2], bool)
     for ring in ruled_out:
         hit = hit | miss[(..., *ring)]
-    return hit
-
-
-def _flag_ruled_out(res: ProgramResult, flagged: dict, healthy, ruled_out: frozenset, error: float) -> None:
-    """Name the rings the channel plan ruled out that missed their targets and leave them out of the healthy
-    rings (the precision over the others is ``bits_healthy``)."""
-    miss = np.abs(res.weights - res.target) > error
-    for ring in ruled_out:
         for idx in np.argwhere(miss[(..., *ring)]):
             full = (*(int(i) for i in np.atleast_1d(idx)[: miss.ndim - 2]), *ring)
             flagged.setdefault(
@@ -156,6 +150,7 @@ def _flag_ruled_out(res: ProgramResult, flagged: dict, healthy, ruled_out: froze
                 f"{abs(res.weights[full] - res.target[full]):.3g}",
             )
             healthy[full] = False
+    return hit
 
 
 def _flag_missed(res: ProgramResult, flagged: dict, healthy, error: float) -> None:

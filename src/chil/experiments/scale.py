@@ -17,6 +17,7 @@ generated bank (``compare.compare_params``) from a cold chip, with the cost of p
 
 from __future__ import annotations
 
+import re
 import time
 import tracemalloc
 
@@ -186,7 +187,7 @@ def scale_precision_planned(
     kept = np.asarray(plan.reachable, bool)
     reasons: dict[str, int] = {}
     for r in plan.feasibility().unreachable:
-        key = r.reason.split(";")[0].split(":")[0]
+        key = re.sub(r"-?\d+(\.\d+)?", "#", r.reason.split(";")[0])  # one kind of reason, numbers left out
         reasons[key] = reasons.get(key, 0) + 1
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     t0 = time.process_time()
