@@ -15,12 +15,12 @@ per reading). Pipelines:
   readings) and ``initialise``;
 * ``prototype``: the readings model, then the PROTOTYPE initialisation below, which reuses the
   model's cold sweep: P = (laser - lambda0) / gamma, ONE sweep at those controls, the crosstalk and
-  the rings' tuning efficiencies fitted to the resonance shifts it shows (``chil.control.coupling``),
+  the rings' tuning efficiencies fitted to the resonance shifts it shows (``chil.control.methods.chil_fast.coupling``),
   a coupled correction step, then the W = 0 alignment by readings (the paper's rule), and no
   aligned-spectra sweep at the end (a diagnostic, not needed to program);
 * ``prototype+coupling``: the same, and the crosstalk the initialisation measured is handed to the
   default method (``prior_coupling``), so that its first step already compensates it;
-* ``default``: what ``chil program`` runs now, :func:`chil.control.preparation.prepare_chip` (one cold
+* ``default``: what ``chil program`` runs now, :func:`chil.control.bringup.preparation.prepare_chip` (one cold
   sweep for the model and the initialisation, readings instead of spectral rounds where a reading
   shows the rings near their lasers, no aligned-spectra sweep).
 
@@ -28,7 +28,7 @@ Each on the twin with one row per sweep (the paper's ASE + OSA, ``spectrum_rows_
 with every row in one sweep (a swept laser and a multiport meter, ``spectrum_rows_per_sweep=4``), on
 the independent chip, and (``--virtual-bench``) over PyVISA on the virtual bench of
 examples/paper-bench.toml, where bench time is the wall time spent in interface calls. The prototype
-lives here, not in ``chil.control.initialise`` (owned by the bring-up work); docs/performance.md lists
+lives here, not in ``chil.control.bringup.initialise`` (owned by the bring-up work); docs/performance.md lists
 what the initialisation would have to change.
 """
 
@@ -44,15 +44,15 @@ import numpy as np
 
 from chil.chip import Counters
 from chil.control import build_model, initialise, program
-from chil.control.chil import ChilOptimizer
-from chil.control.coupled import CoupledChil
-from chil.control.coupling import fit_coupling, gain_sums, ring_gains, solve_coupled
+from chil.control.bringup.initialise import InitResult, assign_resonances
+from chil.control.bringup.preparation import prepare_chip
 from chil.control.driver import drive
-from chil.control.initialise import InitResult, assign_resonances
-from chil.control.lineshape import scan_grid
-from chil.control.model import cold_spectra
-from chil.control.preparation import prepare_chip
-from chil.control.spectra import dip_widths_nm, find_dips
+from chil.control.methods.chil import Chil
+from chil.control.methods.chil_fast.chil_fast import ChilFast
+from chil.control.methods.chil_fast.coupling import fit_coupling, gain_sums, ring_gains, solve_coupled
+from chil.control.model.build import cold_spectra
+from chil.control.model.lineshape import scan_grid
+from chil.control.model.spectra import dip_widths_nm, find_dips
 from chil.control.stop import StopRule
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
@@ -88,9 +88,9 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
     p2 = chip.limits.clip(p1 + solve_coupled(lasers - lam1, gains, coupling, tol=1e-6))
     target = np.zeros(chip.control_shape)
     method = (
-        ChilOptimizer(model, target, chip.limits)
+        Chil(model, target, chip.limits)
         if align == "chil"
-        else CoupledChil(model, target, chip.limits, channels_nm=lasers)
+        else ChilFast(model, target, chip.limits, channels_nm=lasers)
     )
     align = drive(
         chip, method, target, model=model, p0_mA2=p2, stop=StopRule(max_iterations=max_iterations, patience=6)
@@ -168,7 +168,7 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
 
 
 def _run_default(chip, targets, true_weights) -> dict:
-    """What ``chil program`` runs: :func:`chil.control.preparation.prepare_chip` (the fast preparation)."""
+    """What ``chil program`` runs: :func:`chil.control.bringup.preparation.prepare_chip` (the fast preparation)."""
     model, init, cost = prepare_chip(chip)
     prog = _program_targets(chip, model, init.p_mA2, targets, true_weights)
     out = {

@@ -31,17 +31,17 @@ from chil.records import atomic_write_json  # noqa: E402
 
 #: (label, file suffix, function name) of the calls whose cumulative time is reported.
 PARTS = (
-    ("twin spectra", "twin/chip.py", "read_spectrum"),
-    ("twin spectra (multi-row)", "twin/chip.py", "read_spectra"),
-    ("twin readings", "twin/chip.py", "measure"),
-    ("dip finding", "control/spectra.py", "find_dips"),
-    ("dip tracking", "control/initialise.py", "_track"),
-    ("resonance assignment", "control/initialise.py", "assign_resonances"),
+    ("twin spectra", "twin/twin_chip.py", "read_spectrum"),
+    ("twin spectra (multi-row)", "twin/twin_chip.py", "read_spectra"),
+    ("twin readings", "twin/twin_chip.py", "measure"),
+    ("dip finding", "control/model/spectra.py", "find_dips"),
+    ("dip tracking", "control/bringup/initialise.py", "_track"),
+    ("resonance assignment", "control/bringup/initialise.py", "assign_resonances"),
     ("W = 0 alignment (drive)", "control/driver.py", "drive"),
-    ("paper rule steps", "control/chil.py", "tell"),
+    ("paper rule steps", "control/methods/chil.py", "tell"),
     ("health checks", "control/monitor.py", "observe"),
-    ("crosstalk fit", "control/coupling.py", "fit_coupling"),
-    ("tuning curve (readings model)", "control/tuning_curve.py", "tuning_curve"),
+    ("crosstalk fit", "control/methods/chil_fast/coupling.py", "fit_coupling"),
+    ("tuning curve (readings model)", "control/model/tuning_curve.py", "tuning_curve"),
 )
 
 
@@ -65,7 +65,7 @@ def profile(label: str, fn) -> dict:
 
 def today(rows, cols, procedure="readings"):
     from chil.control import build_model, initialise
-    from chil.control.initialise import initialise_tracked
+    from chil.control.bringup.initialise import initialise_tracked
     from chil.experiments.compare import compare_params
     from chil.twin import make_twin
 
@@ -96,7 +96,7 @@ def prototype(rows, cols):
     from calibration_budget import prototype_initialise
 
     from chil.control import build_model
-    from chil.control.model import cold_spectra
+    from chil.control.model.build import cold_spectra
     from chil.experiments.compare import compare_params
     from chil.twin import make_twin
 
@@ -124,7 +124,7 @@ if __name__ == "__main__":
     ap.add_argument("--rings", default="1024,65536")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
-    from chil.control.spectra import find_dips
+    from chil.control.model.spectra import find_dips
 
     find_dips([0.0, 1.0, 2.0], [1.0, 0.5, 1.0])  # import scipy.signal before timing anything
     records = []

@@ -7,7 +7,7 @@ Methods: the paper's rule (``chil``), the line-shape method that was the default
 Jacobian (``chil-lineshape``) and the default (``chil-fast``), on the same chip, targets and noise seed.
 Chips: the bank of ``chil compare`` at each size (16 = paper-4x4, 64 = ``generated_bank(8, 8)``,
 1 024 = ``generated_bank(64, 16, **LARGE_DIE)``), prepared as ``chil program`` prepares a cold chip
-(:func:`chil.control.preparation.prepare_chip`), and the same bank with other physics:
+(:func:`chil.control.bringup.preparation.prepare_chip`), and the same bank with other physics:
 
 * ``xt-shape``: another crosstalk kernel (a stronger, longer short-range term and a weaker floor):
   ``crosstalk_short_fraction=0.045, crosstalk_short_length_um=45, crosstalk_floor_fraction=0.003,
@@ -38,7 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from chil.control import program  # noqa: E402
-from chil.control.preparation import prepare_chip  # noqa: E402
+from chil.control.bringup.preparation import prepare_chip  # noqa: E402
 from chil.experiments.compare import SIZES, compare_params  # noqa: E402
 from chil.experiments.pipeline import Prepared, run_trials, true_bits  # noqa: E402
 from chil.experiments.targets import random_targets  # noqa: E402

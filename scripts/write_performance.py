@@ -194,7 +194,7 @@ def compare_section() -> str:
     return """## Every method side by side: `chil compare`
 
 One fabricated chip per size, characterised and initialised once the way `chil program` prepares a
-cold chip (`chil.control.preparation.prepare_chip`: the fast preparation on paper-4x4 and on its 2-ring
+cold chip (`chil.control.bringup.preparation.prepare_chip`: the fast preparation on paper-4x4 and on its 2-ring
 cut, the tracked initialisation on generated banks: 64 = `generated_bank(8, 8)`, 1 024 = `generated_bank(64, 16, **LARGE_DIE)`); every
 registered method then programs the same random targets from it and stops at 9 measured bits
 (or by its own patience). "readings" = power-meter readings of the programming run; "with calib."
@@ -363,7 +363,7 @@ def iteration_section() -> str:
         ]
         for r in d["records"]
     ]
-    from chil.control.coupled import MEMORY
+    from chil.control.methods.chil_fast.chil_fast import MEMORY
 
     fast = [r for r in d["records"] if r["method"] == "chil-fast"][-1]
     return f"""## One iteration at scale: CPU and memory
@@ -542,7 +542,7 @@ def notes_section() -> str:
     b["proto_rest"] = proto["model_cpu_s"] + proto["init_cpu_s"] - twin_sweeps
     return f"""## How chil-fast reaches 9 bits in three iterations
 
-`chil-fast` (`control/coupled.py`, with `control/coupling.py` and `control/rowshape.py`) keeps ChiL's
+`chil-fast` (`control/methods/chil_fast/chil_fast.py`, with `control/methods/chil_fast/coupling.py` and `control/methods/chil_fast/rowshape.py`) keeps ChiL's
 principle, one shared one-ring model and every ring updated at once from the identity readings, and
 uses more of what each reading says:
 
@@ -578,7 +578,7 @@ crosstalk fit.
 ## The preparation `chil program` runs, and the 5 s goal
 
 `chil program`, `chil demo`, `chil track`, the bench path and `prepare_on` prepare a cold chip with
-`chil.control.preparation.prepare_chip` (the `default` pipeline of the calibration table); the paper's
+`chil.control.bringup.preparation.prepare_chip` (the `default` pipeline of the calibration table); the paper's
 figures keep the paper's preparation. What it does, from the measurements of the prototype pipelines:
 
 1. **The model's cold sweep is the initialisation's**: one spectrum per row, taken once.

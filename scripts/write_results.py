@@ -94,7 +94,7 @@ eta = 0.5, and so does chil. The twin's reading noise is white per reading (cali
 matches the paper's 9.4 bit at 2 rings), so it enters every secant of eq. 1 near the floor;
 the paper's limit is attributed to slow input-power and polarisation fluctuation, which leaves
 consecutive readings correlated and the secants cleaner. The rule itself follows eqs. 1-2 and
-Supplementary 6 (`chil.control.chil`); nothing was changed to meet the number, so Fig. 2's
+Supplementary 6 (`chil.control.methods.chil`); nothing was changed to meet the number, so Fig. 2's
 other numbers (LUT and ChiL precisions above) are those of the calibrated twin.
 """
     )

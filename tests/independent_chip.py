@@ -251,7 +251,7 @@ def run_pipeline(chip, *, plan: bool, trials: int = 6, seed: int = 0) -> dict:
     """One-ring model -> (ring identification + channel plan) -> initialisation -> default programming.
 
     ``plan=False`` is the pipeline without bring-up (dips assigned to rings by order, lasers as they
-    are); ``plan=True`` is :func:`chil.control.bringup.bring_up`. ``chip`` needs ``for_trials`` (this
+    are); ``plan=True`` is :func:`chil.control.bringup.bring_up.bring_up`. ``chip`` needs ``for_trials`` (this
     model) or is a twin. Returns true bits pooled over ``trials`` random targets, the plan (or None),
     the initialisation and the method.
     """

@@ -67,7 +67,7 @@ def test_progress_is_flushed_while_running(tmp_path, paper_prepared):
 
 
 def test_interrupted_fig2_resumes_to_the_same_result(tmp_path):
-    from chil.experiments.fig2 import Fig2Config, run_fig2
+    from chil.experiments.figures.fig2 import Fig2Config, run_fig2
 
     cfg = Fig2Config(seed=4, n_targets=3, repeats=1, grid=2, two_ring_repeats=1, k_lut=10, max_iterations=8)
     full = run_fig2(tmp_path / "full", config=cfg)

@@ -33,7 +33,7 @@ __all__ = [
     "program_callback",
 ]
 
-#: Schema tag of run.json (also used by experiments/fig2.py).
+#: Schema tag of run.json (also used by experiments/figures/fig2.py).
 RUN_SCHEMA = "chil.run/1"
 
 

@@ -112,7 +112,7 @@ def test_error_metrics():
 def test_chip_eigen_solver_beats_paper_on_first_pair(paper_prepared):
     """A small Fig. 4 run on the paper twin: every product on the chip."""
     from chil.apps.mvm import measure_range
-    from chil.experiments.fig4 import PAPER, solve_size
+    from chil.experiments.figures.fig4 import PAPER, solve_size
     from chil.experiments.pipeline import trial_chip
 
     prep = paper_prepared
@@ -168,7 +168,7 @@ def test_cli_reproduce_fig4_writes_record(tmp_path):
 def test_fit_scaling_halves_the_eigenvalue_error_of_non_negative_matrices(paper_prepared):
     """Same matrices, chip and noise; 'fit' maps [min A, max A] onto the whole transmission window."""
     from chil.apps.mvm import measure_range
-    from chil.experiments.fig4 import solve_size
+    from chil.experiments.figures.fig4 import solve_size
     from chil.experiments.pipeline import trial_chip
 
     prep = paper_prepared
@@ -249,7 +249,7 @@ def test_partial_decomposition_finds_the_first_pairs(rng):
 
 
 def test_limits_study_records_each_variant_with_the_bank_part_of_the_error(tmp_path):
-    from chil.experiments.fig4_limits import VARIANTS, run_fig4_limits
+    from chil.experiments.figures.fig4_limits import VARIANTS, run_fig4_limits
 
     variants = {k: VARIANTS[k] for k in ("fit, adaptive (default)", "paper, no temperature wander")}
     rec = run_fig4_limits(out=tmp_path, n_matrices=3, n_average=10, variants=variants)

@@ -114,7 +114,7 @@ def test_cli_reproduce_fig5_small_run(tmp_path):
 
 
 def test_logit_margin_is_top_minus_runner_up():
-    from chil.experiments.fig5 import _margins
+    from chil.experiments.figures.fig5 import _margins
 
     np.testing.assert_allclose(_margins(np.array([[0.0, 3.0, 1.0], [2.0, 2.0, -1.0]])), [2.0, 0.0])
 
@@ -147,7 +147,7 @@ def _certified_run(trained, near_ties, prep, *, ramp=0.0, seed=51):
     from chil.apps.bounds import NetworkHead
     from chil.apps.certified import certified_inference
     from chil.apps.mvm import measure_range
-    from chil.experiments.fig5 import LinearRamp
+    from chil.experiments.figures.fig5 import LinearRamp
     from chil.experiments.pipeline import trial_chip
     from chil.twin import TwinChip
 
@@ -201,7 +201,7 @@ def test_certified_inference_under_a_ramp_measures_the_drift_and_keeps_remeasure
 
 
 def test_fig5_split_needs_the_idx_files(tmp_path):
-    from chil.experiments.fig5 import load_data
+    from chil.experiments.figures.fig5 import load_data
 
     with pytest.raises(ValueError, match="mnist_dir"):
         load_data(split="all")

@@ -7,7 +7,7 @@ import numpy as np
 from click.testing import CliRunner
 
 from chil.cli.main import cli
-from chil.control.plan import ChannelPlan
+from chil.control.bringup.plan.make_plan import ChannelPlan
 
 SPREAD = ["--param", "fab_resonance_sigma_nm=0.5", "--param", "spectrum_rows_per_sweep=4", "--seed", "2"]
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper-bench.toml"

@@ -10,8 +10,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
 
 from benchfiles import EXAMPLE  # noqa: E402
 
+from chil.cli.chips import REPORT_KEYS  # noqa: E402
 from chil.cli.main import cli  # noqa: E402
-from chil.cli.session import REPORT_KEYS  # noqa: E402
 
 
 def test_a_heater_fault_on_the_bench_exits_4_with_a_message(tmp_path, monkeypatch):

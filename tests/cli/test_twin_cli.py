@@ -16,7 +16,7 @@ def test_program_json_has_the_documented_fields():
     r = run("program", "--seed", "2", "--json")
     assert r.exit_code == 0, r.output
     out = json.loads(r.output)
-    from chil.cli.session import REPORT_KEYS
+    from chil.cli.chips import REPORT_KEYS
     from chil.control import DEFAULT_METHOD
 
     assert tuple(out) == REPORT_KEYS

@@ -5,8 +5,8 @@ import pytest
 
 import catalogue
 from chil.control import build_lut
-from chil.experiments.fig3 import chil_at_offset, lut_at_offset, recovery
-from chil.experiments.figs3 import phases, run_figs3
+from chil.experiments.figures.fig3 import chil_at_offset, lut_at_offset, recovery
+from chil.experiments.figures.figs3 import phases, run_figs3
 from chil.experiments.targets import random_targets
 from chil.twin.ambient import (
     ConstantTemperature,

@@ -25,10 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from chil.apps.bounds import Certificate, NetworkHead, logit_bounds, patch_weights, predicted_slack, reading_noise
+from chil.apps.pnn import ConvRun, PhotonicConv, patches
 from chil.chip import Counters
-
-from .bounds import Certificate, NetworkHead, logit_bounds, patch_weights, predicted_slack, reading_noise
-from .pnn import ConvRun, PhotonicConv, patches
 
 __all__ = ["Round", "CertifiedRun", "certified_inference"]
 

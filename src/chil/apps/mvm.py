@@ -33,14 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from chil.chip import Chip, Counters
-from chil.control import DEFAULT_METHOD, program, tracking
-from chil.control.model import OneRingModel
-from chil.control.result import ProgramResult
-from chil.control.weights import read_weights
-from chil.metrics import bit_precision
-
-from .mvm_scaling import (
+from chil.apps.mvm_scaling import (
     TransmissionRange,
     linear_scaling,
     measure_range,
@@ -49,6 +42,13 @@ from .mvm_scaling import (
     tile_slices,
     to_transmission,
 )
+from chil.chip import Chip, Counters
+from chil.control import DEFAULT_METHOD, program
+from chil.control.model.one_ring import OneRingModel
+from chil.control.result import ProgramResult
+from chil.control.tracking.track import correct
+from chil.control.weights import read_weights
+from chil.metrics import bit_precision
 
 __all__ = [
     "TransmissionRange",
@@ -260,7 +260,7 @@ class PhotonicMatrix:
 
         For a bank in use between its programming and a product that must be exact (e.g. the
         eigen-solver's Rayleigh quotient): the steps start with the one-ring model's slope at the
-        measured weights (:func:`chil.control.tracking.correct`), so three are enough to take out
+        measured weights (:func:`chil.control.tracking.track.correct`), so three are enough to take out
         the drift of a few seconds. Readings are averaged ``n_average`` times (default: the
         programming's). Returns the cost.
         """
@@ -268,7 +268,7 @@ class PhotonicMatrix:
         n_avg = self.program_average if n_average is None else n_average
         for i, tile in enumerate(self.tiles):
             self._use_tile(i)
-            c = tracking.correct(
+            c = correct(
                 self.chip,
                 tile.target,
                 model,

@@ -9,7 +9,7 @@ import numpy as np
 
 from chil.chip import Chip, Counters
 from chil.control import DEFAULT_METHOD, program
-from chil.control.model import OneRingModel
+from chil.control.model.one_ring import OneRingModel
 
 
 def linear_scaling(*, t_min: float, t_max: float) -> tuple[float, float]:

@@ -21,10 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chil.apps.mvm import PhotonicMatrix
 from chil.chip import Counters
 from chil.control import DEFAULT_METHOD
-
-from .mvm import PhotonicMatrix
 
 __all__ = [
     "build_network",

@@ -10,9 +10,9 @@
   (``chil bench-check``).
 """
 
-from .chip import BenchChip
-from .config import BenchConfig, ChannelRef, with_wavelengths
-from .drivers import (
+from chil.bench.bench_chip import BenchChip
+from chil.bench.config import BenchConfig, ChannelRef, with_wavelengths
+from chil.bench.drivers import (
     N7776C,
     Keithley2400Heater,
     Keithley2600B,
@@ -23,8 +23,8 @@ from .drivers import (
     QontrolQ8,
     ThorlabsPM100,
 )
-from .errors import BenchInterrupted, HeaterFault, InstrumentError, OverRangeError
-from .parse import load_bench, parse_bench
+from chil.bench.errors import BenchInterrupted, HeaterFault, InstrumentError, OverRangeError
+from chil.bench.parse import load_bench, parse_bench
 
 __all__ = [
     "BenchChip",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .session import RECORD_SCHEMA, now_utc
+from chil.bench.signals import RECORD_SCHEMA, now_utc
 
 __all__ = ["close_actions", "run_record"]
 
@@ -31,7 +31,7 @@ def close_actions(chip, status: str) -> str:
 
 
 def run_record(chip, status: str = "running", error: str | None = None, stats: dict | None = None) -> dict:
-    """The run record of a :class:`chil.bench.chip.BenchChip` (schema ``RECORD_SCHEMA``)."""
+    """The run record of a :class:`chil.bench.bench_chip.BenchChip` (schema ``RECORD_SCHEMA``)."""
     i_mA = chip.heater_currents_mA()
     return {
         "schema": RECORD_SCHEMA,

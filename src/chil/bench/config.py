@@ -26,9 +26,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from chil.bench.drivers import DRIVERS, DriverInfo
 from chil.chip import LaserTuning
-
-from .drivers import DRIVERS, DriverInfo
 
 __all__ = [
     "BenchConfig",

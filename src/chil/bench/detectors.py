@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .adapters import ensure_timeout
-from .drivers.heater import raise_errors
-from .drivers.meter import check_power
-from .errors import InstrumentError
+from chil.bench.adapters import ensure_timeout
+from chil.bench.drivers.heater import raise_errors
+from chil.bench.drivers.meter import check_power
+from chil.bench.errors import InstrumentError
 
 __all__ = ["Detectors"]
 

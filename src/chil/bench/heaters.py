@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from .drivers.heater import raise_errors
-from .errors import HeaterFault, InstrumentError
+from chil.bench.drivers.heater import raise_errors
+from chil.bench.errors import HeaterFault, InstrumentError
 
 __all__ = ["HeaterBank"]
 

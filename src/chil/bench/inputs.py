@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .drivers.heater import raise_errors
+from chil.bench.drivers.heater import raise_errors
 
 __all__ = ["Inputs"]
 

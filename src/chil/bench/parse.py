@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import BenchConfig, ChannelRef, InputSpec, InstrumentSpec
-from .drivers import DRIVERS
-from .drivers.meter import RANGES_DBM
-from .fields import Where
+from chil.bench.config import BenchConfig, ChannelRef, InputSpec, InstrumentSpec
+from chil.bench.drivers import DRIVERS
+from chil.bench.drivers.meter import RANGES_DBM
+from chil.bench.fields import Where
 
 __all__ = ["parse", "load_bench", "parse_bench", "FAULT_KINDS"]
 

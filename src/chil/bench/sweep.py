@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from .adapters import ensure_timeout
-from .errors import InstrumentError
+from chil.bench.adapters import ensure_timeout
+from chil.bench.errors import InstrumentError
 
 __all__ = ["sweep_speed", "laser_sweep", "stepped_sweep"]
 

@@ -32,8 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from .config import BenchConfig, ChannelRef
-from .emulators import EMULATORS
+from chil.bench.config import BenchConfig, ChannelRef
+from chil.bench.emulators import EMULATORS
 
 __all__ = ["VirtualBench", "virtual_twin"]
 
@@ -296,7 +296,7 @@ class VirtualBench:
 
 def __getattr__(name):  # the server lives in its own module; keep the old import path working
     if name == "VirtualBenchServer":
-        from .server import VirtualBenchServer
+        from chil.bench.server import VirtualBenchServer
 
         return VirtualBenchServer
     raise AttributeError(name)

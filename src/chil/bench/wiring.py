@@ -22,8 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from chil.control.lineshape import scan_grid
-from chil.control.spectra import find_dips
+from chil.control.model.lineshape import scan_grid
+from chil.control.model.spectra import find_dips
 
 __all__ = ["map_wiring", "WiringReport", "RingResponse"]
 

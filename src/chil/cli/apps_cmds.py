@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .common import build_params, handle_errors
+from chil.cli.common import build_params, handle_errors
 
 
 def _command_line() -> str:
@@ -90,7 +90,7 @@ def fig4_cmd(
     out, quick, seed, n_average, entries, sizes, matrices, correct_steps, scaling, averaging, pairs, method, params
 ):
     """Eigenvectors/eigenvalues of random symmetric matrices by power iteration on the bank (Fig. 4)."""
-    from chil.experiments.fig4 import FULL_SIZES, PAPER, QUICK_SIZES, run_fig4
+    from chil.experiments.figures.fig4 import FULL_SIZES, PAPER, QUICK_SIZES, run_fig4
 
     try:
         low, high = (float(v) for v in entries.split(","))
@@ -155,7 +155,7 @@ def fig4_cmd(
 @handle_errors
 def fig4_limits_cmd(out, matrices, seed, method):
     """What limits the 4 x 4 eigenvalue error: scaling, averaging, correction steps, temperature wander."""
-    from chil.experiments.fig4_limits import run_fig4_limits
+    from chil.experiments.figures.fig4_limits import run_fig4_limits
 
     rec = run_fig4_limits(out=Path(out), n_matrices=matrices, seed=seed, method=method, command=_command_line())
     click.echo(
@@ -243,7 +243,7 @@ def fig5_cmd(
     params,
 ):
     """MNIST photonic neural network: convolution on the bank, FC layers digital, certified predictions (Fig. 5)."""
-    from chil.experiments.fig5 import run_fig5
+    from chil.experiments.figures.fig5 import run_fig5
 
     if download_url:
         from chil.apps.mnist import download

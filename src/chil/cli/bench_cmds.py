@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .common import EXIT_BAD_INPUT, EXIT_HARDWARE, handle_errors
+from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, handle_errors
 
 
 def register(cli):

@@ -1,6 +1,6 @@
 """Commands that run on a chip, the built-in twin or a lab bench (``--bench FILE``): calibrate, program, demo.
 
-Each gets its chip from :func:`chil.cli.session.open_chip` and then runs the same code on it,
+Each gets its chip from :func:`chil.cli.chips.open_chip` and then runs the same code on it,
 so options, JSON keys, records and exit codes are the same on the twin and on the bench.
 """
 
@@ -12,7 +12,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .common import (
+from chil.cli.chips import cpu_timer, open_chip, program_report
+from chil.cli.common import (
     EXIT_HARDWARE,
     bench_options,
     chip_options,
@@ -22,7 +23,6 @@ from .common import (
     load_target,
     method_option,
 )
-from .session import cpu_timer, open_chip, program_report
 
 
 def register(cli):

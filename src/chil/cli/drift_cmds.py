@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .common import bench_options, chip_options, handle_errors, method_option
-from .session import open_chip
+from chil.cli.chips import open_chip
+from chil.cli.common import bench_options, chip_options, handle_errors, method_option
 
 
 def register(cli):
@@ -25,8 +25,8 @@ def register(cli):
 @handle_errors
 def fig3_cmd(out, quick, seed, no_fault_detection):
     """Fig. 3: tuning curves, precision vs temperature (ChiL, LUT), +-5 degC sweep, recovery."""
-    from chil.experiments.fig3 import Fig3Config, run_fig3
-    from chil.experiments.fig3_plots import markdown_tables, plot_fig3
+    from chil.experiments.figures.fig3 import Fig3Config, run_fig3
+    from chil.experiments.figures.fig3_plots import markdown_tables, plot_fig3
     from chil.records import atomic_write_json, atomic_write_text
 
     opts = (("health", False),) if no_fault_detection else ()
@@ -54,7 +54,7 @@ def fig3_cmd(out, quick, seed, no_fault_detection):
 @handle_errors
 def figs3_cmd(out, seed, delta_T, target):
     """Fig. S3: right-branch switch of one ring at +2 degC, target 0.9367 (three phases)."""
-    from chil.experiments.figs3 import plot_figs3, run_figs3
+    from chil.experiments.figures.figs3 import plot_figs3, run_figs3
     from chil.records import atomic_write_json
 
     rec = run_figs3(seed=seed, delta_T_C=delta_T, target=target)
@@ -122,7 +122,7 @@ def track_cmd(
 ):
     """Keep a programmed bank on target while its temperature drifts; plot precision (and, on the twin,
     the true precision and temperature) against bench time."""
-    from chil.control.tracking import TrackingConfig
+    from chil.control.tracking.track import TrackingConfig
     from chil.experiments.tracking_run import plot_tracking, run_tracking
     from chil.records import atomic_write_json
     from chil.twin.ambient import parse_profile

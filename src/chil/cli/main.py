@@ -12,7 +12,7 @@ import sys
 
 import click
 
-from . import common
+from chil.cli import common
 
 #: Modules under chil.cli that add commands; each defines register(cli).
 COMMAND_MODULES = [

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import build_params, chip_options, handle_errors
+from chil.cli.common import build_params, chip_options, handle_errors
 
 
 def register(cli):

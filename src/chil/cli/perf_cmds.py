@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .common import handle_errors
+from chil.cli.common import handle_errors
 
 
 def register(cli):
@@ -113,7 +113,7 @@ def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
 @handle_errors
 def table1_cmd(trials, seed, out_dir):
     """Table 1 on the twin: precision x scale, measured calibration cost, temperature robustness (paper-4x4)."""
-    from chil.experiments.table1 import table1_rows
+    from chil.experiments.figures.table1 import table1_rows
 
     rows = table1_rows(trials=trials, seed=seed)
     click.echo(

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, handle_errors
+from chil.cli.common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, handle_errors
 
 
 def register(cli):
@@ -100,11 +100,10 @@ def plan_cmd(
     other resonance order sits on a channel. Exit code 3 when no plan makes every ring reachable (the
     report names the rings and the weights each can still reach), 4 on a hardware fault.
     """
-    from chil.control.plan import make_plan
+    from chil.cli.bench_cmds import hardware_errors
+    from chil.cli.chips import open_chip
+    from chil.control.bringup.plan.make_plan import make_plan
     from chil.files import atomic_write_text
-
-    from .bench_cmds import hardware_errors
-    from .session import open_chip
 
     target = _target_range(target_range)
     with (

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import handle_errors
+from chil.cli.common import handle_errors
 
 
 def register(cli):
@@ -12,7 +12,7 @@ def register(cli):
 
 
 def _resume_fig2(folder, config: dict) -> None:
-    from chil.experiments.fig2 import Fig2Config, run_fig2
+    from chil.experiments.figures.fig2 import Fig2Config, run_fig2
 
     cfg = Fig2Config(**{**config, "params": tuple(config.get("params", ()))})
     run_fig2(folder, config=cfg, resume=True)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import echo_json, handle_errors, method_option
+from chil.cli.common import echo_json, handle_errors, method_option
 
 
 def register(cli):

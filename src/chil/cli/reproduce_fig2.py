@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .common import echo_json, handle_errors
+from chil.cli.common import echo_json, handle_errors
 
 
 def register(cli):
@@ -24,7 +24,7 @@ def fig2_cmd(out, quick, seed, resume, params, as_json):
     from rich.console import Console
     from rich.table import Table
 
-    from chil.experiments.fig2 import Fig2Config, run_fig2
+    from chil.experiments.figures.fig2 import Fig2Config, run_fig2
 
     console = Console(stderr=as_json)
     cfg = Fig2Config.quick(seed, tuple(params)) if quick else Fig2Config(seed=seed, params=tuple(params))

@@ -7,7 +7,7 @@ import sys
 
 import click
 
-from .common import handle_errors
+from chil.cli.common import handle_errors
 
 
 def register(cli):

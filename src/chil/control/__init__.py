@@ -4,24 +4,25 @@
 ``registry.METHODS`` lists the methods, ``DEFAULT_METHOD`` is what users get.
 """
 
-from .chil import ChilOptimizer, ChilState
-from .driver import RunState, drive, safe_on_error
-from .fast import FastChil
-from .initialise import InitResult, initialise
-from .lut import LookupTable, build_lut
-from .method import Ask, StartHint
-from .model import OneRingModel, build_model
-from .monitor import HealthConfig
-from .program import checked_target, program
-from .registry import DEFAULT_METHOD, METHODS, get_method
-from .result import History, ProgramResult, Status
-from .stop import StopRule
-from .weights import read_weights
+from chil.control.bringup.initialise import InitResult, initialise
+from chil.control.driver import RunState, drive, safe_on_error
+from chil.control.method import Ask, StartHint
+from chil.control.methods.chil import Chil, ChilState
+from chil.control.methods.chil_lineshape import ChilLineshape
+from chil.control.methods.lut import LookupTable, build_lut
+from chil.control.model.build import build_model
+from chil.control.model.one_ring import OneRingModel
+from chil.control.monitor import HealthConfig
+from chil.control.program import checked_target, program
+from chil.control.registry import DEFAULT_METHOD, METHODS, get_method
+from chil.control.result import History, ProgramResult, Status
+from chil.control.stop import StopRule
+from chil.control.weights import read_weights
 
 __all__ = [
-    "ChilOptimizer",
+    "Chil",
     "ChilState",
-    "FastChil",
+    "ChilLineshape",
     "RunState",
     "drive",
     "safe_on_error",

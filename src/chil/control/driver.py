@@ -26,16 +26,15 @@ from typing import Any
 import numpy as np
 
 from chil.chip import Chip, Counters
-
-from . import health
-from .messages import compose_message
-from .method import Method, StartHint, select_trials
-from .model import OneRingModel
-from .monitor import HealthConfig, HealthMonitor
-from .outcome import run_result
-from .result import ProgramResult, Status
-from .stop import StopRule, set_status, stop_status
-from .weights import read_weights
+from chil.control import health
+from chil.control.messages import compose_message
+from chil.control.method import Method, StartHint, select_trials
+from chil.control.model.one_ring import OneRingModel
+from chil.control.monitor import HealthConfig, HealthMonitor
+from chil.control.outcome import run_result
+from chil.control.result import ProgramResult, Status
+from chil.control.stop import StopRule, set_status, stop_status
+from chil.control.weights import read_weights
 
 __all__ = ["drive", "RunState", "safe_on_error"]
 

@@ -30,10 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from chil.chip import ChipLimits
-
-from .lineshape import LineShape
-from .model import OneRingModel
-from .result import ProgramResult
+from chil.control.model.lineshape import LineShape
+from chil.control.model.one_ring import OneRingModel
+from chil.control.result import ProgramResult
 
 __all__ = ["Reason", "RingDiagnosis", "FeasibilityReport", "diagnose", "line_width_nm"]
 

@@ -31,8 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from chil.chip import ChipLimits
-
-from . import health
+from chil.control import health
 
 __all__ = ["HealthConfig", "MonitorState", "HealthMonitor"]
 

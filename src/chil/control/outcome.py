@@ -14,15 +14,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from chil.chip import Counters
-
-from .feasibility import diagnose
-from .messages import compose_message
-from .monitor import HealthMonitor
-from .result import History, ProgramResult, Status
-from .stop import set_status, summary_status
+from chil.control.feasibility import diagnose
+from chil.control.messages import compose_message
+from chil.control.monitor import HealthMonitor
+from chil.control.result import History, ProgramResult, Status
+from chil.control.stop import set_status, summary_status
 
 if TYPE_CHECKING:
-    from .driver import RunState
+    from chil.control.driver import RunState
 
 __all__ = ["run_result"]
 

@@ -19,14 +19,13 @@ from collections.abc import Callable
 import numpy as np
 
 from chil.chip import Chip, Counters
-
-from .driver import RunState, drive, safe_on_error
-from .method import StartHint
-from .model import OneRingModel
-from .monitor import HealthConfig
-from .registry import DEFAULT_METHOD, get_method
-from .result import ProgramResult
-from .stop import StopRule
+from chil.control.driver import RunState, drive, safe_on_error
+from chil.control.method import StartHint
+from chil.control.model.one_ring import OneRingModel
+from chil.control.monitor import HealthConfig
+from chil.control.registry import DEFAULT_METHOD, get_method
+from chil.control.result import ProgramResult
+from chil.control.stop import StopRule
 
 __all__ = ["program", "plan_report", "checked_target", "safe_on_error", "DEFAULT_METHOD"]
 
@@ -99,7 +98,7 @@ def program(
     hint, w0, verify : warm start, a reading already taken at ``p0_mA2``, the verification reading.
     requested_bits : the precision the caller needs (default: ``target_bits`` if given, else 9 bits);
         ``result.reached`` says whether it was met.
-    plan : the :class:`chil.control.plan.ChannelPlan` the chip was brought up with (already applied;
+    plan : the :class:`chil.control.bringup.plan.make_plan.ChannelPlan` the chip was brought up with (already applied;
         see :func:`chil.experiments.pipeline.prepare_on`); its report of the rings it ruled out becomes
         ``result.plan`` and is named in the message.
     options : the method's own options (``chil.control.registry.METHODS[method].options``).

@@ -11,14 +11,14 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from .chil import ChilOptimizer
-from .coupled import CoupledChil
-from .fast import FastChil
-from .lut import LutMethod, build_lut
-from .peers.dither import Dither
-from .peers.finite_difference import FiniteDifference
-from .peers.lut_crosstalk import CrosstalkLutMethod, build_crosstalk_lut
-from .stop import StopRule
+from chil.control.methods.chil import Chil
+from chil.control.methods.chil_fast.chil_fast import ChilFast
+from chil.control.methods.chil_lineshape import ChilLineshape
+from chil.control.methods.dither import Dither
+from chil.control.methods.finite_difference import FiniteDifference
+from chil.control.methods.lut import Lut, build_lut
+from chil.control.methods.lut_crosstalk import LutCrosstalk, build_crosstalk_lut
+from chil.control.stop import StopRule
 
 __all__ = ["MethodSpec", "METHODS", "DEFAULT_METHOD", "get_method"]
 
@@ -55,7 +55,7 @@ def _coupled_method(model, target, limits, data, **options):
     recorded = model.data.get("channel_wavelengths_nm")
     if options.get("channels_nm") is None and recorded is not None and len(recorded) == target.shape[-1]:
         options["channels_nm"] = recorded
-    return CoupledChil(model, target, limits, **options)
+    return ChilFast(model, target, limits, **options)
 
 
 def _table_method(cls):
@@ -85,13 +85,13 @@ METHODS: dict[str, MethodSpec] = {
                 "prior_coupling",
             ),
             StopRule(patience=4, max_iterations=20),
-            source="chil (control/coupled.py, control/coupling.py)",
+            source="chil (control/methods/chil_fast/chil_fast.py, control/methods/chil_fast/coupling.py)",
         ),
         MethodSpec(
             "chil",
             "the paper's ChiL rule: secant gradient clamped to the model's range, Newton-like step "
             "(eqs. 1-2), right-branch switch (Supplementary 7)",
-            _model_method(ChilOptimizer),
+            _model_method(Chil),
             ("eta", "max_step_mA2"),
             StopRule(patience=8, max_iterations=50),
             source="the paper, section 2",
@@ -100,15 +100,15 @@ METHODS: dict[str, MethodSpec] = {
             "chil-lineshape",
             "ChiL with line-shape steps and a per-ring secant in detuning space, rings "
             "independent (the default before the crosstalk Jacobian)",
-            _model_method(FastChil),
+            _model_method(ChilLineshape),
             ("eta", "floor_average", "average_from_bits", "first_margin_nm", "flip_min_nm"),
             StopRule(patience=4, max_iterations=20),
-            source="chil (control/fast.py)",
+            source="chil (control/methods/chil_lineshape.py)",
         ),
         MethodSpec(
             "lut",
             "lookup tables, k points per ring, crosstalk ignored; applied once (Supplementary 6)",
-            _table_method(LutMethod),
+            _table_method(Lut),
             (),
             calibrate=build_lut,
             source="the paper, Supplementary 6",
@@ -116,7 +116,7 @@ METHODS: dict[str, MethodSpec] = {
         MethodSpec(
             "lut-crosstalk",
             "lookup tables plus the measured N x N crosstalk matrix, inverted; applied once",
-            _table_method(CrosstalkLutMethod),
+            _table_method(LutCrosstalk),
             (),
             calibrate=build_crosstalk_lut,
             source="calibration-heavy peer (Table 1)",

@@ -23,9 +23,8 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from chil.control.result import Status
 from chil.metrics import bits_from_rmse
-
-from .result import Status
 
 __all__ = ["StopRule", "stop_status", "summary_status", "set_status", "SEVERITY"]
 

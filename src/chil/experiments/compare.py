@@ -30,12 +30,11 @@ import time
 import numpy as np
 
 from chil.control import METHODS, get_method
-from chil.control.preparation import prepare_chip
+from chil.control.bringup.preparation import prepare_chip
+from chil.experiments.pipeline import Prepared, run_trials, true_bits
+from chil.experiments.targets import random_targets
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
-
-from .pipeline import Prepared, run_trials, true_bits
-from .targets import random_targets
 
 __all__ = [
     "compare_params",
@@ -74,7 +73,7 @@ def compare_params(rows: int, cols: int):
 
 
 def compare_prepare(rows: int, cols: int, *, seed: int = 0) -> Prepared:
-    """Model and initialisation as ``chil program`` prepares a chip (:func:`chil.control.preparation.prepare_chip`,
+    """Model and initialisation as ``chil program`` prepares a chip (:func:`.preparation.prepare_chip`,
     the fast preparation: one cold sweep, readings where they suffice; tracked on generated banks)."""
     return compare_prepare_timed(rows, cols, seed=seed)[0]
 

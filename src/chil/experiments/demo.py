@@ -8,11 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, program
+from chil.experiments.pipeline import prepare_on
+from chil.experiments.targets import random_targets
 from chil.files import atomic_write_json
 from chil.metrics import bit_precision
-
-from .pipeline import prepare_on
-from .targets import random_targets
 
 #: The methods the demo runs, in order, with their display names.
 DEMO_METHODS = ((DEFAULT_METHOD, f"{DEFAULT_METHOD} (default)"), ("chil", "chil (paper's rule)"), ("lut", "LUT (k=50)"))

@@ -16,13 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, program
+from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.records import Checkpoint, RunRecord, atomic_write_json, atomic_write_text, to_jsonable
 from chil.twin import faults as F
 from chil.twin.params import paper_4x4, parse_param
-
-from .pipeline import prepare, trial_chip
-from .targets import random_targets
 
 __all__ = ["FaultMatrixConfig", "SCENARIOS", "run_fault_matrix"]
 

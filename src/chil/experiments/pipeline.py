@@ -23,8 +23,8 @@ from chil.control import (
     initialise,
     program,
 )
-from chil.control.plan import ChannelPlan, apply_plan
-from chil.control.preparation import prepare_chip
+from chil.control.bringup.plan.make_plan import ChannelPlan, apply_plan
+from chil.control.bringup.preparation import prepare_chip
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
 from chil.twin import BankParams, TwinChip, make_twin
@@ -68,7 +68,7 @@ def prepare(
 ) -> Prepared:
     """Fabricate (seed), build the one-ring model (unless given) and initialise from a cold chip: the
     reproduction pipeline, with the paper's preparation by default (``preparation``: see
-    :mod:`chil.control.preparation`)."""
+    :mod:`chil.control.bringup.preparation`)."""
     chip = make_twin(params, seed=seed, ambient=ambient)
     return prepare_on(chip, model=model, spectral_rounds=spectral_rounds, plan=plan, preparation=preparation)
 
@@ -87,11 +87,11 @@ def prepare_on(
     preparation : "fast" (the default: one cold spectrum per row for the model and the
         initialisation, readings instead of spectra where a reading shows the rings near their
         lasers) or "paper" (Supplementary 4-5 as the paper's figures use them); see
-        :mod:`chil.control.preparation`. Ignored with a plan (bring-up has its own).
+        :mod:`chil.control.bringup.preparation`. Ignored with a plan (bring-up has its own).
 
     plan : None or "none" (initialise at the present channels, rings assigned to dips by the
         paper's procedure); "auto" (bring-up: identify every ring, choose and set the channel
-        wavelengths, :func:`chil.control.bringup.bring_up`); "fixed" (identify and plan at the present
+        wavelengths, :func:`chil.control.bringup.bring_up.bring_up`); "fixed" (identify and plan at the present
         lasers); a :class:`ChannelPlan` or the path of a plan file written by ``chil plan`` (applied to
         the lasers, then every ring initialised from its identified resonance). Pass ``prepared.plan``
         to :func:`chil.control.program` so that the run reports the rings the plan ruled out.
@@ -99,7 +99,7 @@ def prepare_on(
     start = chip.counters.snapshot()
     if isinstance(plan, str) and plan in PLAN_MODES:
         if plan != "none":
-            from chil.control.bringup import bring_up
+            from chil.control.bringup.bring_up import bring_up
 
             up = bring_up(chip, model=model, tune=plan == "auto")
             return Prepared(
@@ -109,7 +109,7 @@ def prepare_on(
     if plan is not None and not isinstance(plan, ChannelPlan):
         plan = ChannelPlan.load(plan)
     if plan is not None:
-        from chil.control.bringup import model_for_plan
+        from chil.control.bringup.bring_up import model_for_plan
 
         apply_plan(chip, plan)
         model = model_for_plan(chip, plan)[0] if model is None else model

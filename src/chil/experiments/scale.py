@@ -7,7 +7,7 @@ method. The twin's share (the readings) and the controller's share (monitor + me
 timed apart: on a bench the readings are the instrument's, not the computer's. Above
 ``chil.twin.bank.DENSE_CROSSTALK_MAX_RINGS`` rings the twin applies crosstalk with the
 O(N log N) :class:`chil.physics.crosstalk_ops.GridCrosstalk`, so no N x N array exists; the
-controller's crosstalk operator (:mod:`chil.control.coupling`) is O(N log N) too. Memory is
+controller's crosstalk operator (:mod:`chil.control.methods.chil_fast.coupling`) is O(N log N) too. Memory is
 the peak of Python allocations during one iteration (``tracemalloc``), plus the size of the
 fabricated bank's arrays.
 
@@ -24,7 +24,7 @@ import tracemalloc
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, get_method
-from chil.control.model import OneRingModel
+from chil.control.model.one_ring import OneRingModel
 from chil.control.monitor import HealthConfig, HealthMonitor
 from chil.control.weights import read_weights
 from chil.metrics import bit_precision

@@ -6,8 +6,8 @@ three ways (``plan``):
 * ``"none"``  -- the pipeline without bring-up: one-ring model, the initialisation that assigns cold
   dips to rings by their order, lasers where they are;
 * ``"fixed"`` -- rings identified by the chip and a channel plan evaluated at the present lasers
-  (:mod:`chil.control.plan`, ``tune=False``), initialisation from the identified resonances;
-* ``"auto"``  -- the same with the lasers tuned to the plan (:func:`chil.control.bringup.bring_up`).
+  (:mod:`chil.control.bringup.plan.make_plan`, ``tune=False``), initialisation from the identified resonances;
+* ``"auto"``  -- the same with the lasers tuned to the plan (:func:`chil.control.bringup.bring_up.bring_up`).
 
 Then the default method (``chil.control.DEFAULT_METHOD``) programs ``trials`` random targets on a
 batched copy of the chip. The task returns its pooled measured and true precision, the method, and
@@ -108,7 +108,7 @@ def _chip_params(task: dict):
 def _prepare(chip, plan_mode: str):
     """(model, initialisation, plan or None, calibration counters) for one chip, as ``plan_mode`` says
     (the same preparation as ``chil program --plan``: :func:`chil.experiments.pipeline.prepare_on`)."""
-    from .pipeline import prepare_on
+    from chil.experiments.pipeline import prepare_on
 
     prep = prepare_on(chip, plan=plan_mode)
     return prep.model, prep.init, prep.plan, prep.calibration
@@ -120,7 +120,7 @@ def oracle_ring_map(chip):
     crosstalk it feels. With it, ``make_plan`` says whether a plan exists when identification is not in
     the way -- the reference for what identification and planning achieve."""
     from chil.chip import Counters
-    from chil.control.identify import RingMap
+    from chil.control.bringup.identify.identify import RingMap
     from chil.physics import ring as ringphys
 
     b = chip.bank
@@ -208,7 +208,7 @@ def run_task(task: dict) -> dict:
         )
     oracle, wrong = None, None
     if plan is not None:  # would a plan exist with perfect knowledge of the rings (twin only)?
-        from chil.control.plan import make_plan
+        from chil.control.bringup.plan.make_plan import make_plan
 
         probe = make_twin(_chip_params(task), seed=task["seed"])
         truth = oracle_ring_map(probe)

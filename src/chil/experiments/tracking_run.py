@@ -1,7 +1,7 @@
 """``chil track``: keep a programmed bank on target while its temperature drifts, on the twin or a bench.
 
 The bank is characterised and initialised (at 22 degC on the twin), programmed with the
-default method, then :func:`chil.control.tracking.track` keeps it programmed for
+default method, then :func:`chil.control.tracking.track.track` keeps it programmed for
 ``duration_s`` of bench time. The computation between monitors is bench time during
 which the chip is busy (:meth:`chil.chip.Chip.wait`). On the twin a temperature profile
 drives the drift and the noise-free ("true") precision is probed before and after each
@@ -13,11 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control import program
-from chil.control.tracking import TrackingConfig, track
+from chil.control.tracking.track import TrackingConfig, track
+from chil.experiments.pipeline import prepare_on
+from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
-
-from .pipeline import prepare_on
-from .targets import random_targets
 
 __all__ = ["run_tracking", "plot_tracking"]
 

@@ -1,9 +1,9 @@
 """Digital twin of a microring weight bank: physics, fabrication, bench."""
 
-from .ambient import ConstantTemperature
-from .bank import WeightBank
-from .chip import TwinChip, make_twin
-from .params import PRESETS, BankParams, generated_bank, paper_4x4, parse_param, preset
+from chil.twin.ambient import ConstantTemperature
+from chil.twin.bank import WeightBank
+from chil.twin.params import PRESETS, BankParams, generated_bank, paper_4x4, parse_param, preset
+from chil.twin.twin_chip import TwinChip, make_twin
 
 __all__ = [
     "WeightBank",

@@ -25,8 +25,7 @@ import numpy as np
 
 from chil.physics import ring as ringphys
 from chil.physics.thermal import crosstalk_matrix
-
-from .params import BankParams
+from chil.twin.params import BankParams
 
 __all__ = ["WeightBank", "DenseCrosstalk", "ring_positions_um", "die_gradient_nm"]
 

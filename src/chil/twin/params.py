@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .sources import SOURCES
+from chil.twin.sources import SOURCES
 
 __all__ = ["BankParams", "SOURCES", "paper_4x4", "generated_bank", "preset", "PRESETS", "parse_param", "param_table"]
 

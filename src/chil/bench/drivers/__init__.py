@@ -10,17 +10,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from .heater import HeaterLimit, HeaterSource, heater_current
-from .keithley_2400 import Keithley2400Heater
-from .keithley_2600 import K2600B_MODELS, Keithley2600B
-from .keysight_816x import PM_MODULES, Keysight816x
-from .keysight_b2900 import B2900_MODELS, KeysightB2900
-from .keysight_n77xx import N77XX_PORTS, KeysightN77xx
-from .keysight_n776x import N776X_CHANNELS, KeysightN776x
-from .keysight_n7776c import N7776C
-from .meter import check_power
-from .qontrol import QONTROL_MODELS, QontrolQ8
-from .thorlabs_pm100 import ThorlabsPM100
+from chil.bench.drivers.heater import HeaterLimit, HeaterSource, heater_current
+from chil.bench.drivers.keithley_2400 import Keithley2400Heater
+from chil.bench.drivers.keithley_2600 import K2600B_MODELS, Keithley2600B
+from chil.bench.drivers.keysight_816x import PM_MODULES, Keysight816x
+from chil.bench.drivers.keysight_b2900 import B2900_MODELS, KeysightB2900
+from chil.bench.drivers.keysight_n77xx import N77XX_PORTS, KeysightN77xx
+from chil.bench.drivers.keysight_n776x import N776X_CHANNELS, KeysightN776x
+from chil.bench.drivers.keysight_n7776c import N7776C
+from chil.bench.drivers.meter import check_power
+from chil.bench.drivers.qontrol import QONTROL_MODELS, QontrolQ8
+from chil.bench.drivers.thorlabs_pm100 import ThorlabsPM100
 
 __all__ = [
     "DRIVERS",

@@ -25,9 +25,8 @@ import math
 import numpy as np
 from pymeasure.instruments import Instrument
 
+from chil.bench.errors import InstrumentError
 from chil.chip import LimitError
-
-from ..errors import InstrumentError
 
 __all__ = ["HeaterLimit", "heater_current", "heater_current_control", "HeaterOutput", "HeaterSource", "raise_errors"]
 

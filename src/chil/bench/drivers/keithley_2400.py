@@ -16,7 +16,7 @@ from pymeasure.instruments import Channel
 from pymeasure.instruments.keithley import Keithley2400
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from .heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.drivers.heater import HeaterOutput, HeaterSource, heater_current_control
 
 __all__ = ["Keithley2400Heater", "Keithley2400Output"]
 

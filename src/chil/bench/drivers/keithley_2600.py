@@ -22,8 +22,8 @@ import numpy as np
 from pymeasure.instruments import Channel, Instrument
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from ..errors import InstrumentError
-from .heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.drivers.heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.errors import InstrumentError
 
 __all__ = ["Keithley2600B", "Keithley2600BChannel", "K2600B_MODELS"]
 

@@ -17,7 +17,7 @@ import numpy as np
 from pymeasure.instruments import Channel, Instrument, SCPIMixin
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from .heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.drivers.heater import HeaterOutput, HeaterSource, heater_current_control
 
 __all__ = ["KeysightB2900", "B2900Channel", "B2900_MODELS"]
 
@@ -95,7 +95,7 @@ class KeysightB2900(HeaterSource, SCPIMixin, Instrument):
         """``:MEASure:CURRent? (@1,2)``: every listed channel in one round-trip (mA)."""
         values = self.values(f":MEAS:CURR? (@{','.join(str(int(i)) for i in ids)})")
         if len(values) != len(ids):
-            from ..errors import InstrumentError
+            from chil.bench.errors import InstrumentError
 
             raise InstrumentError(f"{self.name}: :MEAS:CURR? returned {len(values)} values for {len(ids)} channels")
         return np.asarray(values, dtype=float) * 1e3

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pymeasure.instruments import Channel, Instrument, SCPIMixin
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from ..errors import InstrumentError
+from chil.bench.errors import InstrumentError
 
 __all__ = ["KeysightN776x", "N776xChannel", "N776X_CHANNELS"]
 

@@ -33,8 +33,8 @@ from pymeasure.instruments import Instrument
 from pymeasure.instruments.keysight import KeysightN7776C
 from pymeasure.instruments.validators import strict_range
 
-from ..adapters import query_block
-from ..errors import InstrumentError
+from chil.bench.adapters import query_block
+from chil.bench.errors import InstrumentError
 
 __all__ = ["N7776C", "SWEEP_SPEEDS_NM_S"]
 

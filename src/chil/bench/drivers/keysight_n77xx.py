@@ -29,9 +29,9 @@ import numpy as np
 from pymeasure.instruments import Channel, Instrument, SCPIMixin
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from ..adapters import query_block
-from ..errors import InstrumentError
-from .meter import RANGES_DBM
+from chil.bench.adapters import query_block
+from chil.bench.drivers.meter import RANGES_DBM
+from chil.bench.errors import InstrumentError
 
 __all__ = ["KeysightN77xx", "N77xxPort", "N77XX_PORTS"]
 

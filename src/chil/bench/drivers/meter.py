@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import OverRangeError
+from chil.bench.errors import OverRangeError
 
 __all__ = ["check_power", "OVER_RANGE_W", "RANGES_DBM", "RANGE_HEADROOM"]
 

@@ -26,8 +26,8 @@ import re
 from pymeasure.instruments import Channel, Instrument
 from pymeasure.instruments.validators import strict_range
 
-from ..errors import InstrumentError
-from .heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.drivers.heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.errors import InstrumentError
 
 __all__ = ["QontrolQ8", "QontrolChannel", "QONTROL_MODELS"]
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from pyvisa.util import to_ieee_block
 
-from .scpi import ScpiEmulator, ScpiError, boolean, number
+from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number
 
 __all__ = ["N7776CEmulator", "N776xEmulator"]
 

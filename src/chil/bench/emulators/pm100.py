@@ -10,7 +10,7 @@ readings are never refreshed.
 
 from __future__ import annotations
 
-from .scpi import ScpiEmulator, ScpiError, boolean, number
+from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number
 
 __all__ = ["PM100Emulator"]
 

@@ -15,8 +15,8 @@ import re
 
 import numpy as np
 
-from .scpi import ScpiError
-from .sources import EmulatedOutput
+from chil.bench.emulators.scpi import ScpiError
+from chil.bench.emulators.sources import EmulatedOutput
 
 __all__ = ["QontrolEmulator"]
 
@@ -27,7 +27,7 @@ class QontrolEmulator:
     """A Qontrol chain of ``channels`` outputs (model from the driver name)."""
 
     def __init__(self, bench, spec):
-        from ..drivers.qontrol import QONTROL_MODELS
+        from chil.bench.drivers.qontrol import QONTROL_MODELS
 
         self.bench, self.spec = bench, spec
         self.model = spec.info.fixed["model"]

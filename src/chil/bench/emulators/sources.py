@@ -15,7 +15,7 @@ import re
 
 import numpy as np
 
-from .scpi import ScpiEmulator, ScpiError, boolean, number
+from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number
 
 __all__ = ["EmulatedOutput", "B2900Emulator", "Keithley2400Emulator"]
 
@@ -109,7 +109,7 @@ class B2900Emulator(ScpiEmulator):
     )
 
     def __init__(self, bench, spec):
-        from ..drivers.keysight_b2900 import B2900_MODELS
+        from chil.bench.drivers.keysight_b2900 import B2900_MODELS
 
         n, range_mA, max_V = B2900_MODELS[spec.options.get("model", "B2902A")]
         self.IDN = f"Keysight Technologies,{spec.options.get('model', 'B2902A')},VIRTUAL,chil"

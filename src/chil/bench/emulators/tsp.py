@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import re
 
-from .sources import EmulatedOutput
+from chil.bench.emulators.sources import EmulatedOutput
 
 __all__ = ["Keithley2600Emulator"]
 
@@ -49,7 +49,7 @@ class Keithley2600Emulator:
     IDN = "Keithley Instruments Inc., Model 2602B, VIRTUAL, chil"
 
     def __init__(self, bench, spec):
-        from ..drivers.keithley_2600 import K2600B_MODELS
+        from chil.bench.drivers.keithley_2600 import K2600B_MODELS
 
         self.bench, self.spec = bench, spec
         model = spec.options.get("model", "2602B")

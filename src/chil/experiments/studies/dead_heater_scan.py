@@ -12,11 +12,10 @@ import numpy as np
 
 from chil.control import program
 from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.twin import faults, paper_4x4
-
-from . import Study
 
 
 def run(*, seed: int, targets: int, method: str) -> list:

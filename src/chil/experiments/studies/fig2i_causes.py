@@ -15,10 +15,9 @@ import numpy as np
 
 from chil.experiments.convergence import convergence_statistics
 from chil.experiments.pipeline import prepare, run_trials
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.twin import paper_4x4
-
-from . import Study
 
 VARIANTS = {
     "twin as calibrated": {},

@@ -4,10 +4,9 @@ and the generator's channel plan (first radius, heater budget) of the banks used
 from __future__ import annotations
 
 from chil.experiments.compare import LARGE_DIE
+from chil.experiments.studies import Study
 from chil.physics.crosstalk_ops import GridCrosstalk, floor_heating_factor
 from chil.twin import generated_bank
-
-from . import Study
 
 _PLANS: dict[str, dict] = {
     "generated_bank(rows=8, cols=8)": dict(rows=8, cols=8),

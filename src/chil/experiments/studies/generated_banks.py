@@ -7,11 +7,10 @@ import numpy as np
 
 from chil.control import program
 from chil.experiments.pipeline import prepare_on
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.twin import generated_bank, make_twin
-
-from . import Study
 
 
 def run(*, rows: int, cols: int, seeds: tuple, methods: tuple) -> list:

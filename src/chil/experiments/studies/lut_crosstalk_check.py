@@ -5,12 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.control.peers.lut_crosstalk import CrosstalkLut, build_crosstalk_lut
+from chil.control.methods.lut_crosstalk import CrosstalkLut, build_crosstalk_lut
 from chil.experiments.compare import compare_prepare
 from chil.experiments.pipeline import run_trials
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
-
-from . import Study
 
 
 def run(*, seed: int, targets: int, biases: tuple, probes_mA2: tuple) -> list:

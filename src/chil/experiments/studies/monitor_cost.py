@@ -11,10 +11,9 @@ import time
 import numpy as np
 
 from chil.chip import ChipLimits
-from chil.control import ChilOptimizer, HealthConfig, OneRingModel
+from chil.control import Chil, HealthConfig, OneRingModel
 from chil.control.monitor import HealthMonitor
-
-from . import Study
+from chil.experiments.studies import Study
 
 
 def _time_ms(rows: int, cols: int, checks: bool, steps: int) -> float:
@@ -22,7 +21,7 @@ def _time_ms(rows: int, cols: int, checks: bool, steps: int) -> float:
     target = rng.uniform(0.05, 0.9, (rows, cols))
     model = OneRingModel.paper()
     limits = ChipLimits(np.full((rows, cols), 100.0), np.full((rows, cols), 380.0), 1e9)
-    method = ChilOptimizer(model, target, limits)
+    method = Chil(model, target, limits)
     monitor = HealthMonitor(
         HealthConfig(checks=checks), g_min_per_mA2=model.g_min_per_mA2, limits=limits, target=target
     )

@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from chil.experiments.pipeline import prepare, run_trials, true_bits
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.twin import paper_4x4
-
-from . import Study
 
 
 def run(*, seed: int, targets: int, draws: tuple, methods: tuple) -> list:

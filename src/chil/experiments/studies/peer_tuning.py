@@ -12,9 +12,8 @@ import numpy as np
 
 from chil.experiments.compare import compare_prepare
 from chil.experiments.pipeline import run_trials, true_bits
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
-
-from . import Study
 
 _AMPLITUDE = {"finite-difference": "delta_mA2", "dither": "amplitude_mA2"}
 

@@ -16,11 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control import build_model
-from chil.experiments.fig2 import Fig2Config, _program_block
+from chil.experiments.figures.fig2 import Fig2Config, _program_block
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.twin import make_twin, paper_4x4
-
-from . import Study
 
 PAPER = {"chil_2": 9.4, "lut_2": 5.4, "lut_16": 1.5}
 

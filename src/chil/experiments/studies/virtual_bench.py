@@ -18,10 +18,9 @@ import numpy as np
 
 from chil.control import DEFAULT_METHOD, program
 from chil.experiments.pipeline import prepare_on
+from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
-
-from . import Study
 
 EXAMPLES = Path(__file__).resolve().parents[4] / "examples"
 

@@ -1,0 +1,117 @@
+"""One code path for the twin and the bench: get a chip, then run the same code on it.
+
+``open_chip`` yields the built-in twin (preset, seed, ``--param``) or the connected lab bench
+of a bench file (``--bench FILE``, ``--dry-run``); ``program_report`` turns a programming
+result into the same JSON keys on both (``true_bits`` is null on the bench, where there is no
+ground truth; ``scpi_round_trips`` is null on the twin).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+
+import numpy as np
+
+from chil.cli.common import build_params
+
+__all__ = ["open_chip", "is_twin", "program_report", "REPORT_KEYS"]
+
+#: The keys of ``chil program --json``, on the twin and on the bench.
+REPORT_KEYS = (
+    "method",
+    "status",
+    "reached",
+    "requested_bits",
+    "bits",
+    "true_bits",
+    "iterations",
+    "iterations_to_9bit",
+    "measurements",
+    "bench_time_s",
+    "calibration",
+    "cpu_time_s",
+    "rows",
+    "cols",
+    "message",
+    "flagged_rings",
+    "infeasible_rings",
+    "plan",
+    "common_mode",
+    "scpi_round_trips",
+    "p_mA2",
+)
+
+
+@contextlib.contextmanager
+def open_chip(
+    *,
+    bench_path=None,
+    dry_run: bool = False,
+    record=None,
+    preset: str = "paper-4x4",
+    rows=None,
+    cols=None,
+    seed: int = 0,
+    params=(),
+):
+    """The chip a command runs on: the lab bench of ``bench_path`` (connected inside the block, left in its
+    safe state on any error) or a twin fabricated from the preset / generated bank with ``seed``."""
+    import click
+
+    if dry_run and bench_path is None:
+        raise click.UsageError("--dry-run needs --bench FILE")
+    if bench_path is not None:
+        from chil.cli.bench_cmds import open_bench
+
+        with open_bench(bench_path, dry_run=dry_run, record=record) as chip:
+            yield chip
+        return
+    from chil.twin import make_twin
+
+    yield make_twin(build_params(preset, rows, cols, params), seed=seed)
+
+
+def is_twin(chip) -> bool:
+    return hasattr(chip, "true_weights")
+
+
+def _round_trips(chip):
+    stats = getattr(chip, "message_stats", None)
+    return None if stats is None else stats()["total"]["queries"]
+
+
+def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> dict:
+    """The JSON report of one programming run (``REPORT_KEYS``), the same on twin and bench."""
+    out = res.summary()
+    trips = _round_trips(chip)
+    out.update(
+        true_bits=(float(_true_bits(chip, res)) if is_twin(chip) else None),
+        iterations=int(np.max(res.iterations)),
+        calibration=res.calibration.as_dict(),
+        cpu_time_s=cpu_time_s,
+        rows=chip.rows,
+        cols=chip.cols,
+        p_mA2=res.p_mA2,
+        scpi_round_trips=None if trips is None else trips - (round_trips_before or 0),
+    )
+    return {k: out.get(k) for k in REPORT_KEYS}
+
+
+def _true_bits(chip, res) -> float:
+    from chil.metrics import bit_precision
+
+    return float(bit_precision(chip.true_weights(res.p_mA2), res.target, axis=None))
+
+
+class cpu_timer:
+    """Process time spent inside the block (s), in ``.seconds``."""
+
+    def __enter__(self):
+        self._t0 = time.process_time()
+        self.seconds = 0.0
+        return self
+
+    def __exit__(self, *exc):
+        self.seconds = time.process_time() - self._t0
+        return False

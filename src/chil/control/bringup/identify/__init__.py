@@ -1,0 +1,1 @@
+"""Ring identification: which dip of the cold spectra belongs to which heater."""

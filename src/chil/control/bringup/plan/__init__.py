@@ -1,0 +1,1 @@
+"""The channel plan: laser wavelengths that let every ring reach the target range."""

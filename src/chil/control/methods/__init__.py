@@ -1,0 +1,1 @@
+"""Every programming method, by its registry name; each holds its hyperparameters only."""

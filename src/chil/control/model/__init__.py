@@ -1,0 +1,1 @@
+"""The one-ring model: what the controller knows of a ring (line shape, tuning efficiency, gradient range)."""

@@ -1,0 +1,1 @@
+"""Keeping a programmed bank on target while its temperature drifts."""
