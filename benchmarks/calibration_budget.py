@@ -1,10 +1,10 @@
-"""Bench time to 9 bits on paper-4x4: where the calibration's time goes, and a prototype that spends spectra, not time.
+"""Lab time to 9 bits on paper-4x4: where the calibration's time goes, and a prototype that spends spectra, not time.
 
 Run:  python benchmarks/calibration_budget.py [--targets 8] [--out benchmarks/calibration_budget.json]
 
 Every pipeline characterises one chip (one-ring model), initialises it, then programs ``targets``
 random targets one after the other from the initialisation (the default method, stopped at 9
-measured bits; its verification reading included), through the chip interface only. Bench time
+measured bits; its verification reading included), through the chip interface only. Lab time
 is the twin's clock with its documented instrument times (``chil params``: 0.5 s per spectrum
 sweep, 10 ms settle per heater update, 1 ms per reading and averaged reading); the independent
 chip (tests/independent_chip.py) has its own clock (1 s per sweep of every row, 20 ms settle, 2 ms
@@ -27,7 +27,7 @@ per reading). Pipelines:
 Each on the twin with one row per sweep (the paper's ASE + OSA, ``spectrum_rows_per_sweep=1``) and
 with every row in one sweep (a swept laser and a multiport meter, ``spectrum_rows_per_sweep=4``), on
 the independent chip, and (``--virtual-bench``) over PyVISA on the virtual bench of
-examples/paper-bench.toml, where bench time is the wall time spent in interface calls. The prototype
+examples/paper-bench.toml, where lab time is the wall time spent in interface calls. The prototype
 lives here, not in ``chil.control.bringup.initialise`` (owned by the bring-up work); docs/performance.md lists
 what the initialisation would have to change.
 """
@@ -108,20 +108,20 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
 
 
 def _program_targets(chip, model, p_init, targets, true_weights, **options) -> dict:
-    """Each target from the initialisation, stopped at 9 measured bits; per-target bench time and iterations."""
+    """Each target from the initialisation, stopped at 9 measured bits; per-target lab time and iterations."""
     times, iterations, readings, true = [], [], [], []
     for t in targets:
         c0 = chip.counters.snapshot()
         res = program(chip, t, model, p0_mA2=p_init, target_bits=9.0, **options)
         c = chip.counters.since(c0)
-        times.append(c.bench_time_s)
+        times.append(c.lab_time_s)
         readings.append(c.readings)
         iterations.append(int(res.iterations_to(9.0)))
         true.append(true_weights(res.p_mA2))
     return {
         "median_iterations_to_9bit": float(np.median(iterations)),
         "reached_9bit": float(np.mean(np.array(iterations) >= 0)),
-        "median_bench_time_s": float(np.median(times)),
+        "median_lab_time_s": float(np.median(times)),
         "median_readings": float(np.median(readings)),
         "true_bits": float(bit_precision(np.stack(true), targets, axis=None)),
     }
@@ -132,7 +132,7 @@ def _part(c: Counters) -> dict:
         "spectra": c.spectra,
         "readings": c.readings,
         "control_updates": c.control_updates,
-        "bench_time_s": c.bench_time_s,
+        "lab_time_s": c.lab_time_s,
     }
 
 
@@ -163,7 +163,7 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
         "init_bits": float(init.chil.bits),
         **prog,
     }
-    out["total_bench_time_s"] = out["model"]["bench_time_s"] + out["init"]["bench_time_s"] + prog["median_bench_time_s"]
+    out["total_lab_time_s"] = out["model"]["lab_time_s"] + out["init"]["lab_time_s"] + prog["median_lab_time_s"]
     return out
 
 
@@ -178,7 +178,7 @@ def _run_default(chip, targets, true_weights) -> dict:
         "init_bits": float(init.chil.bits),
         **prog,
     }
-    out["total_bench_time_s"] = out["model"]["bench_time_s"] + out["init"]["bench_time_s"] + prog["median_bench_time_s"]
+    out["total_lab_time_s"] = out["model"]["lab_time_s"] + out["init"]["lab_time_s"] + prog["median_lab_time_s"]
     return out
 
 
@@ -200,7 +200,7 @@ PIPELINES = ("before", "readings-model", "prototype", "prototype+coupling", "def
 
 
 def virtual_bench(seed: int, n_targets: int) -> list[dict]:
-    """The pipelines over PyVISA on the virtual bench of examples/paper-bench.toml (bench time = wall time in
+    """The pipelines over PyVISA on the virtual bench of examples/paper-bench.toml (lab time = wall time in
     interface calls, the bench file's settle and dwell times; emulators answer at once)."""
     from chil.bench import BenchChip, load_bench
     from chil.bench.server import VirtualBenchServer

@@ -81,7 +81,7 @@ def today(rows, cols, procedure="readings"):
         "init_cpu_s": t2 - t1,
         "spectra": c.spectra,
         "readings": c.readings,
-        "bench_time_s": c.bench_time_s,
+        "lab_time_s": c.lab_time_s,
         "init_bits": init.chil.bits,
         "init_flagged_rings": len(init.chil.flagged_rings),
     }
@@ -113,7 +113,7 @@ def prototype(rows, cols):
         "init_cpu_s": t2 - t1,
         "spectra": c.spectra,
         "readings": c.readings,
-        "bench_time_s": c.bench_time_s,
+        "lab_time_s": c.lab_time_s,
         "init_bits": init.chil.bits,
         "init_flagged_rings": len(init.chil.flagged_rings),
     }

@@ -165,7 +165,7 @@ def fig4_limits(f4: dict, paper: dict, limits: dict) -> str:
         "bank part",
         "decomposition error",
         "readings averaged in the power iterations (per matrix)",
-        "bench time per matrix",
+        "lab time per matrix",
         "paper's numbers",
     )
     rows = [
@@ -176,7 +176,7 @@ def fig4_limits(f4: dict, paper: dict, limits: dict) -> str:
             g(r["eigval_error_bank_part_mean"]),
             g(r["decomposition_error_mean"]),
             f"{sum(r['averaged_readings_per_pair']):,.0f}",
-            f"{r['cost']['bench_time_s']:.0f} s",
+            f"{r['cost']['lab_time_s']:.0f} s",
             _reached_text(r["paper_reached"]),
         )
         for name, r in lv.items()
@@ -198,7 +198,7 @@ def fig4_limits(f4: dict, paper: dict, limits: dict) -> str:
     )
     target = f4["paper"]["eigval_error_mean"]
     bank = g(pa["eigval_error_bank_part_mean"])
-    t_fa, t_ff = f"{fa['cost']['bench_time_s']:.0f} s", f"{ff['cost']['bench_time_s']:.0f} s"
+    t_fa, t_ff = f"{fa['cost']['lab_time_s']:.0f} s", f"{ff['cost']['lab_time_s']:.0f} s"
     cannot = paper["sizes"]["4"]["eigval_error_mean"] > target
     best_paper = min(r["eigval_error_mean"] for k, r in lv.items() if k.startswith("paper") and "wander" not in k)
     return f"""### Why the paper's scaling does not reach {g(target)} here (measured)
@@ -228,7 +228,7 @@ changed at a time (command {cmd(limits)}, record `docs/figures/fig4-limits/fig4_
   scaling is the default (it is better in every variant) and `--scaling paper` keeps the paper's map.
 * Adaptive against fixed averaging (fit scaling): {sum(fa["averaged_readings_per_pair"]):,.0f} against
   {sum(ff["averaged_readings_per_pair"]):,.0f} readings averaged in the power iterations per matrix, for eigenvalue
-  errors {g(fa["eigval_error_mean"])} and {g(ff["eigval_error_mean"])}. The bench time hardly moves
+  errors {g(fa["eigval_error_mean"])} and {g(ff["eigval_error_mean"])}. The lab time hardly moves
   ({t_fa} against {t_ff} per matrix): programming every deflated matrix with {f4["n_average"]} readings
   averaged per ChiL reading costs far more than the products.
 """
@@ -247,7 +247,7 @@ def fig4_sizes(f4: dict, big: dict, signed: dict) -> str:
         "decomposition error",
         "numpy-product decomposition error",
         "readings",
-        "bench time",
+        "lab time",
     )
     rows = [
         row(
@@ -261,7 +261,7 @@ def fig4_sizes(f4: dict, big: dict, signed: dict) -> str:
             g(r["decomposition_error_mean"]),
             g(r["digital_power_iteration"]["decomposition_error_mean"]),
             f"{r['cost']['readings']:,}",
-            f"{r['cost']['bench_time_s']:,.0f} s",
+            f"{r['cost']['lab_time_s']:,.0f} s",
         )
         for r in sizes
     ]
@@ -274,7 +274,7 @@ def fig4_sizes(f4: dict, big: dict, signed: dict) -> str:
 Same command for 4, 8 and 16; 64 x 64: {cmd(big)} (the first {b64["n_pairs"]} pairs only: a full
 decomposition programs 64 deflated matrices of {b64["tiles"]} tiles each; the decomposition error needs every
 pair). "relative" is |Delta lambda1| / |lambda1| (lambda1 is about n/2 for these matrices).
-Readings and bench time are per matrix (per trial of the batched twin), programming included.
+Readings and lab time are per matrix (per trial of the batched twin), programming included.
 
 {table(head, rows)}
 
@@ -302,7 +302,7 @@ SET_LABELS = {
 def _set_row(label: str, s: dict) -> str:
     c = s.get("certification")
     ident = "yes" if s["predictions_identical"] else f"**no** ({s['predictions_differing']} differ)"
-    base = f"{s['chip']['readings']:,} / {s['chip']['bench_time_s']:.0f} s"
+    base = f"{s['chip']['readings']:,} / {s['chip']['lab_time_s']:.0f} s"
     if not c:
         return row(
             label,
@@ -324,7 +324,7 @@ def _set_row(label: str, s: dict) -> str:
         c["remeasured_images"],
         c["uncertified"],
         f"{pct(c['extra_readings_fraction'])} ({c['extra_cost']['readings']:,})",
-        f"{pct(c['extra_bench_time_fraction'])} ({c['extra_cost']['bench_time_s']:.1f} s)",
+        f"{pct(c['extra_lab_time_fraction'])} ({c['extra_cost']['lab_time_s']:.1f} s)",
     )
 
 
@@ -388,11 +388,11 @@ def fig5_certified(a: dict, b: dict, slow: dict, runs) -> str:
         "digital",
         "photonic",
         "identical predictions",
-        "plain pass: readings / bench time",
+        "plain pass: readings / lab time",
         "re-measured images",
         "uncertified",
         "extra readings",
-        "extra bench time",
+        "extra lab time",
     )
     goal = [("A", a, "constant"), ("B", b, "constant"), ("B, slow ramp", slow, "ramp_monitored")]
     unc = [
@@ -462,7 +462,7 @@ Identical predictions on every image: {"; ".join(same) or "none"}.
 Not identical: {"; ".join(differ) or "none"}.
 The extra readings (noise calibration, re-measurements and their bracket readings) are counted against
 the plain photonic pass (products and monitoring); an averaged reading counts once, and its
-integration time is in the bench time. Averaging is what certifies a near-tie, so the bench time
+integration time is in the lab time. Averaging is what certifies a near-tie, so the lab time
 grows much more than the readings do.
 
 Images left uncertified on the test sets of the goal (constant temperature and the slow ramp; the
@@ -472,7 +472,7 @@ bound could not be brought under the margin within the ladder, or under the drif
 
 At constant temperature the uncertified images are near-ties (digital margins {lo} to {hi}); the
 tightest bound any of them reached is {tight}, with products averaged up to {top} times (the top of the
-ladder, `certified_inference(ladder=...)` takes more rungs at more bench time). Under a ramp
+ladder, `certified_inference(ladder=...)` takes more rungs at more lab time). Under a ramp
 the bank drifts between two identity readings by more than averaging can make up for (the averaging
 is capped by the measured drift), so more images stay uncertified.
 

@@ -155,13 +155,13 @@ def compare_section() -> str:
                     it(r["iterations_to_9bit"]),
                     r["readings"],
                     r["readings_with_calibration"],
-                    f"{r['bench_time_s']:.1f}",
-                    f"{r['programming_bench_time_s']:.2f}",
+                    f"{r['lab_time_s']:.1f}",
+                    f"{r['programming_lab_time_s']:.2f}",
                     f"{r['cpu_time_s']:.2f}",
                     f(q.get("iterations_to_9bit")),
                     f(q.get("readings")),
                     f(q.get("readings_with_calibration")),
-                    f(q.get("bench_time_s")),
+                    f(q.get("lab_time_s")),
                     f(q.get("cpu_time_s")),
                     dt,
                 ]
@@ -184,7 +184,7 @@ def compare_section() -> str:
                     "it. / chil",
                     "readings / chil",
                     "readings w. calib. / chil",
-                    "bench time / chil",
+                    "lab time / chil",
                     "CPU / chil",
                     "delta T C",
                 ),
@@ -198,7 +198,7 @@ cold chip (`chil.control.bringup.preparation.prepare_chip`: the fast preparation
 cut, the tracked initialisation on generated banks: 64 = `generated_bank(8, 8)`, 1 024 = `generated_bank(64, 16, **LARGE_DIE)`); every
 registered method then programs the same random targets from it and stops at 9 measured bits
 (or by its own patience). "readings" = power-meter readings of the programming run; "with calib."
-adds the model, the initialisation or the lookup tables; bench time = the twin's clock, calibration
+adds the model, the initialisation or the lookup tables; lab time = the twin's clock, calibration
 included (programming alone in its own column); CPU = process time of calibration + programming;
 "/ chil" = ratio to the paper's rule in the same run; delta T = the largest tested chip-temperature
 offset (0.5, 1, 2, 4 K) at which 9 bits are still reached with the calibration taken at 0 K.
@@ -215,7 +215,7 @@ def scale_section() -> str:
             f"{r['rings']:,}",
             f"{r['rows']} x {r['cols']}",
             f"{r['calibration_spectra']} / {r['calibration_readings']}",
-            f"{r['calibration_bench_time_s']:.0f}",
+            f"{r['calibration_lab_time_s']:.0f}",
             f"{r['model_cpu_s']:.1f} + {r['init_cpu_s']:.1f}",
             r["init_flagged_rings"],
         ]
@@ -288,7 +288,7 @@ def scale_plan_section() -> str:
                 f"{r['rings']:,}",
                 f"{r['rows']} x {r['cols']}",
                 f"{r['prepare_cpu_s']:.0f}",
-                f"{r['calibration_spectra']} / {r['calibration_bench_time_s']:.0f}",
+                f"{r['calibration_spectra']} / {r['calibration_lab_time_s']:.0f}",
                 "yes" if r["plan_feasible"] else "no",
                 f"{r['plan_unreachable_rings']} ({reasons})",
                 r["init_flagged_rings"],
@@ -322,7 +322,7 @@ plan="auto")`: one-ring model, ring identification a block of 512 rows at a time
 set, initialisation from the plan; see [bring-up.md](bring-up.md)), then the default method on 4
 random targets. Precision is pooled over the rings of each trial (true weights); the rings the plan
 ruled out are reported and left out of the stop rule, and "rings the plan kept" is the precision
-over the others. The twin reads one row per sweep, so the identification's bench time is that of
+over the others. The twin reads one row per sweep, so the identification's lab time is that of
 2 B + 1 sweeps of every row.
 
 {table(hdr, rows)}
@@ -412,7 +412,7 @@ def profile_section() -> str:
             f"{r['init_cpu_s']:.1f}",
             r["spectra"],
             r["readings"],
-            f"{r['bench_time_s']:.0f}",
+            f"{r['lab_time_s']:.0f}",
             f"{r['init_bits']:.2f}",
             r["init_flagged_rings"],
         ]
@@ -454,16 +454,16 @@ def budget_section() -> str:
                 chip,
                 pipe,
                 f"{med('spectra', 'model'):g} / {med('readings', 'model'):g}",
-                f"{med('bench_time_s', 'model'):.2f}",
+                f"{med('lab_time_s', 'model'):.2f}",
                 f"{med('spectra', 'init'):g} / {med('readings', 'init'):g}",
-                f"{med('bench_time_s', 'init'):.2f}",
+                f"{med('lab_time_s', 'init'):.2f}",
                 f"{med('median_iterations_to_9bit'):g}",
-                f"{med('median_bench_time_s'):.2f}",
+                f"{med('median_lab_time_s'):.2f}",
                 f"{med('true_bits'):.2f}",
-                f"**{med('total_bench_time_s'):.2f}**",
+                f"**{med('total_lab_time_s'):.2f}**",
             ]
         )
-    return f"""## Calibration that costs spectra, not time: bench time to 9 bits on paper-4x4
+    return f"""## Calibration that costs spectra, not time: lab time to 9 bits on paper-4x4
 
     {d["command"]}
 
@@ -507,22 +507,22 @@ def notes_section() -> str:
     big = max(n for n, _ in prof if all((n, k) in prof for k in ("before", "today", "prototype")))
     before, today, proto = prof[(big, "before")], prof[(big, "today")], prof[(big, "prototype")]
     b = {
-        "i_osa_today": _budget(osa, "readings-model", "bench_time_s", "init"),
-        "i_osa_proto": _budget(osa, "prototype", "bench_time_s", "init"),
+        "i_osa_today": _budget(osa, "readings-model", "lab_time_s", "init"),
+        "i_osa_proto": _budget(osa, "prototype", "lab_time_s", "init"),
         "s_osa_today": _budget(osa, "readings-model", "spectra", "init"),
         "s_osa_proto": _budget(osa, "prototype", "spectra", "init"),
-        "i_multi_today": _budget(multi, "readings-model", "bench_time_s", "init"),
-        "i_multi_proto": _budget(multi, "prototype", "bench_time_s", "init"),
-        "t_before": _budget(osa, "before", "total_bench_time_s"),
-        "t_readings": _budget(osa, "readings-model", "total_bench_time_s"),
-        "t_osa_proto": _budget(osa, "prototype", "total_bench_time_s"),
-        "t_multi_proto": _budget(multi, "prototype", "total_bench_time_s"),
+        "i_multi_today": _budget(multi, "readings-model", "lab_time_s", "init"),
+        "i_multi_proto": _budget(multi, "prototype", "lab_time_s", "init"),
+        "t_before": _budget(osa, "before", "total_lab_time_s"),
+        "t_readings": _budget(osa, "readings-model", "total_lab_time_s"),
+        "t_osa_proto": _budget(osa, "prototype", "total_lab_time_s"),
+        "t_multi_proto": _budget(multi, "prototype", "total_lab_time_s"),
         "it_proto": _budget(osa, "prototype", "median_iterations_to_9bit"),
         "it_coupling": _budget(osa, "prototype+coupling", "median_iterations_to_9bit"),
-        "t_osa_default": _budget(osa, "default", "total_bench_time_s"),
+        "t_osa_default": _budget(osa, "default", "total_lab_time_s"),
         "s_osa_default": _budget(osa, "default", "spectra", "model") + _budget(osa, "default", "spectra", "init"),
-        "t_multi_default": _budget(multi, "default", "total_bench_time_s"),
-        "t_vb_default": _budget("virtual bench", "default", "total_bench_time_s"),
+        "t_multi_default": _budget(multi, "default", "total_lab_time_s"),
+        "t_vb_default": _budget("virtual bench", "default", "total_lab_time_s"),
     }
     for n in (16, 64):
         rec = next(
@@ -600,7 +600,7 @@ The prototype's coupled spectral correction and its measured crosstalk handed to
 (`prior_coupling`, {b["it_proto"]:g} -> {b["it_coupling"]:g} iterations) stay in the benchmark: the reading check
 made the correction sweep unnecessary on the 4 x 4 chips, and the prior is not wired into `chil program`.
 
-Total bench time to 9 bits on paper-4x4 (median): {b["t_before"]:.2f} s on main before this release,
+Total lab time to 9 bits on paper-4x4 (median): {b["t_before"]:.2f} s on main before this release,
 {b["t_readings"]:.2f} s with the readings model alone, **{b["t_osa_default"]:.2f} s** with the default preparation
 (one row per sweep, the twin's default ASE + OSA; {b["s_osa_default"]:g} spectra) and **{b["t_multi_default"]:.2f} s**
 with every row in one sweep; the issue's goal is <= 5 s ({"met" if b["t_osa_default"] <= 5 else "**not met**"} with

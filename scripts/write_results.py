@@ -215,7 +215,7 @@ def fig5_section() -> str:
             f"| {label} | `{d['command']}` | {d['data']['n_train']:,} / {d['data']['n_test']:,} | "
             f"{d['digital_accuracy']:.1%} / {d['photonic_accuracy']:.1%} | {d['predictions_identical']} | "
             f"{ramp['rate_K_per_s']:g} K/s: {mon['predictions_identical']} ({mon['predictions_differing']} differ) | "
-            f"{c['remeasured_images']} | {c['extra_readings_fraction']:.1%} / {c['extra_bench_time_fraction']:.0%} |"
+            f"{c['remeasured_images']} | {c['extra_readings_fraction']:.1%} / {c['extra_lab_time_fraction']:.0%} |"
         )
 
     rows = "\n".join(run_row(label, d) for label, d in runs)
@@ -242,12 +242,12 @@ Predictions are made identical by construction: the inference knows its error bo
 bank's measured precision and re-measures every image whose top-two logit margin is below it
 (more averaging, then a correction of the bank).
 
-| run | command | train / test images | digital / photonic accuracy | predictions identical (constant temperature) | under a temperature ramp, monitored | images re-measured | extra readings / extra bench time |
+| run | command | train / test images | digital / photonic accuracy | predictions identical (constant temperature) | under a temperature ramp, monitored | images re-measured | extra readings / extra lab time |
 |---|---|---|---|---|---|---|---|
 {rows}
 
 **Not reached:** the paper's {paper["digital_accuracy"]:.1%} ({runs[1][1]["data"]["n_train"]:,} training images are what is
-available offline); {ramp_text}. The extra bench time of the re-measurements is far above their share of
+available offline); {ramp_text}. The extra lab time of the re-measurements is far above their share of
 the readings, because each re-measured image is read again with up to 64 readings averaged.
 Details, the per-set certification and the cost: [computing.md](computing.md).
 """

@@ -65,7 +65,7 @@ def tracking_table(record: dict) -> str:
         f"`{record['command']}`",
         "",
         "| seed | method | median true bits over time | min true bits | median monitored bits | overhead "
-        "(monitor + correction bench time) | corrections | correction steps |",
+        "(monitor + correction lab time) | corrections | correction steps |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in record["runs"]:
@@ -81,7 +81,7 @@ def recovery_table(record: dict) -> str:
     """Fig. 3c-d recovery per temperature step, from ``chil reproduce fig3``'s record (fig3.json)."""
     rows = [
         "| step | median heater updates to 9 bit | seeds reaching 9 bit | seeds whose target is out of reach after "
-        "the step | median bench time to 9 bit | median ChiL iterations after the compensation | target |",
+        "the step | median lab time to 9 bit | median ChiL iterations after the compensation | target |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in record["recovery"]:
@@ -92,7 +92,7 @@ def recovery_table(record: dict) -> str:
         rows.append(
             f"| {r['step_C']:+.0f} °C | **{r['median_updates_to_9bit']:g}** | {round(r['reached_fraction'] * n)} / {n} | "
             f"{len(out)}{' (seeds ' + ', '.join(str(s) for s in out) + ')' if out else ''} | "
-            f"{r['median_bench_time_to_9bit_s']:.2f} s | {med_chil} | <= 5 |"
+            f"{r['median_lab_time_to_9bit_s']:.2f} s | {med_chil} | <= 5 |"
         )
     return "\n".join(rows) + "\n"
 

@@ -155,7 +155,7 @@ class IndependentChip(Chip):
         other = IndependentChip(
             self.params, seed=seed, batch=batch, fab=self.fab, channels_nm=self.channel_wavelengths_nm
         )
-        other.counters.bench_time_s = self.counters.bench_time_s
+        other.counters.lab_time_s = self.counters.lab_time_s
         other.set_controls(np.broadcast_to(self._p if self._p.ndim == 2 else self._p[0], other.control_shape))
         return other
 
@@ -186,7 +186,7 @@ class IndependentChip(Chip):
     def set_controls(self, p_mA2) -> None:
         self._p = check_controls(p_mA2, shape=self.control_shape, limits=self.limits).copy()
         self.counters.control_updates += 1
-        self.counters.bench_time_s += self.params.settle_s
+        self.counters.lab_time_s += self.params.settle_s
 
     def controls(self) -> np.ndarray:
         return self._p.copy()
@@ -207,7 +207,7 @@ class IndependentChip(Chip):
             + p.noise_floor * rng.standard_normal(y.shape)
         ) / np.sqrt(k)
         self.counters.readings += 1
-        self.counters.bench_time_s += p.reading_s * k
+        self.counters.lab_time_s += p.reading_s * k
         return y
 
     def _spectra(self, rows, wl) -> np.ndarray:
@@ -227,7 +227,7 @@ class IndependentChip(Chip):
             raise ValueError(f"rows must be in 0..{self.rows - 1}")
         out = self._spectra(rows, np.asarray(wavelengths_nm, dtype=float))
         self.counters.spectra += 1  # one laser sweep, every row's meter channel at once
-        self.counters.bench_time_s += self.params.sweep_s
+        self.counters.lab_time_s += self.params.sweep_s
         return out
 
     @property
@@ -239,7 +239,7 @@ class IndependentChip(Chip):
 
     def set_channel_wavelengths(self, wavelengths_nm) -> None:
         self.channel_wavelengths_nm = check_wavelengths(wavelengths_nm, cols=self.cols, tuning=self.laser_tuning)
-        self.counters.bench_time_s += self.params.laser_s
+        self.counters.lab_time_s += self.params.laser_s
 
 
 def make_independent(rows: int = 4, cols: int = 4, *, seed: int = 0, **overrides) -> IndependentChip:

@@ -20,7 +20,7 @@ METHODS = st.sampled_from(["chil-fast", "chil", "finite-difference", "dither"])
 
 
 def _fault(kind, chip, rng):
-    t0 = chip.counters.bench_time_s
+    t0 = chip.counters.lab_time_s
     return {
         "none": None,
         "open": F.OpenHeater([(int(rng.integers(4)), int(rng.integers(4)))], shape=(4, 4)),
@@ -163,10 +163,10 @@ def test_any_model_json_is_loaded_or_rejected_with_the_source(d):
 
 @SETTINGS
 @given(seed=st.integers(0, 2**31 - 1), kind=FAULTS, iterations=st.floats(2.0, 40.0))
-def test_runs_end_within_the_bench_time_limit(paper_prepared, seed, kind, iterations):
+def test_runs_end_within_the_lab_time_limit(paper_prepared, seed, kind, iterations):
     p = paper_prepared.chip.params
     per_iteration = p.settle_time_s + p.cols * p.integration_time_s * p.n_average
     limit = iterations * per_iteration
-    res, _, _ = _run(paper_prepared, seed, kind, max_bench_time_s=limit)
-    assert res.counters.bench_time_s <= limit + 1e-9
+    res, _, _ = _run(paper_prepared, seed, kind, max_lab_time_s=limit)
+    assert res.counters.lab_time_s <= limit + 1e-9
     assert np.all(res.iterations <= 12)

@@ -16,7 +16,7 @@ A ``Chip`` is anything that can
 Both the digital twin (:class:`chil.twin.TwinChip`) and the lab bench
 (:class:`chil.bench.BenchChip`) implement it. Controllers never see anything
 else: no hidden state of the twin, no instrument handles. Every call is counted
-in ``chip.counters`` (readings, spectra, control updates, bench time in s).
+in ``chip.counters`` (readings, spectra, control updates, lab time in s).
 
 Batch dimension: a twin may run B independent trials at once (copies of the same
 fabricated chip with independent noise); then ``batch_shape == (B,)``, P has shape
@@ -45,7 +45,8 @@ class Counters:
     readings: int = 0  # power-meter readings (one input vector each, all rows at once)
     spectra: int = 0  # broadband row spectra
     control_updates: int = 0  # heater updates (all rings at once)
-    bench_time_s: float = 0.0  # bench time charged by the clock
+    # time the work takes in the lab (s): the wall clock of the instrument calls on a bench, the twin's simulated clock
+    lab_time_s: float = 0.0
 
     @property
     def measurements(self) -> int:
@@ -53,14 +54,14 @@ class Counters:
         return self.readings + self.spectra
 
     def snapshot(self) -> Counters:
-        return Counters(self.readings, self.spectra, self.control_updates, self.bench_time_s)
+        return Counters(self.readings, self.spectra, self.control_updates, self.lab_time_s)
 
     def since(self, start: Counters) -> Counters:
         return Counters(
             self.readings - start.readings,
             self.spectra - start.spectra,
             self.control_updates - start.control_updates,
-            self.bench_time_s - start.bench_time_s,
+            self.lab_time_s - start.lab_time_s,
         )
 
     def __add__(self, other: Counters) -> Counters:
@@ -68,7 +69,7 @@ class Counters:
             self.readings + other.readings,
             self.spectra + other.spectra,
             self.control_updates + other.control_updates,
-            self.bench_time_s + other.bench_time_s,
+            self.lab_time_s + other.lab_time_s,
         )
 
     def as_dict(self) -> dict:
@@ -77,7 +78,7 @@ class Counters:
             "spectra": self.spectra,
             "measurements": self.measurements,
             "control_updates": self.control_updates,
-            "bench_time_s": self.bench_time_s,
+            "lab_time_s": self.lab_time_s,
         }
 
 
@@ -231,14 +232,14 @@ class Chip(abc.ABC):
         raise LimitError(f"{type(self).__name__} cannot tune its lasers; nothing was tuned")
 
     def wait(self, seconds: float) -> None:
-        """Let ``seconds`` of bench time pass with the controls held (the user's computation between two
-        monitoring readings, a settle); charged to ``counters.bench_time_s``. A twin advances its clock."""
+        """Let ``seconds`` of lab time pass with the controls held (the user's computation between two
+        monitoring readings, a settle); charged to ``counters.lab_time_s``. A twin advances its clock."""
         import time
 
         if not seconds >= 0:
             raise ValueError(f"seconds must be >= 0 s, got {seconds}")
         time.sleep(seconds)
-        self.counters.bench_time_s += seconds
+        self.counters.lab_time_s += seconds
 
     def safe_state(self) -> None:
         """Put the heaters in their safe state (default: all zero)."""

@@ -210,7 +210,7 @@ def load_program(folder):
     r, a = meta["result"], rec.load_arrays("result")
 
     def counters(d):
-        return Counters(d["readings"], d["spectra"], d["control_updates"], d["bench_time_s"])
+        return Counters(d["readings"], d["spectra"], d["control_updates"], d["lab_time_s"])
 
     hist = History(
         a["history_p_mA2"],

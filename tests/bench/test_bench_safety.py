@@ -242,7 +242,7 @@ def test_wait_sleeps_with_the_controls_held():
     config = parse_bench(small_bench_dict(), source="t.toml")
     with BenchChip.dry_run(config, echo=False, sleep=slept.append) as chip:
         chip.wait(0.25)
-    assert slept[-1] == 0.25 and chip.counters.bench_time_s >= 0.25
+    assert slept[-1] == 0.25 and chip.counters.lab_time_s >= 0.25
 
 
 def test_dry_run_prints_the_commands_it_sends():

@@ -80,7 +80,7 @@ def test_stop_rule_order_and_status_precedence():
         best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0]),
         since_best=np.array([0, 1, 0, 0]),
         k=5,
-        bench_time_s=None,
+        lab_time_s=None,
         time_per_iteration_s=0.0,
     )
     assert list(st) == [Status.TARGET_REACHED, Status.NO_PROGRESS, Status.MAX_ITERATIONS, Status.MAX_ITERATIONS]
@@ -93,17 +93,17 @@ def test_stop_rule_order_and_status_precedence():
 
 def test_time_limit_ends_before_the_budget(paper_prepared):
     chip = catalogue.make("paper")
-    start = chip.counters.bench_time_s
+    start = chip.counters.lab_time_s
     res = program(
         chip,
         np.full((4, 4), 0.5),
         paper_prepared.model,
         method="chil",
         p0_mA2=paper_prepared.init.p_mA2,
-        max_bench_time_s=0.05,
+        max_lab_time_s=0.05,
         patience=100,
     )
-    assert res.status is Status.TIME_LIMIT and chip.counters.bench_time_s - start <= 0.05 + 1e-9
+    assert res.status is Status.TIME_LIMIT and chip.counters.lab_time_s - start <= 0.05 + 1e-9
 
 
 def test_select_trials_merges_state_fields_per_trial():

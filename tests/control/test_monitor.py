@@ -27,13 +27,13 @@ def _run(prep, fault, *, n=8, seed=3, method=METHOD, **options):
 
 
 def _time_at(prep, iteration, **options):
-    """Bench time (s) of the chip clock when the fault-free run (same targets, seeds, method) has measured
+    """Lab time (s) of the chip clock when the fault-free run (same targets, seeds, method) has measured
     ``iteration`` iterates: a fault starting then hits that run at that point, whatever the method's
     averaging costs per iterate."""
     times = []
 
     def clock(state):
-        times.append(clock.chip.counters.bench_time_s)
+        times.append(clock.chip.counters.lab_time_s)
 
     targets = random_targets(np.random.default_rng(3), (8,) + SHAPE)
     clock.chip = trial_chip(prep, 8, seed=3)
@@ -147,7 +147,7 @@ def test_laser_dropout_is_not_used_as_a_reading(paper_prepared):
 
 
 def test_coupling_loss_is_one_common_mode_event(paper_prepared):
-    start = paper_prepared.chip.counters.bench_time_s + 6 * _iteration_s(paper_prepared)
+    start = paper_prepared.chip.counters.lab_time_s + 6 * _iteration_s(paper_prepared)
     res, chip, targets = _run(paper_prepared, F.CouplingLoss(loss_dB=3.0, start_s=start))
     trials = {t for _, t, _, _ in res.common_mode}
     assert trials == {(t,) for t in range(8)}
@@ -184,10 +184,10 @@ def test_timeout_before_first_reading_raises_after_safe_state(paper_prepared):
         _run(paper_prepared, F.Timeout(start_s=0.0))
 
 
-def test_bench_time_limit_is_respected(paper_prepared):
+def test_lab_time_limit_is_respected(paper_prepared):
     limit = 10 * _iteration_s(paper_prepared)
-    res, _, _ = _run(paper_prepared, None, max_bench_time_s=limit)
-    assert res.counters.bench_time_s <= limit + 1e-9
+    res, _, _ = _run(paper_prepared, None, max_lab_time_s=limit)
+    assert res.counters.lab_time_s <= limit + 1e-9
     assert res.status is Status.TIME_LIMIT
 
 

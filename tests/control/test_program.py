@@ -51,8 +51,8 @@ def test_bad_targets_and_options_name_what_is_wrong(paper_prepared):
         program(chip, np.full((4, 4), 0.5), m, method="chil", delta_mA2=1.0)
     with pytest.raises(ValueError, match="unknown programming method 'newton'; allowed: chil-fast, chil"):
         program(chip, np.full((4, 4), 0.5), m, method="newton")
-    with pytest.raises(ValueError, match="max_bench_time_s must be > 0 s"):
-        program(chip, np.full((4, 4), 0.5), m, max_bench_time_s=-1)
+    with pytest.raises(ValueError, match="max_lab_time_s must be > 0 s"):
+        program(chip, np.full((4, 4), 0.5), m, max_lab_time_s=-1)
     with pytest.raises(ValueError, match=r"eta must be in \(0, 1\], got 2"):
         program(chip, np.full((4, 4), 0.5), m, eta=2)
 

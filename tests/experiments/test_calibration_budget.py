@@ -23,4 +23,4 @@ def test_prototype_aligns_the_paper_chip_with_one_sweep_beyond_the_models():
     assert chip.counters.spectra == 2 and init.counters.spectra == 1
     assert init.chil.bits >= 9.0 and not init.chil.flagged_rings
     assert np.all(coupling.coef >= 0) and coupling.coarse  # 16 rings: one near and one far coefficient
-    assert chip.counters.bench_time_s < 2.5  # on the twin's clock: 2 sweeps of 0.5 s and readings
+    assert chip.counters.lab_time_s < 2.5  # on the twin's clock: 2 sweeps of 0.5 s and readings

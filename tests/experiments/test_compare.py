@@ -14,7 +14,7 @@ def test_records_report_readings_with_and_without_calibration_and_ratios_to_chil
     by = {r["method"]: r for r in records}
     for r in records:
         assert r["readings_with_calibration"] >= r["readings"] >= 1
-        assert r["bench_time_s"] == pytest.approx(r["calibration_bench_time_s"] + r["programming_bench_time_s"])
+        assert r["lab_time_s"] == pytest.approx(r["calibration_lab_time_s"] + r["programming_lab_time_s"])
         assert r["cpu_time_s"] == pytest.approx(r["cpu_calibration_s"] + r["cpu_programming_s"])
         assert set(r["ratio_to_chil"]) == set(RATIO_KEYS)
     assert by["chil"]["ratio_to_chil"]["readings"] == 1.0
@@ -23,8 +23,8 @@ def test_records_report_readings_with_and_without_calibration_and_ratios_to_chil
     assert fast["iterations_to_9bit"] < by["chil"]["iterations_to_9bit"]
     assert by["lut"]["iterations_to_9bit"] is None and by["lut"]["ratio_to_chil"]["iterations_to_9bit"] is None
     # model-based methods share the model and initialisation as their calibration; the LUT has its own tables
-    assert fast["calibration_bench_time_s"] == by["chil"]["calibration_bench_time_s"]
-    assert by["lut"]["calibration_bench_time_s"] != fast["calibration_bench_time_s"]
+    assert fast["calibration_lab_time_s"] == by["chil"]["calibration_lab_time_s"]
+    assert by["lut"]["calibration_lab_time_s"] != fast["calibration_lab_time_s"]
 
 
 def test_without_the_papers_rule_there_are_no_ratios():

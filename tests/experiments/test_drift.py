@@ -19,7 +19,7 @@ from chil.twin.ambient import (
 )
 
 
-def test_profiles_are_functions_of_bench_time():
+def test_profiles_are_functions_of_lab_time():
     t = np.array([0.0, 0.5, 1.0, 2.0])
     assert np.allclose(ConstantTemperature(1.5).offset_K(t), 1.5)
     assert np.allclose(StepTemperature(after_K=2.0, at_s=1.0).offset_K(t), [0, 0, 2, 2])

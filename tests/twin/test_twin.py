@@ -90,7 +90,7 @@ def test_bench_clock_charges_settle_integration_and_sweep_time():
     chip.measure(np.eye(4)[0], n_average=4)
     chip.read_spectrum(0, np.linspace(1540, 1545, 11))
     expected = pr.settle_time_s + 4 * pr.integration_time_s + pr.spectrum_time_s
-    assert chip.counters.bench_time_s == pytest.approx(expected)
+    assert chip.counters.lab_time_s == pytest.approx(expected)
     assert (chip.counters.readings, chip.counters.spectra, chip.counters.control_updates) == (1, 1, 1)
 
 
@@ -141,7 +141,7 @@ def test_read_spectra_one_row_per_sweep_matches_row_by_row_reads():
     single = np.stack([b.read_spectrum(i, grid) for i in range(4)])
     np.testing.assert_array_equal(many, single)  # same noise stream, same clock
     assert a.counters.spectra == b.counters.spectra == 4
-    assert a.counters.bench_time_s == pytest.approx(b.counters.bench_time_s)
+    assert a.counters.lab_time_s == pytest.approx(b.counters.lab_time_s)
 
 
 def test_read_spectra_charges_one_sweep_when_the_bench_reads_every_row_at_once():
@@ -152,7 +152,7 @@ def test_read_spectra_charges_one_sweep_when_the_bench_reads_every_row_at_once()
     s = chip.read_spectra(grid)
     cost = chip.counters.since(before)
     assert s.shape == (4, 451) and cost.spectra == 1
-    assert cost.bench_time_s == pytest.approx(chip.params.spectrum_time_s)
+    assert cost.lab_time_s == pytest.approx(chip.params.spectrum_time_s)
     exact = np.stack([chip.bank.through_spectrum(i, grid, np.zeros((4, 4))) for i in range(4)])
     assert np.max(np.abs(s - exact)) < 6 * chip.params.osa_noise
     two = make_twin(paper_4x4(spectrum_rows_per_sweep=2), seed=1)
@@ -173,9 +173,9 @@ def test_tuned_lasers_move_the_channels_the_bank_is_evaluated_at():
     w_before = chip.measure(np.ones(1))
     # put the channel on ring (0, 0)'s cold resonance: its weight drops to the dip bottom
     new = chip.bank.lambda0_nm[0, :1].copy()
-    t0 = chip.counters.bench_time_s
+    t0 = chip.counters.lab_time_s
     chip.set_channel_wavelengths(new)
-    assert chip.counters.bench_time_s - t0 == pytest.approx(chip.params.laser_settle_time_s)
+    assert chip.counters.lab_time_s - t0 == pytest.approx(chip.params.laser_settle_time_s)
     np.testing.assert_allclose(chip.channel_wavelengths_nm, new, atol=chip.params.laser_step_nm)
     np.testing.assert_allclose(chip.bank.channel_nm, chip.channel_wavelengths_nm)
     w_after = chip.measure(np.ones(1))

@@ -16,7 +16,7 @@
    static part of the bound, which averaging cannot). Repeat for at most ``max_rounds`` rounds.
 
 What remains uncertified after the last round is reported (``uncertified``), never hidden. The extra
-readings and bench time of steps 1 and 4 are reported against the plain photonic pass of step 2.
+readings and lab time of steps 1 and 4 are reported against the plain photonic pass of step 2.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ class CertifiedRun:
                 c.readings + r.cost.readings,
                 c.spectra + r.cost.spectra,
                 c.control_updates + r.cost.control_updates,
-                c.bench_time_s + r.cost.bench_time_s,
+                c.lab_time_s + r.cost.lab_time_s,
             )
         return c
 
@@ -104,7 +104,7 @@ class CertifiedRun:
             "extra_cost": extra.as_dict(),
             "noise_calibration_cost": self.noise_cost.as_dict(),
             "extra_readings_fraction": extra.readings / max(base.readings, 1),
-            "extra_bench_time_fraction": extra.bench_time_s / max(base.bench_time_s, 1e-12),
+            "extra_lab_time_fraction": extra.lab_time_s / max(base.lab_time_s, 1e-12),
             "sigma_ring_mean": float(np.mean(self.sigma_ring)),
             "drift_rate_per_s": self.drift_rate,
             "rung_cap_histogram": _histogram(self.rung_cap),
@@ -249,7 +249,7 @@ def certified_inference(
     start = chip.counters.snapshot()
     sigma = reading_noise(chip, repeats=noise_repeats)
     noise_cost = chip.counters.since(start)
-    t_sample = noise_cost.bench_time_s / max(noise_cost.readings, 1)  # one single reading (s)
+    t_sample = noise_cost.lab_time_s / max(noise_cost.readings, 1)  # one single reading (s)
     max_drift = 2.0 ** -(conv.min_bits + 1) if max_drift is None else float(max_drift)
     p = patches(images14)
     lit = np.sum(np.any(p > 0, axis=2), axis=1)

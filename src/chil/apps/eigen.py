@@ -246,7 +246,7 @@ def eigen_decompose(
     "exact" uses the known (deflated) matrix digitally for that one product.
     ``before_rayleigh(op)`` is called with each pair's operator before its Rayleigh product
     (e.g. ``lambda op: op.correct(model=model)``: a few ChiL steps against the drift that
-    the power iterations' bench time let accumulate).
+    the power iterations' lab time let accumulate).
     """
     if rayleigh not in ("chip", "exact"):
         raise ValueError(f"rayleigh must be 'chip' or 'exact', got {rayleigh!r}")

@@ -137,7 +137,7 @@ class ConvRun:
 
     states : (N, 2, rows, cols) measured weight error T_measured - T_target of the bank before and
     after the block of products that holds each image (the identity readings that bracket it);
-    state_average : (N, 2) readings averaged in those; state_time : (N, 2) their bench times (s);
+    state_average : (N, 2) readings averaged in those; state_time : (N, 2) their lab times (s);
     n_average : (N,) readings averaged per product.
     """
 
@@ -148,7 +148,7 @@ class ConvRun:
     states: np.ndarray
     state_average: np.ndarray
     n_average: np.ndarray
-    state_time: np.ndarray  # (N, 2) bench time (s) of those two readings
+    state_time: np.ndarray  # (N, 2) lab time (s) of those two readings
 
 
 class PhotonicConv:
@@ -181,11 +181,11 @@ class PhotonicConv:
         self.min_bits = float(min_bits)
         self.monitor_average = monitor_average
         tile = matrix.tiles[0]
-        # the bank's last measured state (error, averaging, bench time): the programming's final reading
+        # the bank's last measured state (error, averaging, lab time): the programming's final reading
         self.state = (
             np.asarray(tile.result.weights) - tile.target,
             matrix.program_average or 1,
-            matrix.chip.counters.bench_time_s,
+            matrix.chip.counters.lab_time_s,
         )
 
     @classmethod
@@ -244,7 +244,7 @@ class PhotonicConv:
             model=self.model, min_bits=-np.inf if correct_below is None else correct_below, n_average=n_avg
         )
         before, after = rep["weights"][0] - self.target, rep["weights_after"][0] - self.target
-        self.state = (after, n_avg or 1, self.matrix.chip.counters.bench_time_s)
+        self.state = (after, n_avg or 1, self.matrix.chip.counters.lab_time_s)
         return before, after, n_avg or 1, float(np.min(rep["bits"][0])), bool(rep["corrected"])
 
     def __call__(self, images14) -> ConvRun:
@@ -265,7 +265,7 @@ class PhotonicConv:
             before, n_before, t_before = self.state
             for i in range(block.start, block.stop):
                 out[i] = self.measure_image(p[i])
-            t_end = chip.counters.bench_time_s  # the reading after the block starts now
+            t_end = chip.counters.lab_time_s  # the reading after the block starts now
             if block.stop < n:  # the paper's monitoring between blocks (with correction)
                 end, _, n_end, b, corr = self.read_state(correct_below=self.min_bits)
                 bits.append(b)

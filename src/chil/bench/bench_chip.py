@@ -24,7 +24,7 @@ Controllers program a real chip exactly as they program the twin. What the bench
 Instruments: opened from the bench file's addresses with PyVISA, given already open
 (``instruments={name: pymeasure instrument}``: a lab's own objects; chil builds its driver on
 their adapter and does not close them), or emulated (:meth:`BenchChip.dry_run`).
-Bench time (``counters.bench_time_s``) is the wall-clock time spent inside interface calls.
+Lab time (``counters.lab_time_s``) is the wall-clock time spent inside interface calls.
 """
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ class BenchChip(Chip):
         return self.heaters, self.inputs, self.detectors
 
     def _timed(self, t0: float) -> None:
-        self.counters.bench_time_s += time.perf_counter() - t0
+        self.counters.lab_time_s += time.perf_counter() - t0
 
     def _changed(self) -> None:
         self._version += 1
@@ -287,7 +287,7 @@ class BenchChip(Chip):
         if not seconds >= 0:
             raise ValueError(f"seconds must be >= 0 s, got {seconds}")
         self.sleep(seconds)
-        self.counters.bench_time_s += seconds
+        self.counters.lab_time_s += seconds
 
     # ------------------------------------------------------------------------------ safety
     def safe_state(self) -> None:

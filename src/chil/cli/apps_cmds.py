@@ -125,13 +125,13 @@ def fig4_cmd(
     click.echo(f"scaling {scaling}, averaging {averaging}, programmed with method {method}")
     click.echo(
         f"{'n':>3} {'matrices':>8} {'pairs':>5} {'eigvec err':>11} {'eigval err':>11} {'decomp err':>11} "
-        f"{'bench time':>11}"
+        f"{'lab time':>11}"
     )
     for r in rec["sizes"].values():
         dec = "-" if r["decomposition_error_mean"] is None else f"{r['decomposition_error_mean']:.3g}"
         click.echo(
             f"{r['n']:>3} {r['n_matrices']:>8} {r['n_pairs']:>5} {r['eigvec_error_mean']:>11.3g} "
-            f"{r['eigval_error_mean']:>11.3g} {dec:>11} {r['cost']['bench_time_s']:>10.0f}s"
+            f"{r['eigval_error_mean']:>11.3g} {dec:>11} {r['cost']['lab_time_s']:>10.0f}s"
         )
     click.echo(
         f"{'paper':>3} {'100':>8} {'4':>5} {PAPER['eigvec_error_mean']:>11.2g} "
@@ -159,13 +159,13 @@ def fig4_limits_cmd(out, matrices, seed, method):
 
     rec = run_fig4_limits(out=Path(out), n_matrices=matrices, seed=seed, method=method, command=_command_line())
     click.echo(
-        f"{'variant':<30} {'eigvec err':>10} {'eigval err':>10} {'bank part':>10} {'decomp err':>10} {'bench time':>10}"
+        f"{'variant':<30} {'eigvec err':>10} {'eigval err':>10} {'bank part':>10} {'decomp err':>10} {'lab time':>10}"
     )
     for name, r in rec["variants"].items():
         click.echo(
             f"{name:<30} {r['eigvec_error_mean']:>10.2g} {r['eigval_error_mean']:>10.2g} "
             f"{r['eigval_error_bank_part_mean']:>10.2g} {r['decomposition_error_mean']:>10.2g} "
-            f"{r['cost']['bench_time_s']:>9.0f}s"
+            f"{r['cost']['lab_time_s']:>9.0f}s"
         )
     p = rec["paper"]
     click.echo(
@@ -269,14 +269,14 @@ def fig5_cmd(
     click.echo(f"data ({rec['split']}): train {rec['data']['train']}; test {rec['data']['test']}")
     click.echo(
         f"{'test set':<17} {'digital':>8} {'photonic':>8} {'identical':>9} {'re-measured':>11} "
-        f"{'uncertified':>11} {'extra readings':>14} {'extra bench time':>16}"
+        f"{'uncertified':>11} {'extra readings':>14} {'extra lab time':>16}"
     )
     for name, s in rec["test_sets"].items():
         c = s.get("certification")
         cost = (
             (
                 f"{c['remeasured_images']:>11} {c['uncertified']:>11} {c['extra_readings_fraction']:>14.1%} "
-                f"{c['extra_bench_time_fraction']:>16.1%}"
+                f"{c['extra_lab_time_fraction']:>16.1%}"
             )
             if c
             else f"{'-':>11} {'-':>11} {'-':>14} {'-':>16}"

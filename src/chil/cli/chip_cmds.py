@@ -66,7 +66,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
     click.echo(
         f"model of ring {model.ring}: gamma = {model.gamma_nm_per_mA2:.5f} nm/mA^2, "
         f"|dW/dP| in [{model.g_min_per_mA2:.4f}, {model.g_max_per_mA2:.4f}] /mA^2 -> {out} "
-        f"({chip.counters.measurements} measurements, {chip.counters.bench_time_s:.1f} s bench time)",
+        f"({chip.counters.measurements} measurements, {chip.counters.lab_time_s:.1f} s lab time)",
         err=dry_run,
     )
 
@@ -194,7 +194,7 @@ def program_cmd(
     if as_json:
         echo_json(out)
     else:
-        for k in ("method", "status", "reached", "bits", "true_bits", "iterations", "measurements", "bench_time_s"):
+        for k in ("method", "status", "reached", "bits", "true_bits", "iterations", "measurements", "lab_time_s"):
             click.echo(f"{k:14s} {out[k]}", err=dry_run)
         click.echo(f"{'message':14s} {out['message']}", err=dry_run)
     code = exit_code_for(res)

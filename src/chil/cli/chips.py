@@ -28,7 +28,7 @@ REPORT_KEYS = (
     "iterations",
     "iterations_to_9bit",
     "measurements",
-    "bench_time_s",
+    "lab_time_s",
     "calibration",
     "cpu_time_s",
     "rows",

@@ -75,7 +75,7 @@ def figs3_cmd(out, seed, delta_T, target):
 @click.option(
     "--profile",
     default=None,
-    help="twin only: temperature profile of bench time after programming: constant:K | step:K@S | "
+    help="twin only: temperature profile of lab time after programming: constant:K | step:K@S | "
     "ramp:K_PER_MIN/min[@START_K] | walk:SIGMA_K_PER_SQRT_S  [default: ramp:-1/min]",
 )
 @click.option(
@@ -84,14 +84,14 @@ def figs3_cmd(out, seed, delta_T, target):
     type=click.FloatRange(min=0.001),
     default=600.0,
     show_default=True,
-    help="bench time to track (s)",
+    help="lab time to track (s)",
 )
 @click.option(
     "--duty-cycle",
     type=click.FloatRange(0.0, 1.0, min_open=True),
     default=0.1,
     show_default=True,
-    help="fraction of bench time spent monitoring (identity inputs)",
+    help="fraction of lab time spent monitoring (identity inputs)",
 )
 @click.option("--threshold-bits", type=float, default=9.0, show_default=True, help="correct below this precision")
 @click.option("--stop-bits", type=float, default=9.0, show_default=True, help="a correction stops at this precision")
@@ -121,7 +121,7 @@ def track_cmd(
     out,
 ):
     """Keep a programmed bank on target while its temperature drifts; plot precision (and, on the twin,
-    the true precision and temperature) against bench time."""
+    the true precision and temperature) against lab time."""
     from chil.control.tracking.track import TrackingConfig
     from chil.experiments.tracking_run import plot_tracking, run_tracking
     from chil.records import atomic_write_json
@@ -153,7 +153,7 @@ def track_cmd(
         )
         click.echo(
             f"seed {s}: {truth}median monitored {m['median_monitored_bits']:.2f} bit, overhead "
-            f"{100 * m['overhead_fraction']:.1f} % of bench time ({m['corrections']} corrections, "
+            f"{100 * m['overhead_fraction']:.1f} % of lab time ({m['corrections']} corrections, "
             f"{m['correction_steps']} {method} steps)",
             err=dry_run,
         )

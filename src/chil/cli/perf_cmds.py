@@ -54,7 +54,7 @@ def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
     """Every programming method side by side on the same twin; writes DIR/compare.json.
 
     Per size and method: measured and true bits, iterations to 9 bits, readings with and without
-    the calibration, bench time, CPU time, and ratios to the paper's rule (method chil) of the same
+    the calibration, lab time, CPU time, and ratios to the paper's rule (method chil) of the same
     run. docs/performance.md is written from the record by scripts/write_performance.py.
     """
     import shlex
@@ -78,7 +78,7 @@ def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
         click.echo(
             f"{rec['rows'] * rec['cols']:5d} rings  {rec['method']:18s} {rec['bits']:6.2f} bit  "
             f"true {rec['true_bits']:6.2f}  {it:>4s} it. to 9 bit  {rec['readings']:6d} readings "
-            f"({rec['readings_with_calibration']:7d} with calib.)  {rec['bench_time_s']:9.1f} s bench  "
+            f"({rec['readings_with_calibration']:7d} with calib.)  {rec['lab_time_s']:9.1f} s bench  "
             f"{rec['cpu_time_s']:7.2f} s CPU",
             err=True,
         )

@@ -72,7 +72,7 @@ class RunState:
     best_p: np.ndarray
     best_w: np.ndarray
     time_prev_s: float = 0.0
-    cycle_s: float = 0.0  # bench time between the last two iterates (probes included)
+    cycle_s: float = 0.0  # lab time between the last two iterates (probes included)
     n_average: int | None = None  # readings averaged at the last iterate (the verification reading uses it too)
     history_p: tuple = ()
     history_w: tuple = ()
@@ -161,8 +161,8 @@ def drive(
             excluded = _ring_mask(ruled_out, target.shape[-2:])
             rs = _loop(chip, method, monitor, progress, target, stop, callback, n_average, w0, start, excluded)
             _apply(chip, rs.p_mA2)
-            budget = stop.max_bench_time_s
-            room = budget is None or chip.counters.since(start).bench_time_s + rs.cycle_s <= budget
+            budget = stop.max_lab_time_s
+            room = budget is None or chip.counters.since(start).lab_time_s + rs.cycle_s <= budget
             if verify and not method.one_shot and room:  # no room in the budget: report the last iterate
                 final = read_weights(chip, n_average=rs.n_average) / rs.monitor_state.scale
         except TimeoutError as e:
@@ -217,7 +217,7 @@ def _loop(chip, method, monitor, progress: list, target, stop, callback, n_avera
         p = np.where(act, ask.p_mA2, rs.p_mA2)
         if not ask.probe:
             p = np.where(act, monitor.controls(rs.monitor_state, p), rs.p_mA2)
-        if not ask.probe and _out_of_time(rs, ask, n_average, stop, chip.counters.since(start).bench_time_s):
+        if not ask.probe and _out_of_time(rs, ask, n_average, stop, chip.counters.since(start).lab_time_s):
             rs = rs.stopped(Status.TIME_LIMIT)
             break
         if pending_w0 is not None and not ask.probe:
@@ -231,7 +231,7 @@ def _loop(chip, method, monitor, progress: list, target, stop, callback, n_avera
                 rs, method_state=select_trials(rs.active, method.tell(rs.method_state, p, w), rs.method_state)
             )
             continue
-        rs = _iterate(method, monitor, rs, p, w, ask, target, stop, chip.counters.since(start).bench_time_s, excluded)
+        rs = _iterate(method, monitor, rs, p, w, ask, target, stop, chip.counters.since(start).lab_time_s, excluded)
         rs = dataclasses.replace(rs, n_average=n_average if n_average is not None else ask.n_average)
         progress[0] = rs
         if callback is not None and callback(rs):
@@ -240,21 +240,19 @@ def _loop(chip, method, monitor, progress: list, target, stop, callback, n_avera
 
 
 def _out_of_time(rs: RunState, ask, n_average, stop: StopRule, elapsed_s: float) -> bool:
-    """Would the next iterate and the verification reading exceed the bench-time budget?
+    """Would the next iterate and the verification reading exceed the lab-time budget?
 
-    The last cycle's bench time, scaled up where the method now asks for more averaging, estimates
+    The last cycle's lab time, scaled up where the method now asks for more averaging, estimates
     the next one (the stop rule's own check assumes the cost does not change).
     """
-    if stop.max_bench_time_s is None or not rs.history_w:
+    if stop.max_lab_time_s is None or not rs.history_w:
         return False
     n_next = n_average if n_average is not None else ask.n_average
     scale = max(1.0, (n_next or 1) / (rs.n_average or 1))
-    return elapsed_s + 2.0 * rs.cycle_s * scale > stop.max_bench_time_s
+    return elapsed_s + 2.0 * rs.cycle_s * scale > stop.max_lab_time_s
 
 
-def _iterate(
-    method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, bench_time_s: float, excluded
-) -> RunState:
+def _iterate(method, monitor, rs: RunState, p, w, ask, target, stop: StopRule, lab_time_s: float, excluded) -> RunState:
     """One iterate: health check, history, stop rule, tell. ``excluded``: (rows, cols) rings the channel plan
     ruled out, left out of the stop rule (they cannot reach the target range; they are judged at the end)."""
     ms, w_clean, usable, counted, suspect = monitor.observe(
@@ -270,8 +268,8 @@ def _iterate(
         best_rmse=rs.best_rmse,
         since_best=rs.since_best,
         k=rs.k,
-        bench_time_s=bench_time_s,
-        time_per_iteration_s=bench_time_s - rs.time_prev_s,
+        lab_time_s=lab_time_s,
+        time_per_iteration_s=lab_time_s - rs.time_prev_s,
     )
     if method.one_shot:
         status = set_status(status, True, Status.ONE_SHOT)
@@ -299,8 +297,8 @@ def _iterate(
         since_best=np.where(suspect | rs.monitor_state.verify, rs.since_best, np.where(improved, 0, rs.since_best + 1)),
         best_p=np.where(hold, rs.best_p, best_p),
         best_w=np.where(hold, rs.best_w, np.where(reached, w_clean, best_w)),
-        time_prev_s=bench_time_s,
-        cycle_s=bench_time_s - rs.time_prev_s,
+        time_prev_s=lab_time_s,
+        cycle_s=lab_time_s - rs.time_prev_s,
         method_state=select_trials(rs.active & ~suspect, told, rs.method_state),
         monitor_state=ms,
         history_p=rs.history_p + (p.copy(),),

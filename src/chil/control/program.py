@@ -88,7 +88,7 @@ def program(
 
     method : a name of :data:`chil.control.registry.METHODS` (default ``DEFAULT_METHOD``).
     stop : the stop rule (default: the method's); its fields may also be given as options
-        (``target_bits``, ``patience``, ``max_iterations``, ``max_bench_time_s``, ``min_improvement``).
+        (``target_bits``, ``patience``, ``max_iterations``, ``max_lab_time_s``, ``min_improvement``).
     health : a :class:`HealthConfig`, True (the default checks) or False (no fault checks).
     callback : ``callback(run_state)`` after every iterate; True stops the run (status STOPPED).
     n_average : readings averaged per measurement (None: the method's choice, else the chip's default).

@@ -25,7 +25,7 @@ class Status(enum.Enum):
     MAX_ITERATIONS = "iteration limit reached before the target precision"
     INFEASIBLE = "some rings cannot reach their targets within the heater limits"
     STOPPED = "stopped by the callback"
-    TIME_LIMIT = "bench-time limit reached before the target precision"
+    TIME_LIMIT = "lab-time limit reached before the target precision"
     ONE_SHOT = "one-shot method: applied once and measured"
     FAULT = "hardware fault detected"
 
@@ -63,7 +63,7 @@ class ProgramResult:
 
     Arrays have the chip's control shape (…, rows, cols); leading dimensions are trials.
     ``iterations`` counts control updates after the initial measurement (per trial);
-    ``counters`` holds the measurements and bench time spent by this run (calibration
+    ``counters`` holds the measurements and lab time spent by this run (calibration
     counted separately in ``calibration``).
     ``flagged_rings`` maps a ring's index (…, row, col) to the reason it was flagged;
     ``healthy`` is the mask of rings that were neither flagged nor held at a limit at the end
@@ -150,7 +150,7 @@ class ProgramResult:
             "iterations": float(np.median(self.iterations)),
             "iterations_to_9bit": float(np.median(reached)) if len(reached) else None,
             "measurements": self.counters.measurements + self.calibration.measurements,
-            "bench_time_s": self.counters.bench_time_s + self.calibration.bench_time_s,
+            "lab_time_s": self.counters.lab_time_s + self.calibration.lab_time_s,
             "flagged_rings": {str(k): v for k, v in self.flagged_rings.items()},
             "bits_healthy": self.bits_healthy,
             "common_mode": [

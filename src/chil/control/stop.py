@@ -8,7 +8,7 @@ order (the first that applies ends the trial):
 2. NO_PROGRESS: ``patience`` iterates without a ``min_improvement`` relative RMSE improvement;
 3. MAX_ITERATIONS: ``max_iterations`` control updates were made;
 4. TIME_LIMIT: the next iteration and the verification reading would exceed
-   ``max_bench_time_s`` of bench time;
+   ``max_lab_time_s`` of lab time;
 5. FAULT: no ring gave a usable reading (nothing left to program).
 
 When the run ends, a trial's status is replaced by FAULT if the health monitor flagged
@@ -49,14 +49,14 @@ class StopRule:
     patience : iterates without a ``min_improvement`` relative RMSE improvement before NO_PROGRESS.
     min_improvement : relative RMSE improvement that counts as progress (0.02 = 2 %).
     max_iterations : control updates per trial at most.
-    max_bench_time_s : bench-time budget of the run (s); None: no limit.
+    max_lab_time_s : lab-time budget of the run (s); None: no limit.
     """
 
     target_bits: float | None = None
     patience: int = 8
     min_improvement: float = 0.02
     max_iterations: int = 50
-    max_bench_time_s: float | None = None
+    max_lab_time_s: float | None = None
 
     def __post_init__(self):
         if self.target_bits is not None and not np.isfinite(self.target_bits):
@@ -67,8 +67,8 @@ class StopRule:
             raise ValueError(f"min_improvement must be in [0, 1) (a relative RMSE change), got {self.min_improvement}")
         if int(self.max_iterations) < 0:
             raise ValueError(f"max_iterations must be >= 0, got {self.max_iterations}")
-        if self.max_bench_time_s is not None and not self.max_bench_time_s > 0:
-            raise ValueError(f"max_bench_time_s must be > 0 s (or None for no limit), got {self.max_bench_time_s}")
+        if self.max_lab_time_s is not None and not self.max_lab_time_s > 0:
+            raise ValueError(f"max_lab_time_s must be > 0 s (or None for no limit), got {self.max_lab_time_s}")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -89,12 +89,12 @@ def set_status(statuses: np.ndarray, where, status: Status | None) -> np.ndarray
 
 
 def stop_status(
-    rule: StopRule, *, rmse, best_rmse, since_best, k: int, bench_time_s: float | None, time_per_iteration_s: float
+    rule: StopRule, *, rmse, best_rmse, since_best, k: int, lab_time_s: float | None, time_per_iteration_s: float
 ) -> np.ndarray:
     """Per-trial status after the iterate with RMSE ``rmse`` (…); None where the trial goes on.
 
     ``best_rmse`` / ``since_best``: best RMSE so far and iterates since it; ``k``: control updates
-    made before this iterate; ``bench_time_s``: bench time of the run so far (s).
+    made before this iterate; ``lab_time_s``: lab time of the run so far (s).
     """
     r = np.asarray(rmse, dtype=float)
     status = np.full(r.shape, None, dtype=object)
@@ -105,8 +105,8 @@ def stop_status(
     free = status == None  # noqa: E711
     status = set_status(status, free & ~improved & (since_best + 1 >= rule.patience), Status.NO_PROGRESS)
     status = set_status(status, (status == None) & (k >= rule.max_iterations), Status.MAX_ITERATIONS)  # noqa: E711
-    if rule.max_bench_time_s is not None and bench_time_s is not None:
-        over = bench_time_s + 2 * time_per_iteration_s > rule.max_bench_time_s  # next iteration + verification
+    if rule.max_lab_time_s is not None and lab_time_s is not None:
+        over = lab_time_s + 2 * time_per_iteration_s > rule.max_lab_time_s  # next iteration + verification
         status = set_status(status, (status == None) & over, Status.TIME_LIMIT)  # noqa: E711
     return set_status(status, (status == None) & ~np.isfinite(r), Status.FAULT)  # noqa: E711
 

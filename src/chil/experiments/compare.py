@@ -12,14 +12,14 @@ final controls, twin only); iterations (median control updates to the stop) and
 iterations_to_9bit (median, trials that never reach it excluded; None if none does), reached_9bit
 (fraction of trials); readings (programming only) and readings_with_calibration; spectra likewise;
 measurements (readings + spectra, calibration included) with calibration_measurements and
-programming_measurements; bench_time_s (calibration + programming, the twin's clock) with
-calibration_bench_time_s and programming_bench_time_s; cpu_time_s (process time of calibration
+programming_measurements; lab_time_s (calibration + programming, the twin's clock) with
+calibration_lab_time_s and programming_lab_time_s; cpu_time_s (process time of calibration
 + programming) with cpu_calibration_s and cpu_programming_s; delta_T_C (the largest tested
 chip-temperature offset, from ``temperature_offsets_K``, at which the method still reaches 9 bits
 with its calibration taken at 0 K; None if none); and ``ratio_to_chil``: the same quantities
 divided by those of the paper's rule (``method="chil"``) in the same run (None without it).
 
-Trials run in lock-step on a batched twin, so a batched reading counts once and the bench time is
+Trials run in lock-step on a batched twin, so a batched reading counts once and the lab time is
 that of the slowest trial.
 """
 
@@ -93,8 +93,8 @@ RATIO_KEYS = (
     "readings",
     "readings_with_calibration",
     "measurements",
-    "bench_time_s",
-    "programming_bench_time_s",
+    "lab_time_s",
+    "programming_lab_time_s",
     "cpu_time_s",
     "cpu_programming_s",
 )
@@ -134,9 +134,9 @@ def _record(method, rows, cols, res, chip, *, cpu_calibration_s: float, cpu_prog
         "measurements": int(total.measurements),
         "calibration_measurements": int(cal.measurements),
         "programming_measurements": int(prog.measurements),
-        "bench_time_s": float(total.bench_time_s),
-        "calibration_bench_time_s": float(cal.bench_time_s),
-        "programming_bench_time_s": float(prog.bench_time_s),
+        "lab_time_s": float(total.lab_time_s),
+        "calibration_lab_time_s": float(cal.lab_time_s),
+        "programming_lab_time_s": float(prog.lab_time_s),
         "cpu_time_s": float(cpu_calibration_s + cpu_programming_s),
         "cpu_calibration_s": float(cpu_calibration_s),
         "cpu_programming_s": float(cpu_programming_s),

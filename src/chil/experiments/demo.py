@@ -58,12 +58,12 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
                     "iterations_to_9bit": int(np.max(res.iterations_to(9.0))),
                     "measurements": res.counters.measurements,
                     "calibration_measurements": res.calibration.measurements,
-                    "bench_time_s": res.counters.bench_time_s + res.calibration.bench_time_s,
+                    "lab_time_s": res.counters.lab_time_s + res.calibration.lab_time_s,
                     "status": res.status.name,
                 }
             )
     table = Table(title=f"{'twin' if twin else 'bench'}, seed {seed}: one random target, {chip.rows * chip.cols} rings")
-    for col in ("method", "bits", "true bits", "iterations", "measurements (+calibration)", "bench time"):
+    for col in ("method", "bits", "true bits", "iterations", "measurements (+calibration)", "lab time"):
         table.add_column(col, justify="right")
     for r in rows:
         true = "-" if r["true_bits"] is None else f"{r['true_bits']:.2f}"
@@ -73,7 +73,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
             true,
             str(r["iterations"]),
             f"{r['measurements']} (+{r['calibration_measurements']})",
-            f"{r['bench_time_s']:.1f} s",
+            f"{r['lab_time_s']:.1f} s",
         )
     console.print(table)
     out.mkdir(parents=True, exist_ok=True)

@@ -44,7 +44,7 @@ ONSET_ITERATE = {"coupling-loss": 2, "coupling-loss-late": 6, "temperature-jump"
 
 
 def _clock(prep, targets, cfg: FaultMatrixConfig, stream: int) -> list:
-    """Bench time (s) after each iterate of the fault-free run of ``cfg.method`` on ``targets``."""
+    """Lab time (s) after each iterate of the fault-free run of ``cfg.method`` on ``targets``."""
     chip = trial_chip(prep, len(targets), seed=cfg.seed + 100 * stream)
     times: list = []
     program(
@@ -54,7 +54,7 @@ def _clock(prep, targets, cfg: FaultMatrixConfig, stream: int) -> list:
         method=cfg.method,
         p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
         max_iterations=cfg.max_iterations,
-        callback=lambda state: times.append(chip.counters.bench_time_s),
+        callback=lambda state: times.append(chip.counters.lab_time_s),
     )
     return times
 
@@ -121,7 +121,7 @@ def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> 
     how, factory = _scenarios()[name]
     onset = _clock(prep, targets, cfg, stream)[ONSET_ITERATE[name] - 1] + 1e-9 if name in ONSET_ITERATE else None
     chip = trial_chip(prep, len(targets), seed=cfg.seed + 100 * stream)
-    t0 = chip.counters.bench_time_s if onset is None else onset
+    t0 = chip.counters.lab_time_s if onset is None else onset
     fault = factory(chip.params, t0, np.random.default_rng([cfg.seed, stream]))
     if fault is not None:
         chip.faults.append(fault)

@@ -125,7 +125,7 @@ def trial_chip(prep: Prepared, batch: int, *, seed: int, ambient=None) -> TwinCh
     """A batched twin on the same fabricated bank, controls at the initialisation point."""
     rng = np.random.default_rng(np.random.SeedSequence([seed, 7919]))
     chip = TwinChip(prep.chip.bank, rng, batch=batch, ambient=ambient if ambient is not None else prep.chip.ambient)
-    chip.start_clock_at(prep.chip.counters.bench_time_s)
+    chip.start_clock_at(prep.chip.counters.lab_time_s)
     chip.set_controls(np.broadcast_to(prep.init.p_mA2, chip.control_shape))
     return chip
 

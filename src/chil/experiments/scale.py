@@ -130,7 +130,7 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
         "calibration_measurements": prep.calibration.measurements,
         "calibration_spectra": prep.calibration.spectra,
         "calibration_readings": prep.calibration.readings,
-        "calibration_bench_time_s": prep.calibration.bench_time_s,
+        "calibration_lab_time_s": prep.calibration.lab_time_s,
         "prepare_cpu_s": time.process_time() - t0,
         "model_cpu_s": cpu["model"],
         "init_cpu_s": cpu["init"],
@@ -154,7 +154,7 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
             "median_iterations": float(np.median(res.iterations)),
             "bits_per_iteration": [float(b) for b in np.median(res.history.bits, axis=-1)],
             "readings": res.counters.readings,
-            "bench_time_s": res.counters.bench_time_s,
+            "lab_time_s": res.counters.lab_time_s,
             "cpu_s": time.process_time() - t0,
             "true_bits_usable_rings": float(
                 bit_precision(chip.true_weights(res.p_mA2)[..., usable], res.target[..., usable], axis=None)
@@ -169,7 +169,7 @@ def scale_precision_planned(
     """``method`` on a generated rows x cols bank brought up with a channel plan, as ``chil program --plan
     auto`` does (:func:`chil.experiments.pipeline.prepare_on`): identification, plan, lasers set, initialisation.
 
-    Returns the bring-up's cost (CPU, spectra, bench time), the plan (feasible, the number of rings it ruled
+    Returns the bring-up's cost (CPU, spectra, lab time), the plan (feasible, the number of rings it ruled
     out and why), and per trial the pooled true precision over every ring and over the rings the plan kept
     (``true_bits_per_trial`` / ``true_bits_planned_per_trial``). ``overrides``: generator parameters on top
     of ``compare.compare_params``.
@@ -202,7 +202,7 @@ def scale_precision_planned(
         "method": method,
         "prepare_cpu_s": prepare_cpu,
         "calibration_spectra": prep.calibration.spectra,
-        "calibration_bench_time_s": prep.calibration.bench_time_s,
+        "calibration_lab_time_s": prep.calibration.lab_time_s,
         "plan_feasible": plan.feasible,
         "plan_unreachable_rings": int((~kept).sum()),
         "plan_unreachable_reasons": reasons,

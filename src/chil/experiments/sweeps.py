@@ -166,7 +166,7 @@ def task_trials(task: dict, chip, init):
         batch=task["trials"],
         ambient=ambient if ambient is not None else chip.ambient,
     )
-    trial.start_clock_at(chip.counters.bench_time_s)
+    trial.start_clock_at(chip.counters.lab_time_s)
     p0 = np.broadcast_to(init.p_mA2, shape)
     trial.set_controls(p0)
     return trial, targets, p0

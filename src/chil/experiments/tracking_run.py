@@ -2,7 +2,7 @@
 
 The bank is characterised and initialised (at 22 degC on the twin), programmed with the
 default method, then :func:`chil.control.tracking.track.track` keeps it programmed for
-``duration_s`` of bench time. The computation between monitors is bench time during
+``duration_s`` of lab time. The computation between monitors is lab time during
 which the chip is busy (:meth:`chil.chip.Chip.wait`). On the twin a temperature profile
 drives the drift and the noise-free ("true") precision is probed before and after each
 cycle's correction; on a bench the drift is the room's and there is no ground truth.
@@ -26,9 +26,9 @@ def _busy(chip, seconds):
 
 
 def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int = 0, profile=None) -> dict:
-    """Prepare ``chip``, program a random target, then track it for ``duration_s`` of bench time.
+    """Prepare ``chip``, program a random target, then track it for ``duration_s`` of lab time.
 
-    ``profile`` (twin only): the temperature profile of bench time after programming (held at its
+    ``profile`` (twin only): the temperature profile of lab time after programming (held at its
     t = 0 value before).
     """
     twin = hasattr(chip, "true_weights")
@@ -92,7 +92,7 @@ class _Shifted:
 
 
 def plot_tracking(runs: list, path, *, title: str) -> None:
-    """Precision (monitored and true) and temperature against bench time, one line per seed."""
+    """Precision (monitored and true) and temperature against lab time, one line per seed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -117,7 +117,7 @@ def plot_tracking(runs: list, path, *, title: str) -> None:
     ax[0].axhline(9, color="k", ls=":", lw=0.8)
     ax[0].set(ylabel="precision (bit)", title="dots: monitored (measured); lines: true weights", ylim=(6, 13))
     ax[0].legend(fontsize=7)
-    ax[1].set(xlabel="bench time (min)", ylabel="temperature offset (K)")
+    ax[1].set(xlabel="lab time (min)", ylabel="temperature offset (K)")
     import textwrap
 
     fig.suptitle(textwrap.fill(title, 120), fontsize=8)

@@ -1,7 +1,7 @@
-"""Ambient (chip) temperature profiles, as functions of bench time.
+"""Ambient (chip) temperature profiles, as functions of lab time.
 
 A profile is any object with ``offset_K(t_s)`` returning the chip-temperature
-offset from the characterisation temperature (K) at bench time ``t_s`` (s).
+offset from the characterisation temperature (K) at lab time ``t_s`` (s).
 The twin adds a slow random wander on top (``BankParams.ambient_wander_K_per_sqrt_s``).
 
 Every profile here is a frozen dataclass and a pure function of ``t_s``; it accepts a
@@ -56,7 +56,7 @@ class ConstantTemperature:
 
 @dataclass(frozen=True)
 class StepTemperature:
-    """``before_K`` until bench time ``at_s`` (s), ``after_K`` from then on (K)."""
+    """``before_K`` until lab time ``at_s`` (s), ``after_K`` from then on (K)."""
 
     after_K: float
     at_s: float = 0.0

@@ -9,7 +9,7 @@ implement any of these hooks (the :class:`Fault` base class makes every hook the
 * ``reading(y_mW, x) -> y_mW``: what the power meter reports for each row (mW);
 * ``before_reading(t_s)``: may raise :class:`InstrumentTimeout` instead of reading.
 
-Faults with an onset take ``start_s``, the bench time (s, ``chip.counters.bench_time_s``)
+Faults with an onset take ``start_s``, the lab time (s, ``chip.counters.lab_time_s``)
 from which they act. Faults that strike only some readings take an explicit
 ``numpy.random.Generator``. Rings are given as (row, col) pairs; channels as column indices.
 """
@@ -229,7 +229,7 @@ class Timeout(Fault):
     def before_reading(self, t_s) -> None:
         if t_s >= self.start_s:
             raise InstrumentTimeout(
-                f"instrument did not answer within {self.timeout_s:g} s (bench time {t_s:.2f} s); nothing was read"
+                f"instrument did not answer within {self.timeout_s:g} s (lab time {t_s:.2f} s); nothing was read"
             )
 
     def describe(self) -> str:

@@ -62,30 +62,30 @@ class TwinChip(Chip):
     # ------------------------------------------------------------------ clock and temperature
     @property
     def time_s(self) -> float:
-        """Bench time elapsed (s)."""
-        return self.counters.bench_time_s
+        """Lab time elapsed (s)."""
+        return self.counters.lab_time_s
 
     def advance(self, dt_s: float) -> None:
         """Advance the bench clock by ``dt_s`` seconds (idle time, e.g. between experiments)."""
         if dt_s < 0:
             raise ValueError(f"dt_s must be >= 0 s, got {dt_s}")
-        self.counters.bench_time_s += dt_s
+        self.counters.lab_time_s += dt_s
 
     def wait(self, seconds: float) -> None:
-        """The twin's bench time passes at once (:meth:`advance`)."""
+        """The twin's lab time passes at once (:meth:`advance`)."""
         self.advance(seconds)
 
     def start_clock_at(self, t_s: float) -> None:
         """Start this (fresh) bench's clock at ``t_s`` (s), e.g. a trial bench continuing the
         characterisation bench's time; the temperature wander starts there, from zero."""
-        if self.counters.bench_time_s != 0.0:
+        if self.counters.lab_time_s != 0.0:
             raise ValueError("start_clock_at is for a fresh chip whose clock has not run yet")
-        self.counters.bench_time_s = float(t_s)
+        self.counters.lab_time_s = float(t_s)
         self._wander_time_s = float(t_s)
 
     def delta_T_K(self) -> np.ndarray:
-        """Chip temperature offset from the reference (K) at the current bench time, per trial."""
-        t = self.counters.bench_time_s
+        """Chip temperature offset from the reference (K) at the current lab time, per trial."""
+        t = self.counters.lab_time_s
         dt = t - self._wander_time_s
         sigma = self.params.ambient_wander_K_per_sqrt_s
         if dt > 0 and sigma > 0:
@@ -105,14 +105,14 @@ class TwinChip(Chip):
         for fault in self.faults:
             hook = getattr(fault, "before_reading", None)
             if hook is not None:
-                hook(self.counters.bench_time_s)
+                hook(self.counters.lab_time_s)
 
     # ------------------------------------------------------------------ Chip interface
     def set_controls(self, p_mA2) -> None:
         p = check_controls(p_mA2, shape=self.control_shape, limits=self.limits)
         self._p = p.copy()
         self.counters.control_updates += 1
-        self.counters.bench_time_s += self.params.settle_time_s
+        self.counters.lab_time_s += self.params.settle_time_s
 
     def controls(self) -> np.ndarray:
         return self._p.copy()
@@ -140,7 +140,7 @@ class TwinChip(Chip):
         self._before_reading()
         w = self.bank.weights(self.applied_controls(), self.delta_T_K())  # (..., m, n)
         p = self.params
-        x_lit = self._fault_hook("light", x, self.counters.bench_time_s)  # what reaches the chip
+        x_lit = self._fault_hook("light", x, self.counters.lab_time_s)  # what reaches the chip
         # each reading: every lit channel fluctuates independently at every row (laser power +
         # polarisation at the row's input coupler)
         shape = self.batch_shape + (self.rows, self.cols)
@@ -150,7 +150,7 @@ class TwinChip(Chip):
         for fault in self.faults:
             y_mW = fault.reading(y_mW, x)
         self.counters.readings += 1
-        self.counters.bench_time_s += p.integration_time_s * n_avg
+        self.counters.lab_time_s += p.integration_time_s * n_avg
         return y_mW / p.channel_power_mW
 
     def read_spectrum(self, row: int, wavelengths_nm) -> np.ndarray:
@@ -161,7 +161,7 @@ class TwinChip(Chip):
         t = self.bank.through_spectrum(int(row), wl, self.applied_controls(), self.delta_T_K())
         t = t + self.params.osa_noise * self.rng.standard_normal(t.shape)
         self.counters.spectra += 1
-        self.counters.bench_time_s += self.params.spectrum_time_s
+        self.counters.lab_time_s += self.params.spectrum_time_s
         return t
 
     def read_spectra(self, wavelengths_nm, *, rows=None) -> np.ndarray:
@@ -185,7 +185,7 @@ class TwinChip(Chip):
             t = np.moveaxis(t, -2, 0)
             parts.append(t + self.params.osa_noise * self.rng.standard_normal(t.shape))
             self.counters.spectra += 1
-            self.counters.bench_time_s += self.params.spectrum_time_s
+            self.counters.lab_time_s += self.params.spectrum_time_s
         return np.concatenate(parts, axis=0)
 
     # ------------------------------------------------------------------ tunable lasers
@@ -207,7 +207,7 @@ class TwinChip(Chip):
         wl = check_wavelengths(wavelengths_nm, cols=self.cols, tuning=self.laser_tuning)
         self.bank = self.bank.with_channels(wl)
         self.channel_wavelengths_nm = wl.copy()
-        self.counters.bench_time_s += self.params.laser_settle_time_s
+        self.counters.lab_time_s += self.params.laser_settle_time_s
 
     # ------------------------------------------------------------------ twin-only ground truth
     def true_weights(self, p_mA2=None) -> np.ndarray:

@@ -26,7 +26,7 @@ def test_fast_preparation_takes_two_spectra_per_row_and_reaches_the_same_precisi
     # one cold sweep serves the model and the initialisation, one spectral correction, then readings
     assert fast_chip.counters.spectra == 2 * fast_chip.rows
     assert paper_chip.counters.spectra >= 4 * paper_chip.rows
-    assert fast_chip.counters.bench_time_s < 0.6 * paper_chip.counters.bench_time_s
+    assert fast_chip.counters.lab_time_s < 0.6 * paper_chip.counters.lab_time_s
     assert init_f.spectra_aligned.size == 0 and init_p.spectra_aligned.shape[0] == paper_chip.rows
     res_f, true_f = _program(fast_chip, model_f, init_f)
     res_p, true_p = _program(paper_chip, model_p, init_p)

@@ -50,7 +50,7 @@ def test_fast_with_averaging_reaches_10_true_bits(paper_prepared):
     targets = random_targets(np.random.default_rng(4), (12, 4, 4))
     res, chip = run_trials(paper_prepared, targets, method=METHOD, seed=6)
     assert true_bits(chip, res) >= 10.0
-    assert res.counters.bench_time_s > res.counters.readings * chip.params.integration_time_s  # averaging was used
+    assert res.counters.lab_time_s > res.counters.readings * chip.params.integration_time_s  # averaging was used
 
 
 def test_fast_rejects_bad_options():

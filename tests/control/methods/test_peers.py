@@ -84,7 +84,7 @@ def test_compare_command_writes_records(tmp_path):
         "true_bits",
         "iterations",
         "measurements",
-        "bench_time_s",
+        "lab_time_s",
         "cpu_time_s",
         "delta_T_C",
     }

@@ -16,7 +16,7 @@ Two preparations, both through the chip interface only:
   use the tracked initialisation (:func:`chil.control.bringup.initialise.initialise_tracked`) instead.
 
 On the paper's 4 x 4 twin (0.5 s per row spectrum, ASE + OSA) the fast preparation takes 12 spectra
-fewer than the paper's and most of the bench time to 9 bits goes away (docs/performance.md); the
+fewer than the paper's and most of the lab time to 9 bits goes away (docs/performance.md); the
 precision reached is the same.
 """
 

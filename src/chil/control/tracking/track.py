@@ -14,7 +14,7 @@ programmed, through the :class:`chil.chip.Chip` interface only:
   ChiL polishes (a shift of a whole line width would otherwise put rings on the other
   branch of their tuning curve, where the first ChiL steps go the wrong way).
 
-The one-ring model is used unchanged at every temperature. Bench time is read from
+The one-ring model is used unchanged at every temperature. Lab time is read from
 ``chip.counters``; the twin's temperature profile advances with it.
 """
 
@@ -117,7 +117,7 @@ def correct(
 class TrackingConfig:
     """How a bank is kept programmed.
 
-    duty_cycle : fraction of bench time given to monitoring (identity-input readings); the
+    duty_cycle : fraction of lab time given to monitoring (identity-input readings); the
         computation block between two monitors lasts t_monitor (1 - d) / d. Corrections
         come on top and are reported as overhead.
     threshold_bits : correct when the monitored precision falls below this (bit).
@@ -140,7 +140,7 @@ class TrackingConfig:
     def __post_init__(self):
         if not 0 < self.duty_cycle <= 1:
             raise ValueError(
-                f"duty_cycle must be in (0, 1] (fraction of bench time spent monitoring), got {self.duty_cycle}"
+                f"duty_cycle must be in (0, 1] (fraction of lab time spent monitoring), got {self.duty_cycle}"
             )
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
@@ -150,12 +150,12 @@ class TrackingConfig:
 
 @dataclass(frozen=True)
 class TrackingResult:
-    """One row per monitoring cycle (arrays of length n_cycles); bench time in s.
+    """One row per monitoring cycle (arrays of length n_cycles); lab time in s.
 
     monitored_bits : measured precision of the monitoring reading (before any correction).
     corrected_steps : ChiL steps taken in that cycle (0: none needed).
     probes : whatever ``probe(chip)`` returned before and after each cycle's correction.
-    overhead_fraction : (monitoring + correction bench time) / total bench time.
+    overhead_fraction : (monitoring + correction lab time) / total lab time.
     """
 
     time_s: np.ndarray
@@ -199,7 +199,7 @@ def track(
     config: TrackingConfig = TrackingConfig(),
     probe: Callable[[Chip], object] | None = None,
 ) -> TrackingResult:
-    """Keep ``target`` programmed for ``duration_s`` of bench time while ``compute`` uses the chip.
+    """Keep ``target`` programmed for ``duration_s`` of lab time while ``compute`` uses the chip.
 
     Each cycle: monitor (identity inputs), correct (``config.method``) if the monitored precision is
     below ``config.threshold_bits``, then ``compute(chip, seconds)`` for the computation
@@ -212,15 +212,15 @@ def track(
     if duration_s <= 0:
         raise ValueError(f"duration_s must be > 0, got {duration_s}")
     target = np.asarray(target, dtype=float)
-    t0 = chip.counters.bench_time_s
+    t0 = chip.counters.lab_time_s
     start = chip.counters.snapshot()
     times, bits, steps, before, after, statuses = [], [], [], [], [], []
     t_mon = t_cor = 0.0
     block_s = None
-    while chip.counters.bench_time_s - t0 < duration_s:
-        tm = chip.counters.bench_time_s
+    while chip.counters.lab_time_s - t0 < duration_s:
+        tm = chip.counters.lab_time_s
         w = read_weights(chip, n_average=config.n_average)
-        dt_mon = chip.counters.bench_time_s - tm
+        dt_mon = chip.counters.lab_time_s - tm
         t_mon += dt_mon
         if block_s is None:
             block_s = dt_mon * (1.0 - config.duty_cycle) / config.duty_cycle
@@ -231,7 +231,7 @@ def track(
             before.append(probe(chip))
         n = 0
         if b < config.threshold_bits:
-            tc = chip.counters.bench_time_s
+            tc = chip.counters.lab_time_s
             c = correct(
                 chip,
                 target,
@@ -244,13 +244,13 @@ def track(
             )
             n = int(c.result.iterations)
             statuses.append(c.result.status.name)
-            t_cor += chip.counters.bench_time_s - tc
+            t_cor += chip.counters.lab_time_s - tc
         steps.append(n)
         if probe is not None:
             after.append(probe(chip))
         if block_s > 0:
             compute(chip, block_s)
-    total = chip.counters.bench_time_s - t0
+    total = chip.counters.lab_time_s - t0
     return TrackingResult(
         time_s=np.asarray(times),
         monitored_bits=np.asarray(bits),

@@ -86,7 +86,7 @@ def _program_block(cfg: Fig2Config, bank, model, targets, stream: int) -> tuple[
     meta = {"rows": bank.shape[0], "cols": bank.shape[1], "n_trials": len(targets)}
     for q, method in enumerate(METHODS):
         trials = TwinChip(bank, _rng(cfg, stream, 1 + q), batch=len(targets))
-        trials.start_clock_at(chip.counters.bench_time_s)
+        trials.start_clock_at(chip.counters.lab_time_s)
         trials.set_controls(np.broadcast_to(init.p_mA2, trials.control_shape))
         key = method.replace("-", "_")
         stats = {}
@@ -122,7 +122,7 @@ def _program_block(cfg: Fig2Config, bank, model, targets, stream: int) -> tuple[
             "iterations_median": float(np.median(res.iterations)),
             "readings_per_trial": res.counters.readings,
             "calibration_measurements": (init.counters.measurements if method != "lut" else lut.counters.measurements),
-            "bench_time_s_per_trial": res.counters.bench_time_s,
+            "lab_time_s_per_trial": res.counters.lab_time_s,
             "status": res.status.name,
             "message": res.message,
         }

@@ -139,7 +139,7 @@ def chil_at_offset(
         "reached_9bit_fraction": float(np.mean(it9 >= 0)),
         "infeasible_rings": report.counts(),
         "n_trials": len(targets),
-        "bench_time_s": chip.counters.since(start).bench_time_s,
+        "lab_time_s": chip.counters.since(start).lab_time_s,
         "examples": [d.as_dict() for d in report.rings[:3]],
     }
 
@@ -191,7 +191,7 @@ def recovery(
         "seeds": [],
         "updates_to_9bit": [],
         "chil_iterations_to_9bit": [],
-        "bench_time_to_9bit_s": [],
+        "lab_time_to_9bit_s": [],
         "bits_before_step": [],
         "bits_after_step": [],
         "bits_final": [],
@@ -213,7 +213,7 @@ def recovery(
         res = program(chip, target[None], prep.model, method="chil")
         chip.set_controls(res.p_mA2)
         ref = reference_dips(chip)
-        t_step = chip.counters.bench_time_s + 1e-3
+        t_step = chip.counters.lab_time_s + 1e-3
         chip.ambient = StepTemperature(after_K=float(step_C), at_s=t_step)
         chip.advance(2e-3)
         w_after = chip.true_weights()
@@ -234,13 +234,13 @@ def recovery(
         r = c.result
         report = diagnose(r, prep.model, chip.limits)
         it = int(r.iterations_to(9.0)[0])
-        # bench time to 9 bit: compensation + the ChiL iterations up to the first 9-bit reading
-        per_iter = r.counters.bench_time_s / max(len(r.history), 1)  # mean cost of one ChiL iteration
-        comp_time = chip.counters.since(start).bench_time_s - r.counters.bench_time_s
+        # lab time to 9 bit: compensation + the ChiL iterations up to the first 9-bit reading
+        per_iter = r.counters.lab_time_s / max(len(r.history), 1)  # mean cost of one ChiL iteration
+        comp_time = chip.counters.since(start).lab_time_s - r.counters.lab_time_s
         out["seeds"].append(int(s))
         out["updates_to_9bit"].append(it + rounds if it >= 0 else -1)
         out["chil_iterations_to_9bit"].append(it)
-        out["bench_time_to_9bit_s"].append(comp_time + (it + 1) * per_iter if it >= 0 else None)
+        out["lab_time_to_9bit_s"].append(comp_time + (it + 1) * per_iter if it >= 0 else None)
         out["bits_before_step"].append(res.bits)
         out["bits_after_step"].append(float(bit_precision(w_after, target[None], axis=None)))
         out["bits_final"].append(r.bits)
@@ -257,8 +257,8 @@ def recovery(
         for s, rings in zip(out["seeds"], out["infeasible_rings"], strict=False)
         if any(d["reason"] != "NOT_CONVERGED" for d in rings)
     ]
-    times = [t for t in out["bench_time_to_9bit_s"] if t is not None]
-    out["median_bench_time_to_9bit_s"] = float(np.median(times)) if times else None
+    times = [t for t in out["lab_time_to_9bit_s"] if t is not None]
+    out["median_lab_time_to_9bit_s"] = float(np.median(times)) if times else None
     return out
 
 

@@ -131,12 +131,12 @@ def markdown_tables(rec: dict) -> str:
         )
     lines += [
         "",
-        "| step (K) | seeds | median heater updates to 9 bit | reached 9 bit | median bench time to 9 bit (s) | "
+        "| step (K) | seeds | median heater updates to 9 bit | reached 9 bit | median lab time to 9 bit (s) | "
         "skipped seeds |",
         "|---|---|---|---|---|---|",
     ]
     for r in rec["recovery"]:
-        t = "-" if r["median_bench_time_to_9bit_s"] is None else f"{r['median_bench_time_to_9bit_s']:.2f}"
+        t = "-" if r["median_lab_time_to_9bit_s"] is None else f"{r['median_lab_time_to_9bit_s']:.2f}"
         lines.append(
             f"| {r['step_C']:+.1f} | {len(r['seeds'])} | {r['median_updates_to_9bit']} | "
             f"{r['reached_fraction']:.2f} | {t} | {sorted(r['skipped_seeds']) or '-'} |"

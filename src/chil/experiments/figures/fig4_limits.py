@@ -6,7 +6,7 @@ errors, the part of the first eigenvalue's error that the bank's true state expl
 the Rayleigh product (``eigval_error_bank_part_mean``, twin-only ground truth) and the cost. Variants:
 
 * the scaling (fit, the default, against the paper's A / max|A|) and the power iteration's averaging
-  (adaptive against fixed), i.e. what each costs in readings averaged and bench time;
+  (adaptive against fixed), i.e. what each costs in readings averaged and lab time;
 * for the paper's scaling: the ChiL correction steps before the Rayleigh product (0, 3, 6, 10), the
   readings averaged (30, 100, 300), and no temperature wander
   (``ambient_wander_K_per_sqrt_s = 0``).

@@ -47,7 +47,7 @@ SPLITS = ("bundled", "all", "bundled+idx")
 
 @dataclass(frozen=True)
 class LinearRamp:
-    """Chip temperature offset rising at ``rate_K_per_s`` from bench time ``start_s`` (K)."""
+    """Chip temperature offset rising at ``rate_K_per_s`` from lab time ``start_s`` (K)."""
 
     rate_K_per_s: float
     start_s: float = 0.0
@@ -81,7 +81,7 @@ def _programmed_conv(
     from chil.twin import TwinChip
 
     chip = TwinChip(prep.chip.bank, np.random.default_rng(np.random.SeedSequence([seed, 5])))
-    chip.start_clock_at(prep.chip.counters.bench_time_s)
+    chip.start_clock_at(prep.chip.counters.lab_time_s)
     chip.set_controls(prep.init.p_mA2)
     conv = pnn.PhotonicConv.program(
         chip,
@@ -98,8 +98,8 @@ def _programmed_conv(
     if ramp_K_per_s:
         chip.ambient = LinearRamp(
             ramp_K_per_s,
-            start_s=chip.counters.bench_time_s,
-            offset=float(chip.ambient.offset_K(chip.counters.bench_time_s)),
+            start_s=chip.counters.lab_time_s,
+            offset=float(chip.ambient.offset_K(chip.counters.lab_time_s)),
         )
     return conv
 
@@ -178,7 +178,7 @@ def _run_test_set(
         prep, net, t_range, ramp_K_per_s=ramp, **(common | ({} if monitored else {"monitor_every": 10**9}))
     )
     chip = conv.matrix.chip
-    t0, b0 = time.process_time(), chip.counters.bench_time_s
+    t0, b0 = time.process_time(), chip.counters.lab_time_s
     if certify:
         cert = certified_inference(conv, x, head, **cert_options)
         run, outputs = cert.base, cert.outputs
@@ -186,7 +186,7 @@ def _run_test_set(
         cert, run = None, conv(x)
         outputs = run.outputs
     cpu = time.process_time() - t0
-    rise = ramp * (chip.counters.bench_time_s - b0)
+    rise = ramp * (chip.counters.lab_time_s - b0)
     rec = _test_set(
         net, outputs, digital_conv, digital_pred, labels, conv=conv, run=run, rise_K=rise, cpu_s=cpu, cert=cert
     )

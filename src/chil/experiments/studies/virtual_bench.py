@@ -3,7 +3,7 @@
 Each bench file's instruments are served on 127.0.0.1 (``chil.bench.server.VirtualBenchServer``,
 emulated on the twin named in its ``[virtual]`` table); ``BenchChip`` talks to them through
 pymeasure and PyVISA (pyvisa-py) exactly as to real instruments. One-ring model,
-initialisation, then the default method on random targets; bench time is the wall time spent
+initialisation, then the default method on random targets; lab time is the wall time spent
 in interface calls (the emulators answer at once, so the bench file's settle and dwell times
 are what it measures).
 """
@@ -60,8 +60,8 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
         "bits": float(bit_precision(np.stack(measured), goal, axis=None)),
         "true_bits": float(bit_precision(np.stack(true), goal, axis=None)),
         "median_iterations_to_9bit": float(np.median(iterations)),
-        "calibration_bench_time_s": calibration.bench_time_s,
-        "programming_bench_time_s_per_target": programming.bench_time_s / targets,
+        "calibration_lab_time_s": calibration.lab_time_s,
+        "programming_lab_time_s_per_target": programming.lab_time_s / targets,
         "scpi_round_trips_per_target": trips / targets,
         "wall_s": time.perf_counter() - t0,
         "limit_violations": len(vb.violations),
@@ -86,8 +86,8 @@ STUDY = Study(
         ("bits", "measured bits", ".2f"),
         ("true_bits", "true bits", ".2f"),
         ("median_iterations_to_9bit", "median iterations to 9 bit", "g"),
-        ("calibration_bench_time_s", "calibration bench time (s)", ".2f"),
-        ("programming_bench_time_s_per_target", "programming bench time per target (s)", ".2f"),
+        ("calibration_lab_time_s", "calibration lab time (s)", ".2f"),
+        ("programming_lab_time_s_per_target", "programming lab time per target (s)", ".2f"),
         ("scpi_round_trips_per_target", "SCPI round trips per target", ".0f"),
         ("limit_violations", "limit violations", "d"),
     ),

@@ -179,7 +179,7 @@ class RingMap:
                 int(c.get("readings", 0)),
                 int(c.get("spectra", 0)),
                 int(c.get("control_updates", 0)),
-                float(c.get("bench_time_s", 0.0)),
+                float(c.get("lab_time_s", 0.0)),
             ),
         )
 

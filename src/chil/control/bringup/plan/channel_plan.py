@@ -147,7 +147,7 @@ class ChannelPlan:
             f"channel plan for a {self.shape[0]} x {self.shape[1]} bank: "
             + ("every ring reaches" if self.feasible else f"{len(self.unreachable_rings())} ring(s) cannot reach")
             + f" weights {lo:g}..{hi:g}",
-            f"identification: {m.counters.spectra} spectra, {m.counters.bench_time_s:.1f} s bench time; "
+            f"identification: {m.counters.spectra} spectra, {m.counters.lab_time_s:.1f} s lab time; "
             f"line width {m.fwhm_nm * 1e3:.0f} pm, shift {m.shift_per_mA2_nm * 1e3:.2f} pm/mA^2, crosstalk "
             f"{m.crosstalk_fraction * 100:.2f} % per heater, FSR {m.fsr_estimate_nm:.3f} nm",
             "lasers "
