@@ -19,7 +19,7 @@ per reading). Pipelines:
   a coupled correction step, then the W = 0 alignment by readings (the paper's rule), and no
   aligned-spectra sweep at the end (a diagnostic, not needed to program);
 * ``prototype+coupling``: the same, and the crosstalk the initialisation measured is handed to the
-  default method (``prior_coupling``), so that its first step already compensates it;
+  default method (``StartHint.coupling``), so that its first step already compensates it;
 * ``default``: what ``chil program`` runs now, :func:`chil.control.bringup.preparation.prepare_chip` (one cold
   sweep for the model and the initialisation, readings instead of spectral rounds where a reading
   shows the rings near their lasers, no aligned-spectra sweep).
@@ -47,6 +47,7 @@ from chil.control import build_model, initialise, program
 from chil.control.bringup.initialise import InitResult, assign_resonances
 from chil.control.bringup.preparation import prepare_chip
 from chil.control.driver import drive
+from chil.control.method import Problem, StartHint
 from chil.control.methods.chil import Chil
 from chil.control.methods.chil_fast.chil_fast import ChilFast
 from chil.control.methods.chil_fast.coupling import fit_coupling, gain_sums, ring_gains, solve_coupled
@@ -86,15 +87,9 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
     coupling = fit_coupling([pair], prior_gain=gamma)
     gains = ring_gains(*gain_sums(*pair, coupling), coupling, prior_mA2=1.0)
     p2 = chip.limits.clip(p1 + solve_coupled(lasers - lam1, gains, coupling, tol=1e-6))
-    target = np.zeros(chip.control_shape)
-    method = (
-        Chil(model, target, chip.limits)
-        if align == "chil"
-        else ChilFast(model, target, chip.limits, channels_nm=lasers)
-    )
-    align = drive(
-        chip, method, target, model=model, p0_mA2=p2, stop=StopRule(max_iterations=max_iterations, patience=6)
-    )
+    problem = Problem(target=np.zeros(chip.control_shape), model=model, limits=chip.limits, channels_nm=lasers)
+    method = Chil() if align == "chil" else ChilFast()
+    align = drive(chip, method, problem, p0_mA2=p2, stop_rule=StopRule(max_iterations=max_iterations, patience=6))
     chip.set_controls(align.p_mA2)
     return InitResult(
         p_mA2=align.p_mA2,
@@ -107,12 +102,12 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
     ), coupling
 
 
-def _program_targets(chip, model, p_init, targets, true_weights, **options) -> dict:
+def _program_targets(chip, model, p_init, targets, true_weights, hint=None) -> dict:
     """Each target from the initialisation, stopped at 9 measured bits; per-target lab time and iterations."""
     times, iterations, readings, true = [], [], [], []
     for t in targets:
         c0 = chip.counters.snapshot()
-        res = program(chip, t, model, p0_mA2=p_init, target_bits=9.0, **options)
+        res = program(chip, t, model, p0_mA2=p_init, target_bits=9.0, hint=hint)
         c = chip.counters.since(c0)
         times.append(c.lab_time_s)
         readings.append(c.readings)
@@ -147,15 +142,15 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
         spectra, grid = cold_spectra(chip, scan_grid(chip.channel_wavelengths_nm))
     model = build_model(chip, procedure=procedure, spectra=spectra, grid=grid)
     c1 = chip.counters.snapshot()
-    options = {}
+    hint = None
     if proto:
         init, coupling = prototype_initialise(chip, model, spectra=spectra, grid=grid)
         if pipeline == "prototype+coupling":  # the initialisation's crosstalk handed to the first step
-            options["prior_coupling"] = coupling
+            hint = StartHint(coupling=coupling)
     else:
         init = initialise(chip, model)
     c2 = chip.counters.snapshot()
-    prog = _program_targets(chip, model, init.p_mA2, targets, true_weights, **options)
+    prog = _program_targets(chip, model, init.p_mA2, targets, true_weights, hint=hint)
     out = {
         "pipeline": pipeline,
         "model": _part(c1.since(c0)),

@@ -597,7 +597,7 @@ preparation (`{b["cmd_paper"]}`); the first spectral correction is kept because 
 model a further iteration.
 
 The prototype's coupled spectral correction and its measured crosstalk handed to `chil-fast`
-(`prior_coupling`, {b["it_proto"]:g} -> {b["it_coupling"]:g} iterations) stay in the benchmark: the reading check
+(`StartHint.coupling`, {b["it_proto"]:g} -> {b["it_coupling"]:g} iterations) stay in the benchmark: the reading check
 made the correction sweep unnecessary on the 4 x 4 chips, and the prior is not wired into `chil program`.
 
 Total lab time to 9 bits on paper-4x4 (median): {b["t_before"]:.2f} s on main before this release,

@@ -246,14 +246,10 @@ def program_callback(record: RunRecord, *, every: int = 1):
     """
 
     def callback(state) -> bool:
-        if state.k % every == 0 and state.history_w:
-            record.save_arrays(
-                "progress",
-                p_mA2=np.stack(state.history_p),
-                weights=np.stack(state.history_w),
-                rmse=np.stack(state.history_rmse),
-            )
-            record.update(iterations_recorded=len(state.history_w))
+        if state.k % every == 0 and state.trace:
+            hist = state.trace.history()
+            record.save_arrays("progress", p_mA2=hist.p_mA2, weights=hist.weights, rmse=hist.rmse)
+            record.update(iterations_recorded=len(hist))
         return False
 
     return callback

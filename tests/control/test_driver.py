@@ -1,12 +1,14 @@
 """The one driver: loop, callback, verification reading, stop rule, per-trial freezing, warm starts."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import catalogue
 from chil.control import Status, StopRule, program
 from chil.control.method import Ask, select_trials
-from chil.control.stop import SEVERITY, stop_status, summary_status
+from chil.control.stop import SEVERITY, IterateFacts, decide, stopped, summary_status
 from chil.experiments.pipeline import trial_chip
 from chil.experiments.targets import random_targets
 
@@ -73,20 +75,42 @@ def test_a_reading_already_taken_is_the_first_iterate(paper_prepared):
 
 def test_stop_rule_order_and_status_precedence():
     rule = StopRule(target_bits=9.0, patience=2, max_iterations=5)
-    r = np.array([1e-4, 0.01, 0.01, 0.01])  # reached, stalled, not yet stalled, at the iteration limit
-    st = stop_status(
-        rule,
+    r = np.array([1e-4, 0.01, 0.01, 0.01, 0.01, np.nan])  # reached, stalled, not yet stalled, at the limit, ...
+    running = np.full(r.shape, Status.RUNNING, dtype=object)
+    facts = IterateFacts(
         rmse=r,
-        best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0]),
-        since_best=np.array([0, 1, 0, 0]),
+        best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0, 0.0099, 1.0]),
+        since_best=np.array([0, 1, 0, 0, 1, 0]),
         k=5,
-        lab_time_s=None,
-        time_per_iteration_s=0.0,
+        suspect=np.array([False, False, False, False, True, False]),  # ... stalled but re-measuring, no reading
+        one_shot=False,
+        elapsed_s=0.0,
+        next_cost_s=0.0,
     )
-    assert list(st) == [Status.TARGET_REACHED, Status.NO_PROGRESS, Status.MAX_ITERATIONS, Status.MAX_ITERATIONS]
+    st = decide(rule, running, facts)
+    assert list(st) == [Status.TARGET_REACHED, Status.NO_PROGRESS] + [Status.MAX_ITERATIONS] * 4
+    st = decide(StopRule(patience=50), running, replace(facts, k=0))
+    assert list(st) == [Status.RUNNING] * 5 + [Status.FAULT]  # a trial with no usable reading cannot go on
+    assert list(decide(rule, st, facts))[-1] is Status.FAULT  # a decided status is never rewritten
+    over = decide(
+        StopRule(max_lab_time_s=1.0),
+        running[:1],
+        replace(
+            facts,
+            rmse=r[:1] * 0 + 0.01,
+            k=0,
+            elapsed_s=0.5,
+            next_cost_s=0.6,
+            best_rmse=np.ones(1),
+            since_best=np.zeros(1, int),
+            suspect=np.zeros(1, bool),
+        ),
+    )
+    assert list(over) == [Status.TIME_LIMIT]
+    assert list(stopped(np.array([Status.RUNNING, Status.FAULT], dtype=object))) == [Status.STOPPED, Status.FAULT]
     assert summary_status((Status.TARGET_REACHED, Status.FAULT, Status.INFEASIBLE)) is Status.FAULT
     assert summary_status((Status.TARGET_REACHED,) * 3) is Status.TARGET_REACHED
-    assert SEVERITY[0] is Status.FAULT and SEVERITY[-1] is Status.TARGET_REACHED
+    assert SEVERITY[0] is Status.FAULT and SEVERITY[-1] is Status.RUNNING
     with pytest.raises(ValueError, match="patience must be >= 1"):
         StopRule(patience=0)
 

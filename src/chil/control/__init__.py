@@ -5,7 +5,7 @@
 """
 
 from chil.control.bringup.initialise import InitResult, initialise
-from chil.control.driver import RunState, drive, safe_on_error
+from chil.control.driver import drive, safe_on_error
 from chil.control.method import Ask, StartHint
 from chil.control.methods.chil import Chil, ChilState
 from chil.control.methods.chil_lineshape import ChilLineshape
@@ -16,6 +16,7 @@ from chil.control.monitor import HealthConfig
 from chil.control.program import checked_target, program
 from chil.control.registry import DEFAULT_METHOD, METHODS, get_method
 from chil.control.result import History, ProgramResult, Status
+from chil.control.state import RunState
 from chil.control.stop import StopRule
 from chil.control.weights import read_weights
 

@@ -1,11 +1,14 @@
 """The programming-method protocol: what to set and read next (ask), what it learned (tell).
 
 Every programming method — the paper's ChiL, chil-fast, the lookup tables, finite
-differences, dithering — is a small object with a frozen state:
+differences, dithering — is a small frozen object that holds its hyperparameters only (as
+scipy.optimize's and optimistix's solvers do); the run's :class:`Problem` (target, one-ring model,
+heater limits, calibration data) is given to every call, and what it learns is a frozen state:
 
-    state = method.init(p0_mA2, hint=None)      # nothing measured yet
-    ask = method.ask(state)                      # an :class:`Ask`: controls to apply, what to read
-    state = method.tell(state, p_mA2, w)         # the controls really applied, the weights read
+    method = ChilFast(eta=1.0)                           # hyperparameters only
+    state = method.init(problem, p0_mA2, hint=None)      # nothing measured yet
+    ask = method.ask(problem, state)                     # an :class:`Ask`: controls to apply, what to read
+    state = method.tell(problem, state, p_mA2, w)        # the controls really applied, the weights read
 
 One driver (:func:`chil.control.driver.drive`) owns the loop around it: limits, safe state,
 timeouts, the health monitor, the stop rule, the history and the result. A method never
@@ -21,11 +24,47 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-__all__ = ["Ask", "StartHint", "Method", "select_trials"]
+__all__ = ["Ask", "StartHint", "Problem", "Method", "Hyperparameters", "select_trials", "check_fraction", "check_count"]
+
+
+@dataclass(frozen=True)
+class Problem:
+    """What one programming run asks of a method.
+
+    target : target weights (…, rows, cols), checked against the chip's shape and range.
+    model : the one-ring model (:class:`chil.control.model.one_ring.OneRingModel`).
+    limits : the chip's heater limits (:class:`chil.chip.ChipLimits`).
+    data : calibration data of a calibrated method (e.g. a lookup table), None for the others.
+    channels_nm : (cols,) channel wavelengths (nm) where known, for methods that model a row's spectrum.
+    """
+
+    target: np.ndarray
+    model: Any
+    limits: Any
+    data: Any = None
+    channels_nm: np.ndarray | None = None
+
+    def start(self, p0_mA2) -> np.ndarray:
+        """``p0_mA2`` broadcast to the target's shape and clipped to the limits (mA^2)."""
+        return self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, dtype=float), self.target.shape))
+
+
+def check_fraction(name: str, value: float) -> float:
+    """``value`` as a float in (0, 1] (a step fraction such as ``eta``), or a ValueError naming ``name``."""
+    if not 0 < value <= 1:
+        raise ValueError(f"{name} must be in (0, 1], got {value}")
+    return float(value)
+
+
+def check_count(name: str, value: int, *, least: int = 1, unit: str = "reading") -> int:
+    """``value`` as an int >= ``least``, or a ValueError naming ``name`` and its unit."""
+    if int(value) < least:
+        raise ValueError(f"{name} must be >= {least} {unit}, got {value}")
+    return int(value)
 
 
 @dataclass(frozen=True)
@@ -63,23 +102,39 @@ class StartHint:
     slope_sign : (…, rows, cols) sign of dW/dP of each ring at the start: -1 on the left branch
         (resonance blue of the laser, the default), +1 on the right branch.
     gradient_per_mA2 : (…, rows, cols) a gradient estimate dW/dP (1/mA^2) from an earlier run.
+    coupling : a crosstalk operator known before the run (chil-fast's
+        :class:`chil.control.methods.chil_fast.coupling.Coupling`, e.g. measured at the initialisation):
+        the first step uses it and the fit starts from it.
     """
 
     slope_sign: np.ndarray | None = None
     gradient_per_mA2: np.ndarray | None = None
+    coupling: Any = None
 
 
 class Method(Protocol):
-    """A programming method (see the module docstring)."""
+    """A programming method (see the module docstring): hyperparameters in the object, the problem in every call."""
 
-    name: str
-    one_shot: bool
+    name: ClassVar[str]
+    one_shot: ClassVar[bool]
 
-    def init(self, p0_mA2: np.ndarray, *, hint: StartHint | None = None) -> Any: ...
+    def init(self, problem: Problem, p0_mA2: np.ndarray, *, hint: StartHint | None = None) -> Any: ...
 
-    def ask(self, state: Any) -> Ask: ...
+    def ask(self, problem: Problem, state: Any) -> Ask: ...
 
-    def tell(self, state: Any, p_mA2: np.ndarray, w: np.ndarray) -> Any: ...
+    def tell(self, problem: Problem, state: Any, p_mA2: np.ndarray, w: np.ndarray) -> Any: ...
+
+    @property
+    def options(self) -> dict: ...
+
+
+class Hyperparameters:
+    """Mixin of the methods, which are frozen dataclasses of their hyperparameters: ``options`` lists them."""
+
+    @property
+    def options(self) -> dict:
+        """The method's hyperparameters by name (what a run record keeps)."""
+        return dataclasses.asdict(self)  # type: ignore[call-overload]
 
 
 def _trial_mask(mask: np.ndarray, value: np.ndarray) -> np.ndarray:

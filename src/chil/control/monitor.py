@@ -33,7 +33,7 @@ import numpy as np
 from chil.chip import ChipLimits
 from chil.control import health
 
-__all__ = ["HealthConfig", "MonitorState", "HealthMonitor"]
+__all__ = ["HealthConfig", "MonitorState", "Observation", "HealthMonitor"]
 
 
 @dataclass(frozen=True)
@@ -66,29 +66,73 @@ class HealthConfig:
 
 
 @dataclass(frozen=True)
+class Counts:
+    """Consecutive iterates of evidence per ring (…, rows, cols)."""
+
+    invalid: np.ndarray  # unusable readings
+    dark: np.ndarray  # dark-channel readings
+    frozen: np.ndarray  # identical readings while P moved
+    pinned: np.ndarray  # iterates at a limit with error
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """The span of controls (mA^2) and usable weights seen per ring (…, rows, cols)."""
+
+    p_lo: np.ndarray
+    p_hi: np.ndarray
+    w_lo: np.ndarray
+    w_hi: np.ndarray
+
+
+@dataclass(frozen=True)
+class CommonMode:
+    """Common-mode changes of the readings: the factors applied, the suspicion being verified."""
+
+    scale: np.ndarray  # (…, 1, cols): the factor each channel's readings are divided by
+    quiet: np.ndarray  # per trial: iterates without a new suspicion after a false alarm
+    verify: np.ndarray  # per trial: the next reading re-measures at p_ref after a suspicion
+    p_ref: np.ndarray
+    w_ref: np.ndarray
+    events: tuple = ()  # common-mode events (iterate, trial index, factor, channels)
+
+
+@dataclass(frozen=True)
+class LastReading:
+    """The last iterate: its controls (mA^2), every ring's last usable weight, which readings were usable."""
+
+    p: np.ndarray
+    w: np.ndarray
+    usable: np.ndarray
+
+
+@dataclass(frozen=True)
 class MonitorState:
     """Evidence per ring (…, rows, cols) and per trial (…); sticky fault codes."""
 
     k: int
     p0: np.ndarray
     fault: np.ndarray
-    invalid: np.ndarray  # consecutive unusable readings
-    dark: np.ndarray  # consecutive dark-channel readings
-    frozen: np.ndarray  # consecutive identical readings while P moved
-    pinned: np.ndarray  # consecutive iterates at a limit with error
-    p_lo: np.ndarray
-    p_hi: np.ndarray
-    w_lo: np.ndarray
-    w_hi: np.ndarray
-    scale: np.ndarray  # (…, 1, cols): the factor each channel's readings are divided by
-    quiet: np.ndarray  # per trial
-    verify: np.ndarray  # per trial: the next reading re-measures at p_ref after a suspicion
-    p_ref: np.ndarray
-    w_ref: np.ndarray
-    p_last: np.ndarray | None = None
-    w_last: np.ndarray | None = None  # last usable reading of every ring
-    usable_last: np.ndarray | None = None
-    events: tuple = ()  # common-mode events (iterate, trial index, factor, channels)
+    counts: Counts
+    ranges: Ranges
+    common: CommonMode
+    last: LastReading | None = None
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the monitor made of one iterate (:meth:`HealthMonitor.observe`).
+
+    weights : renormalised by the common-mode factors, each unusable ring's last usable reading in its place.
+    usable : readings that could be used; counted : rings healthy and not held at a limit;
+    suspect : per trial, a common-mode change is suspected: the trial re-measures at its previous controls.
+    """
+
+    state: MonitorState
+    weights: np.ndarray
+    usable: np.ndarray
+    counted: np.ndarray
+    suspect: np.ndarray
 
 
 class HealthMonitor:
@@ -108,43 +152,33 @@ class HealthMonitor:
             k=0,
             p0=p0.copy(),
             fault=zeros,
-            invalid=zeros,
-            dark=zeros,
-            frozen=zeros,
-            pinned=zeros,
-            p_lo=inf,
-            p_hi=-inf,
-            w_lo=inf,
-            w_hi=-inf,
-            scale=np.ones(trials + (1, p0.shape[-1])),
-            quiet=np.zeros(trials, int),
-            verify=np.zeros(trials, bool),
-            p_ref=p0.copy(),
-            w_ref=np.full(p0.shape, np.nan),
+            counts=Counts(invalid=zeros, dark=zeros, frozen=zeros, pinned=zeros),
+            ranges=Ranges(p_lo=inf, p_hi=-inf, w_lo=inf, w_hi=-inf),
+            common=CommonMode(
+                scale=np.ones(trials + (1, p0.shape[-1])),
+                quiet=np.zeros(trials, int),
+                verify=np.zeros(trials, bool),
+                p_ref=p0.copy(),
+                w_ref=np.full(p0.shape, np.nan),
+            ),
         )
 
     # ------------------------------------------------------------------ controls
     def controls(self, s: MonitorState, p_mA2) -> np.ndarray:
         """The controls to apply instead of ``p_mA2``: held, returned or re-measured rings replaced."""
         p = np.asarray(p_mA2, dtype=float)
-        if s.p_last is not None and s.usable_last is not None:
-            hold = (s.fault != health.HEALTHY) | ~s.usable_last
-            p = np.where(hold, s.p_last, p)
+        if s.last is not None:
+            hold = (s.fault != health.HEALTHY) | ~s.last.usable
+            p = np.where(hold, s.last.p, p)
         p = np.where(s.fault == health.NO_RESPONSE, s.p0, p)  # no longer drive a dead ring
-        p = np.where(s.verify[..., None, None], s.p_ref, p)
-        return np.where(np.isfinite(p), p, s.p0 if s.p_last is None else s.p_last)  # never a NaN setpoint
+        p = np.where(s.common.verify[..., None, None], s.common.p_ref, p)
+        return np.where(np.isfinite(p), p, s.p0 if s.last is None else s.last.p)  # never a NaN setpoint
 
     # ------------------------------------------------------------------ readings
-    def observe(self, s: MonitorState, p, w, *, active, expected=None, jump=None):
-        """Check the iterate ``w`` read at controls ``p``.
-
-        Returns (state, cleaned weights, usable mask, counted mask, suspect per trial): the cleaned
-        weights are renormalised by the common-mode factors and carry each unusable ring's last
-        usable reading; counted rings are healthy and not held at a limit; suspect trials must
-        re-measure at the previous controls before their reading is used.
-        """
+    def observe(self, s: MonitorState, p, w, *, active, expected=None, jump=None) -> Observation:
+        """Check the iterate ``w`` read at controls ``p`` (see :class:`Observation`)."""
         c = self.config
-        w = np.asarray(w, dtype=float) / s.scale
+        w = np.asarray(w, dtype=float) / s.common.scale
         p = np.asarray(p, dtype=float)
         if c.checks:
             usable, dark = health.usable_readings(w, self.target, dark_weight=c.dark_weight)
@@ -153,40 +187,37 @@ class HealthMonitor:
         else:
             usable, dark = np.isfinite(w), np.zeros(w.shape, bool)
             suspect = np.zeros(np.shape(active), bool)
-        last = self.target if s.w_last is None else s.w_last
+        last = self.target if s.last is None else s.last.w
         w_clean = np.where(usable, w, last)
         s = self._track(s, p, w, w_clean, usable & ~suspect[..., None, None], dark, active)
-        counted = (s.fault == health.HEALTHY) & (s.pinned < c.pin_iterations)
+        counted = (s.fault == health.HEALTHY) & (s.counts.pinned < c.pin_iterations)
         # a suspect trial keeps its last reading before the suspected change: it is re-measured there
         tb = suspect[..., None, None]
-        p_last = p.copy() if s.p_last is None else np.where(tb, s.p_last, p)
-        w_last = w_clean if s.w_last is None else np.where(tb, s.w_last, w_clean)
-        s = dataclasses.replace(
-            s,
-            k=s.k + 1,
-            p_last=p_last,
-            w_last=w_last,
-            usable_last=usable,
+        p_last = p.copy() if s.last is None else np.where(tb, s.last.p, p)
+        w_last = w_clean if s.last is None else np.where(tb, s.last.w, w_clean)
+        common = dataclasses.replace(
+            s.common,
             verify=suspect,
-            p_ref=np.where(tb, p_last, s.p_ref),
-            w_ref=np.where(tb, w_last, s.w_ref),
+            p_ref=np.where(tb, p_last, s.common.p_ref),
+            w_ref=np.where(tb, w_last, s.common.w_ref),
         )
-        return s, w_clean, usable, counted, suspect
+        s = dataclasses.replace(s, k=s.k + 1, last=LastReading(p=p_last, w=w_last, usable=usable), common=common)
+        return Observation(state=s, weights=w_clean, usable=usable, counted=counted, suspect=suspect)
 
     def _suspect(self, s: MonitorState, p, w, usable, expected, jump, active) -> np.ndarray:
         """Trials in which every ring of some channel left its prediction by one factor."""
-        if s.w_last is None:
+        if s.last is None:
             return np.zeros(np.shape(active), bool)
         if expected is None:  # no prediction from the method: only rings that did not move
-            expected = np.where(np.abs(p - s.p_last) < 1e-9, s.w_last, np.nan)
+            expected = np.where(np.abs(p - s.last.p) < 1e-9, s.last.w, np.nan)
         pred = np.asarray(expected, dtype=float)
         thr = self.config.common_mode_threshold
         with np.errstate(invalid="ignore"):
-            small = np.abs(pred - s.w_last) < 0.2 * thr  # there the linear prediction is reliable
-            eligible = (s.fault == health.HEALTHY) & usable & (pred > 0.1) & (s.invalid == 0) & small
+            small = np.abs(pred - s.last.w) < 0.2 * thr  # there the linear prediction is reliable
+            eligible = (s.fault == health.HEALTHY) & usable & (pred > 0.1) & (s.counts.invalid == 0) & small
         n_min = max(2, int(np.ceil(0.5 * w.shape[-2])))
         m, _ = health.common_mode_factor(w, pred, eligible, threshold=thr, min_rows=n_min)
-        hit = np.any(m != 1.0, axis=-1) & np.asarray(active, bool) & ~s.verify & (s.quiet == 0)
+        hit = np.any(m != 1.0, axis=-1) & np.asarray(active, bool) & ~s.common.verify & (s.common.quiet == 0)
         return hit if jump is None else hit & ~np.asarray(jump, bool)
 
     def _confirm(self, s: MonitorState, w, usable):
@@ -196,50 +227,55 @@ class HealthMonitor:
         change seen on most channels is applied to the channels without evidence too. The readings
         are renormalised by the factors and the event is recorded; no change means a false alarm.
         """
-        c = self.config
-        if not np.any(s.verify):
-            return w, dataclasses.replace(s, quiet=np.maximum(s.quiet - 1, 0))
+        c, cm = self.config, s.common
+        if not np.any(cm.verify):
+            return w, dataclasses.replace(s, common=dataclasses.replace(cm, quiet=np.maximum(cm.quiet - 1, 0)))
         eligible = (
-            usable & (s.fault == health.HEALTHY) & np.isfinite(s.w_ref) & (s.w_ref > 0.05) & s.verify[..., None, None]
+            usable
+            & (s.fault == health.HEALTHY)
+            & np.isfinite(cm.w_ref)
+            & (cm.w_ref > 0.05)
+            & cm.verify[..., None, None]
         )
         m, evidence = health.common_mode_factor(
             w,
-            s.w_ref,
+            cm.w_ref,
             eligible,
             threshold=0.5 * c.common_mode_threshold,
             min_rows=1,
             spread=0.1 * c.common_mode_threshold,
         )
-        m = np.where(s.verify[..., None], health.coupling_factor(m, evidence), 1.0)
+        m = np.where(cm.verify[..., None], health.coupling_factor(m, evidence), 1.0)
         hit = m != 1.0
-        quiet = np.where(s.verify & ~np.any(hit, axis=-1), c.quiet_iterations, np.maximum(s.quiet - 1, 0))
-        s = dataclasses.replace(s, quiet=quiet)
+        quiet = np.where(cm.verify & ~np.any(hit, axis=-1), c.quiet_iterations, np.maximum(cm.quiet - 1, 0))
+        cm = dataclasses.replace(cm, quiet=quiet)
         if not np.any(hit):
-            return w, s
+            return w, dataclasses.replace(s, common=cm)
         events = []
         for idx in np.argwhere(np.any(hit, axis=-1)):
             trial = tuple(int(i) for i in idx)
             cols = np.nonzero(hit[trial])[0]
             events.append((s.k - 1, trial, float(np.median(m[trial][cols])), tuple(int(j) for j in cols)))
         m = m[..., None, :]
-        return w / m, dataclasses.replace(s, scale=s.scale * m, events=s.events + tuple(events))
+        cm = dataclasses.replace(cm, scale=cm.scale * m, events=cm.events + tuple(events))
+        return w / m, dataclasses.replace(s, common=cm)
 
     def _track(self, s: MonitorState, p, w, w_clean, usable, dark, active) -> MonitorState:
         """Update the per-ring evidence and the sticky fault codes."""
-        c = self.config
-        invalid = np.where(usable, 0, s.invalid + 1)
-        n_dark = np.where(dark, s.dark + 1, 0)
-        p_lo, p_hi = np.where(usable, np.minimum(s.p_lo, p), s.p_lo), np.where(usable, np.maximum(s.p_hi, p), s.p_hi)
-        w_lo, w_hi = np.where(usable, np.minimum(s.w_lo, w), s.w_lo), np.where(usable, np.maximum(s.w_hi, w), s.w_hi)
-        if s.w_last is None:
-            frozen = s.frozen
+        c, n, r = self.config, s.counts, s.ranges
+        invalid = np.where(usable, 0, n.invalid + 1)
+        n_dark = np.where(dark, n.dark + 1, 0)
+        p_lo, p_hi = np.where(usable, np.minimum(r.p_lo, p), r.p_lo), np.where(usable, np.maximum(r.p_hi, p), r.p_hi)
+        w_lo, w_hi = np.where(usable, np.minimum(r.w_lo, w), r.w_lo), np.where(usable, np.maximum(r.w_hi, w), r.w_hi)
+        if s.last is None:
+            frozen = n.frozen
         else:
-            same = usable & (w == s.w_last)
-            moved = np.abs(p - s.p_last) > 1e-9
-            frozen = np.where(same & moved, s.frozen + 1, np.where(same, s.frozen, 0))
+            same = usable & (w == s.last.w)
+            moved = np.abs(p - s.last.p) > 1e-9
+            frozen = np.where(same & moved, n.frozen + 1, np.where(same, n.frozen, 0))
         p_max = np.broadcast_to(self.limits.p_max_mA2, p.shape)
         at_limit = (p <= 1e-9) | (p >= p_max * (1 - 1e-9))
-        pinned = np.where(at_limit & (np.abs(w_clean - self.target) > c.weight_tolerance), s.pinned + 1, 0)
+        pinned = np.where(at_limit & (np.abs(w_clean - self.target) > c.weight_tolerance), n.pinned + 1, 0)
         fault = s.fault
         if c.checks:
             new = fault == health.HEALTHY
@@ -263,31 +299,26 @@ class HealthMonitor:
         return dataclasses.replace(
             s,
             fault=fault,
-            invalid=invalid,
-            dark=n_dark,
-            frozen=frozen,
-            pinned=pinned,
-            p_lo=p_lo,
-            p_hi=p_hi,
-            w_lo=w_lo,
-            w_hi=w_hi,
+            counts=Counts(invalid=invalid, dark=n_dark, frozen=frozen, pinned=pinned),
+            ranges=Ranges(p_lo=p_lo, p_hi=p_hi, w_lo=w_lo, w_hi=w_hi),
         )
 
     # ------------------------------------------------------------------ report
     def counted(self, s: MonitorState) -> np.ndarray:
         """Rings counted in the precision: healthy and not held at a limit."""
-        return (s.fault == health.HEALTHY) & (s.pinned < self.config.pin_iterations)
+        return (s.fault == health.HEALTHY) & (s.counts.pinned < self.config.pin_iterations)
 
     def flagged(self, s: MonitorState) -> dict:
         """Ring index (…, row, col) -> reason, for every ring with a hardware fault code."""
         out = {}
         for idx in np.argwhere(s.fault != health.HEALTHY):
             i = tuple(int(v) for v in idx)
+            r, n = s.ranges, s.counts
             out[i] = health.FAULT_REASONS[int(s.fault[i])].format(
-                w_range=s.w_hi[i] - s.w_lo[i],
-                p_range=s.p_hi[i] - s.p_lo[i],
-                n=max(int(s.invalid[i]), int(s.dark[i]), self.config.invalid_iterations),
-                w=s.w_last[i] if s.w_last is not None else np.nan,
+                w_range=r.w_hi[i] - r.w_lo[i],
+                p_range=r.p_hi[i] - r.p_lo[i],
+                n=max(int(n.invalid[i]), int(n.dark[i]), self.config.invalid_iterations),
+                w=s.last.w[i] if s.last is not None else np.nan,
                 col=i[-1],
             )
         return out

@@ -19,12 +19,13 @@ from collections.abc import Callable
 import numpy as np
 
 from chil.chip import Chip, Counters
-from chil.control.driver import RunState, drive, safe_on_error
-from chil.control.method import StartHint
+from chil.control.driver import drive, safe_on_error
+from chil.control.method import Problem, StartHint
 from chil.control.model.one_ring import OneRingModel
 from chil.control.monitor import HealthConfig
 from chil.control.registry import DEFAULT_METHOD, get_method
 from chil.control.result import ProgramResult
+from chil.control.state import RunState
 from chil.control.stop import StopRule
 
 __all__ = ["program", "plan_report", "checked_target", "safe_on_error", "DEFAULT_METHOD"]
@@ -105,10 +106,7 @@ def program(
     """
     spec = get_method(method)
     rule, options = (stop or spec.stop).with_options(options)
-    unknown = sorted(set(options) - set(spec.options))
-    if unknown:
-        allowed = ", ".join(spec.options + StopRule.names()) or "none"
-        raise ValueError(f"unknown option(s) {', '.join(unknown)} for method {method!r}; allowed: {allowed}")
+    m = spec.make(**options)
     target = checked_target(target, shape=chip.control_shape, clip=clip_targets, reachable=reachable)
     cost = calibration or Counters()
     if spec.calibrate is not None and calibration_data is None:
@@ -116,15 +114,16 @@ def program(
     if calibration_data is not None and hasattr(calibration_data, "counters"):
         cost = cost + calibration_data.counters
     health_config = HealthConfig(checks=False) if health is False else (HealthConfig() if health is True else health)
-    m = spec.make(model, target, chip.limits, calibration_data, **options)
+    problem = Problem(
+        target=target, model=model, limits=chip.limits, data=calibration_data, channels_nm=_channels(model, target)
+    )
     bits = requested_bits if requested_bits is not None else (rule.target_bits if rule.target_bits is not None else 9.0)
     res = drive(
         chip,
         m,
-        target,
-        model=model,
+        problem,
         p0_mA2=p0_mA2,
-        stop=rule,
+        stop_rule=rule,
         health_config=health_config,
         callback=callback,
         n_average=n_average,
@@ -137,6 +136,14 @@ def program(
     )
     res = dataclasses.replace(res, options={"method": method, **res.options})
     return res if plan is None else with_plan(res, plan)
+
+
+def _channels(model: OneRingModel, target) -> np.ndarray | None:
+    """The channel wavelengths (nm) the one-ring model was taken with, when it has one per column of ``target``."""
+    recorded = model.data.get("channel_wavelengths_nm")
+    if recorded is None or len(recorded) != target.shape[-1]:
+        return None
+    return np.asarray(recorded, dtype=float)
 
 
 def plan_report(plan) -> dict:

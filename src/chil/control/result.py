@@ -14,12 +14,13 @@ __all__ = ["Status", "ProgramResult", "History"]
 
 
 class Status(enum.Enum):
-    """Why a programming run ended. Not converging is a status, never an exception.
+    """Why a programming run ended (``RUNNING`` while it runs). Not converging is a status, never an exception.
 
     Whether the run reached the precision the caller asked for is ``ProgramResult.reached``:
     a run may end by its iteration limit with 10 bits, or stall far from its targets.
     """
 
+    RUNNING = "running"
     TARGET_REACHED = "target precision reached"
     NO_PROGRESS = "no further improvement (no 2 % RMSE gain for `patience` iterations)"
     MAX_ITERATIONS = "iteration limit reached before the target precision"

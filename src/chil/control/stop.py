@@ -1,20 +1,22 @@
-"""The one stop rule of every programming run, and the one status precedence.
+"""The one stop rule of every programming run, and the only place where a run's status is decided.
 
-A run measures an *iterate* (the weights at the controls a method chose) once per
-iteration. After each iterate, every trial that is still running is checked, in this
-order (the first that applies ends the trial):
+A run measures an *iterate* (the weights at the controls a method chose) once per iteration.
+After each iterate, every trial still RUNNING is checked, in this order (the first that applies
+ends the trial; :func:`decide`):
 
-1. TARGET_REACHED: the measured precision of the counted rings reached ``target_bits``;
-2. NO_PROGRESS: ``patience`` iterates without a ``min_improvement`` relative RMSE improvement;
-3. MAX_ITERATIONS: ``max_iterations`` control updates were made;
-4. TIME_LIMIT: the next iteration and the verification reading would exceed
-   ``max_lab_time_s`` of lab time;
-5. FAULT: no ring gave a usable reading (nothing left to program).
+1. ONE_SHOT: a one-shot method (a lookup table) has been applied and measured;
+2. TARGET_REACHED: the measured precision of the counted rings reached ``target_bits``;
+3. NO_PROGRESS: ``patience`` iterates without a ``min_improvement`` relative RMSE improvement
+   (not while a suspected common-mode change is being re-measured);
+4. MAX_ITERATIONS: ``max_iterations`` control updates were made;
+5. TIME_LIMIT: the next iterate and the verification reading would not fit in ``max_lab_time_s``
+   of lab time (:func:`fits`, the one budget rule);
+6. FAULT: no ring gave a usable reading (nothing left to program).
 
-When the run ends, a trial's status is replaced by FAULT if the health monitor flagged
-hardware, or by INFEASIBLE if the feasibility diagnosis found rings that no control within
-the limits can bring to their targets. The whole run's status is the most severe of its
-trials' (:func:`summary_status`).
+A callback that returns True ends every running trial STOPPED (:func:`stopped`). When the run ends
+(:func:`final`), a trial's status becomes FAULT where the health monitor found hardware evidence and
+INFEASIBLE where rings cannot reach their targets; an instrument timeout ends every trial FAULT.
+The whole run's status is the most severe of its trials' (:func:`summary_status`).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import numpy as np
 from chil.control.result import Status
 from chil.metrics import bits_from_rmse
 
-__all__ = ["StopRule", "stop_status", "summary_status", "set_status", "SEVERITY"]
+__all__ = ["StopRule", "IterateFacts", "EndFacts", "decide", "stopped", "final", "fits", "summary_status", "SEVERITY"]
 
 #: Status precedence, most severe first: the summary of a batch of trials is its most severe status.
 SEVERITY = (
@@ -38,6 +40,7 @@ SEVERITY = (
     Status.NO_PROGRESS,
     Status.ONE_SHOT,
     Status.TARGET_REACHED,
+    Status.RUNNING,
 )
 
 
@@ -72,6 +75,7 @@ class StopRule:
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
+        """The rule's field names (accepted as options by every method)."""
         return tuple(f.name for f in fields(cls))
 
     def with_options(self, options: dict) -> tuple[StopRule, dict]:
@@ -80,35 +84,100 @@ class StopRule:
         rest = {k: v for k, v in options.items() if k not in mine}
         return (replace(self, **mine) if mine else self), rest
 
+    def improved(self, rmse, best_rmse) -> np.ndarray:
+        """Per trial: ``rmse`` improves on ``best_rmse`` by at least ``min_improvement`` (relative)."""
+        with np.errstate(invalid="ignore"):
+            return np.asarray(rmse) < np.asarray(best_rmse) * (1.0 - self.min_improvement)
 
-def set_status(statuses: np.ndarray, where, status: Status | None) -> np.ndarray:
-    """A copy of the per-trial object array ``statuses`` with ``status`` where ``where`` is True."""
-    out = np.array(statuses, dtype=object)
-    out[np.broadcast_to(np.asarray(where, dtype=bool), out.shape)] = status
+
+def fits(rule: StopRule, *, elapsed_s: float, cost_s: float) -> bool:
+    """Whether ``cost_s`` more lab time fits in the rule's budget after ``elapsed_s`` (always, without one)."""
+    return rule.max_lab_time_s is None or elapsed_s + cost_s <= rule.max_lab_time_s
+
+
+@dataclass(frozen=True)
+class IterateFacts:
+    """What the iterate just measured shows, per trial (…): everything :func:`decide` decides from.
+
+    rmse : RMSE of the counted rings (NaN: no ring gave a usable reading); best_rmse, since_best : the
+    best RMSE before this iterate and the iterates since it; k : control updates made before this
+    iterate; suspect : a common-mode change is suspected (the trial re-measures before it may stall);
+    one_shot : the method is applied once; elapsed_s : lab time of the run so far (s);
+    next_cost_s : lab time the next iterate and the verification reading are expected to take (s).
+    """
+
+    rmse: np.ndarray
+    best_rmse: np.ndarray
+    since_best: np.ndarray
+    k: int
+    suspect: np.ndarray
+    one_shot: bool
+    elapsed_s: float
+    next_cost_s: float
+
+
+def decide(rule: StopRule, status: np.ndarray, facts: IterateFacts) -> np.ndarray:
+    """The per-trial statuses after an iterate: RUNNING trials that end get the first reason that applies."""
+    r = np.asarray(facts.rmse, dtype=float)
+    with np.errstate(invalid="ignore"):
+        reached = np.zeros(r.shape, bool) if rule.target_bits is None else bits_from_rmse(r) >= rule.target_bits
+    stalled = ~rule.improved(r, facts.best_rmse) & (facts.since_best + 1 >= rule.patience) & ~facts.suspect
+    reasons = (
+        (np.full(r.shape, facts.one_shot), Status.ONE_SHOT),
+        (reached, Status.TARGET_REACHED),
+        (stalled, Status.NO_PROGRESS),
+        (np.full(r.shape, facts.k >= rule.max_iterations), Status.MAX_ITERATIONS),
+        (np.full(r.shape, not fits(rule, elapsed_s=facts.elapsed_s, cost_s=facts.next_cost_s)), Status.TIME_LIMIT),
+        (~np.isfinite(r), Status.FAULT),
+    )
+    out = np.array(status, dtype=object)
+    running = out == Status.RUNNING
+    for cond, reason in reversed(reasons):  # the first reason that applies wins
+        out[running & np.asarray(cond, bool)] = reason
     return out
 
 
-def stop_status(
-    rule: StopRule, *, rmse, best_rmse, since_best, k: int, lab_time_s: float | None, time_per_iteration_s: float
-) -> np.ndarray:
-    """Per-trial status after the iterate with RMSE ``rmse`` (…); None where the trial goes on.
+def stopped(status: np.ndarray) -> np.ndarray:
+    """Every RUNNING trial ends STOPPED (the callback asked for it)."""
+    out = np.array(status, dtype=object)
+    out[out == Status.RUNNING] = Status.STOPPED
+    return out
 
-    ``best_rmse`` / ``since_best``: best RMSE so far and iterates since it; ``k``: control updates
-    made before this iterate; ``lab_time_s``: lab time of the run so far (s).
+
+@dataclass(frozen=True)
+class EndFacts:
+    """What the finished run shows per trial (…), for :func:`final`.
+
+    n_hardware : rings with hardware evidence (the health monitor's flags, plan-ruled-out rings excluded);
+    n_out_of_reach : rings the feasibility diagnosis found out of reach, plus flagged rings the channel
+    plan had ruled out; chip_wide : at least half of the rings missed their targets in a failing trial
+    (one cause of the chip, such as its temperature, not many broken heaters); ruled_out_missed : a ring
+    the plan ruled out missed its target; timeout : an instrument timed out (every trial).
     """
-    r = np.asarray(rmse, dtype=float)
-    status = np.full(r.shape, None, dtype=object)
-    with np.errstate(invalid="ignore"):
-        if rule.target_bits is not None:
-            status = set_status(status, bits_from_rmse(r) >= rule.target_bits, Status.TARGET_REACHED)
-        improved = r < best_rmse * (1.0 - rule.min_improvement)
-    free = status == None  # noqa: E711
-    status = set_status(status, free & ~improved & (since_best + 1 >= rule.patience), Status.NO_PROGRESS)
-    status = set_status(status, (status == None) & (k >= rule.max_iterations), Status.MAX_ITERATIONS)  # noqa: E711
-    if rule.max_lab_time_s is not None and lab_time_s is not None:
-        over = lab_time_s + 2 * time_per_iteration_s > rule.max_lab_time_s  # next iteration + verification
-        status = set_status(status, (status == None) & over, Status.TIME_LIMIT)  # noqa: E711
-    return set_status(status, (status == None) & ~np.isfinite(r), Status.FAULT)  # noqa: E711
+
+    n_hardware: np.ndarray
+    n_out_of_reach: np.ndarray
+    chip_wide: np.ndarray
+    ruled_out_missed: np.ndarray
+    timeout: bool = False
+
+
+def final(status: np.ndarray, facts: EndFacts) -> np.ndarray:
+    """The per-trial statuses of the finished run: FAULT on hardware evidence, INFEASIBLE out of reach.
+
+    When a trial has both, the more numerous decides: a ring that does not respond because its
+    resonance left the laser looks like a dead heater, and many rings out of reach at once point to
+    one cause of the chip, not to many broken heaters (``chip_wide``: INFEASIBLE).
+    """
+    out = np.array(status, dtype=object)
+    hw, reach, chip_wide = np.asarray(facts.n_hardware), np.asarray(facts.n_out_of_reach), np.asarray(facts.chip_wide)
+    out[out == Status.RUNNING] = Status.STOPPED
+    out[(reach > 0) | chip_wide] = Status.INFEASIBLE
+    out[(hw > 0) & (hw >= reach) & ~chip_wide] = Status.FAULT
+    out[np.asarray(facts.ruled_out_missed) & (out != Status.FAULT)] = Status.INFEASIBLE
+    if facts.timeout:
+        out[...] = Status.FAULT
+    return out
 
 
 def summary_status(statuses) -> Status:

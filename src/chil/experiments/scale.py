@@ -24,6 +24,7 @@ import tracemalloc
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, get_method
+from chil.control.method import Problem
 from chil.control.model.one_ring import OneRingModel
 from chil.control.monitor import HealthConfig, HealthMonitor
 from chil.control.weights import read_weights
@@ -60,24 +61,24 @@ def iteration_cost(
     rng = np.random.default_rng(seed)
     target = rng.uniform(0.05, 0.95, (rows, cols))
     model = OneRingModel.paper()
-    spec = get_method(method)
-    options = {"channels_nm": chip.channel_wavelengths_nm} if "channels_nm" in spec.options else {}
-    m = spec.make(model, target, chip.limits, None, **options)
+    m = get_method(method).make()
+    problem = Problem(target=target, model=model, limits=chip.limits, channels_nm=chip.channel_wavelengths_nm)
     monitor = HealthMonitor(HealthConfig(), g_min_per_mA2=model.g_min_per_mA2, limits=chip.limits, target=target)
     p = _start_controls(rng, rows, cols, params)
-    state, ms = m.init(p), monitor.init(p)
+    state, ms = m.init(problem, p), monitor.init(p)
     walls, twin_cpu, ctrl_cpu, peak = [], [], [], 0
     for r in range(repeats + 3):
         last = r == repeats + 2
         if last:
             tracemalloc.start()
         w0, c0 = time.perf_counter(), time.process_time()
-        ask = m.ask(state)
+        ask = m.ask(problem, state)
         chip.set_controls(ask.p_mA2)
         w = read_weights(chip, n_average=ask.n_average)
         c1 = time.process_time()
-        ms, w_clean, usable, _, _ = monitor.observe(ms, ask.p_mA2, w, active=np.ones((), bool), expected=ask.expected)
-        state = m.tell(state, ask.p_mA2, np.where(usable, w_clean, np.nan))
+        obs = monitor.observe(ms, ask.p_mA2, w, active=np.ones((), bool), expected=ask.expected)
+        ms = obs.state
+        state = m.tell(problem, state, ask.p_mA2, np.where(obs.usable, obs.weights, np.nan))
         c2 = time.process_time()
         if last:
             _, peak = tracemalloc.get_traced_memory()

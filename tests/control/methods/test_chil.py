@@ -5,6 +5,7 @@ import pytest
 
 import catalogue
 from chil.control import Chil, OneRingModel, build_model, program
+from chil.control.method import Problem
 from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.targets import random_targets
 
@@ -29,12 +30,12 @@ def test_one_step_is_the_papers_newton_step():
     model = OneRingModel.paper()
     limits = catalogue.make("paper").limits
     target = np.full((4, 4), 0.5)
-    opt = Chil(model, target, limits, max_step_mA2=None)
-    s = opt.init(np.full((4, 4), 10.0))
-    s = opt.tell(s, np.full((4, 4), 10.0), np.full((4, 4), 0.30))
+    opt, problem = Chil(max_step_mA2=None), Problem(target=target, model=model, limits=limits)
+    s = opt.init(problem, np.full((4, 4), 10.0))
+    s = opt.tell(problem, s, np.full((4, 4), 10.0), np.full((4, 4), 0.30))
     np.testing.assert_allclose(s.p_mA2, 10.0 - 0.5 * (0.30 - 0.5) / -model.g_max_per_mA2)
     p1 = s.p_mA2.copy()
-    s = opt.tell(s, p1, np.full((4, 4), 0.305))  # secant 0.005 / (p1 - 10) ~ -0.011 is below G_min: clamped
+    s = opt.tell(problem, s, p1, np.full((4, 4), 0.305))  # secant 0.005 / (p1 - 10) ~ -0.011 is below G_min: clamped
     g = -model.g_min_per_mA2
     np.testing.assert_allclose(s.grad, g)
     np.testing.assert_allclose(s.p_mA2, np.clip(p1 - 0.5 * (0.305 - 0.5) / g, 0, 100))
@@ -72,17 +73,18 @@ def test_optional_step_limit_caps_every_update(paper_prepared):
 
 
 def test_rule_options_are_checked():
-    limits = catalogue.make("paper").limits
     with pytest.raises(ValueError, match=r"eta must be in \(0, 1\], got 2"):
-        Chil(OneRingModel.paper(), np.full((4, 4), 0.5), limits, eta=2)
+        Chil(eta=2)
+    with pytest.raises(ValueError, match="max_step_mA2"):
+        Chil(max_step_mA2=float("nan"))
 
 
 def test_a_nan_reading_keeps_the_rings_control_and_gradient():
     limits = catalogue.make("paper").limits
-    opt = Chil(OneRingModel.paper(), np.full((4, 4), 0.5), limits)
-    s = opt.tell(opt.init(np.full((4, 4), 10.0)), np.full((4, 4), 10.0), np.full((4, 4), 0.3))
+    opt, problem = Chil(), Problem(target=np.full((4, 4), 0.5), model=OneRingModel.paper(), limits=limits)
+    s = opt.tell(problem, opt.init(problem, np.full((4, 4), 10.0)), np.full((4, 4), 10.0), np.full((4, 4), 0.3))
     w = np.full((4, 4), 0.35)
     w[1, 2] = np.nan
-    s2 = opt.tell(s, s.p_mA2, w)
+    s2 = opt.tell(problem, s, s.p_mA2, w)
     assert s2.p_mA2[1, 2] == s.p_mA2[1, 2] and s2.grad[1, 2] == s.grad[1, 2]
     assert np.all(np.isfinite(s2.p_mA2))

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from chil.control import program
+from chil.control.method import Problem
 from chil.control.methods.chil_lineshape import ChilLineshape
 from chil.control.model.lineshape import LineShape
 from chil.control.model.one_ring import OneRingModel
@@ -55,9 +56,9 @@ def test_fast_with_averaging_reaches_10_true_bits(paper_prepared):
 
 def test_fast_rejects_bad_options():
     with pytest.raises(ValueError, match="eta"):
-        ChilLineshape(OneRingModel.paper(), np.zeros((2, 2)), None, eta=0)
+        ChilLineshape(eta=0)
     with pytest.raises(ValueError, match="floor_average"):
-        ChilLineshape(OneRingModel.paper(), np.zeros((2, 2)), None, floor_average=0)
+        ChilLineshape(floor_average=0)
 
 
 @BOTH
@@ -104,10 +105,12 @@ def test_fast_converges_rings_pushed_past_their_lasers_at_zero_power(method):
 
 
 def test_right_branch_switch_only_for_rings_held_at_zero_below_target():
-    opt = ChilLineshape(OneRingModel.paper(), np.full((1, 3), 0.8), limits=None)
-    d_target = opt.detuning_nm(opt.target)
-    d = opt.detuning_nm(np.array([[0.6, 0.6, 0.95]]))  # below, below, above target
-    aim, wanted = opt._right_branch_switch(np.array([[0.0, 5.0, 0.0]]), d, d_target, np.ones((1, 3)))
+    shape, target = LineShape.from_model(OneRingModel.paper()), np.full((1, 3), 0.8)
+    d_target = shape.detuning_nm(target)
+    d = shape.detuning_nm(np.array([[0.6, 0.6, 0.95]]))  # below, below, above target
+    aim, wanted = ChilLineshape._right_branch_switch(
+        shape, target, np.array([[0.0, 5.0, 0.0]]), d, d_target, np.ones((1, 3))
+    )
     assert aim.tolist() == [[-1.0, 1.0, 1.0]]  # only the ring at P = 0 that needs P < 0 switches
     assert wanted[0, 0] == pytest.approx(-d_target[0, 0]) and wanted[0, 1] == pytest.approx(d_target[0, 1])
 
@@ -118,10 +121,10 @@ def test_small_own_steps_do_not_flip_a_branch():
     # both rings' detuning fell by 0.02 nm while P fell (wrong sign for the left branch), but ring 0's
     # own step (0.1 mA^2 = 0.0025 nm) is below flip_min_nm: the neighbours' heat may have done it
     limits = ChipLimits(np.full((1, 2), 100.0), np.full((1, 2), 380.0), 1000.0)
-    opt = ChilLineshape(OneRingModel.paper(), np.full((1, 2), 0.5), limits)
-    state = opt.init(np.full((1, 2), 10.0))
+    opt, model = ChilLineshape(), OneRingModel.paper()
+    state = opt.init(Problem(target=np.full((1, 2), 0.5), model=model, limits=limits), np.full((1, 2), 10.0))
     state = dataclasses.replace(state, p_prev=np.array([[10.1, 11.0]]), d_prev=np.array([[0.05, 0.05]]))
-    branch, d, _ = opt._secant(state, state.p_mA2, np.array([[0.03, 0.03]]), np.ones((1, 2), bool))
+    branch, d, _ = opt._secant(model, state, state.p_mA2, np.array([[0.03, 0.03]]), np.ones((1, 2), bool))
     assert branch.tolist() == [[1.0, -1.0]] and d.tolist() == [[0.03, -0.03]]
 
 
@@ -130,6 +133,6 @@ def test_a_branch_hint_starts_rings_on_the_right_branch():
     from chil.control import StartHint
 
     limits = ChipLimits(np.full((1, 2), 100.0), np.full((1, 2), 380.0), 1000.0)
-    opt = ChilLineshape(OneRingModel.paper(), np.full((1, 2), 0.5), limits)
-    s = opt.init(np.full((1, 2), 10.0), hint=StartHint(slope_sign=np.array([[1.0, -1.0]])))
+    problem = Problem(target=np.full((1, 2), 0.5), model=OneRingModel.paper(), limits=limits)
+    s = ChilLineshape().init(problem, np.full((1, 2), 10.0), hint=StartHint(slope_sign=np.array([[1.0, -1.0]])))
     assert s.branch.tolist() == [[-1.0, 1.0]] and s.aim.tolist() == [[-1.0, 1.0]]

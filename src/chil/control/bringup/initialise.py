@@ -30,6 +30,7 @@ import numpy as np
 
 from chil.chip import Chip, Counters
 from chil.control.driver import drive
+from chil.control.method import Problem
 from chil.control.methods.chil import Chil
 from chil.control.model.lineshape import scan_grid
 from chil.control.model.one_ring import OneRingModel
@@ -207,14 +208,13 @@ def align_to_lasers(
 ) -> InitResult:
     """Last step of every initialisation: the paper's ChiL with target W = 0 from ``p0_mA2``, then the
     aligned spectra (Supplementary 5: the paper's rule, whatever method programs the chip later)."""
-    target = np.zeros(chip.control_shape)
+    problem = Problem(target=np.zeros(chip.control_shape), model=model, limits=chip.limits)
     align = drive(
         chip,
-        Chil(model, target, chip.limits, eta=eta),
-        target,
-        model=model,
+        Chil(eta=eta),
+        problem,
         p0_mA2=p0_mA2,
-        stop=StopRule(max_iterations=max_iterations, patience=patience),
+        stop_rule=StopRule(max_iterations=max_iterations, patience=patience),
     )
     if not np.array_equal(chip.controls(), align.p_mA2):
         chip.set_controls(align.p_mA2)

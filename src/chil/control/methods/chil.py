@@ -30,11 +30,11 @@ P and gradient are kept.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from chil.chip import ChipLimits
-from chil.control.method import Ask, StartHint
+from chil.control.method import Ask, Hyperparameters, Problem, StartHint, check_fraction
 from chil.control.model.lineshape import LineShape
 from chil.control.model.one_ring import OneRingModel
 
@@ -54,52 +54,36 @@ class ChilState:
     warm_sign: np.ndarray | None = None  # warm start: slope sign of each ring, used at the first reading
 
 
-class Chil:
+@dataclass(frozen=True, kw_only=True)
+class Chil(Hyperparameters):
     """The paper's ChiL update rule (module docstring), as a programming method.
 
-    model : the one-ring model (tuning efficiency, gradient range, switch power).
-    target : target weights (…, rows, cols) in [0, 1] (checked by the driver).
-    limits : heater limits of the chip (P in [0, p_max]).
     eta : learning rate (paper: 0.5).
     max_step_mA2 : cap on |P_k+1 - P_k| per iteration (mA^2); "linewidth" (default) = the model's
         resonance FWHM in P; None = no cap.
     """
 
-    name = "chil"
-    one_shot = False
+    name: ClassVar[str] = "chil"
+    one_shot: ClassVar[bool] = False
 
-    def __init__(
-        self,
-        model: OneRingModel,
-        target,
-        limits: ChipLimits,
-        *,
-        eta: float = 0.5,
-        max_step_mA2: float | str | None = "linewidth",
-    ):
-        if not 0 < eta <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {eta}")
-        if max_step_mA2 == "linewidth":  # one resonance linewidth in P, from the model's steepest slope
-            max_step_mA2 = model.linewidth_mA2
-        if max_step_mA2 is not None and not (np.isfinite(max_step_mA2) and float(max_step_mA2) > 0):
-            raise ValueError(
-                f"max_step_mA2 must be a positive number of mA^2, 'linewidth' or None, got {max_step_mA2!r}"
-            )
-        self.model, self.limits = model, limits
-        self.target = np.asarray(target, dtype=float)
-        self.eta = float(eta)
-        self.max_step_mA2 = None if max_step_mA2 is None else float(max_step_mA2)
-        self.shape = LineShape.from_model(model, full_depth=True)
+    eta: float = 0.5
+    max_step_mA2: float | str | None = "linewidth"
 
-    @property
-    def options(self) -> dict:
-        return {"eta": self.eta, "max_step_mA2": self.max_step_mA2}
+    def __post_init__(self):
+        check_fraction("eta", self.eta)
+        m = self.max_step_mA2
+        if m != "linewidth" and m is not None and not (isinstance(m, (int, float)) and np.isfinite(m) and m > 0):
+            raise ValueError(f"max_step_mA2 must be a positive number of mA^2, 'linewidth' or None, got {m!r}")
 
-    def init(self, p0_mA2, *, hint: StartHint | None = None) -> ChilState:
+    def step_cap_mA2(self, model: OneRingModel) -> float | None:
+        """The step cap (mA^2) for ``model``: one resonance line width in P for "linewidth"."""
+        return model.linewidth_mA2 if self.max_step_mA2 == "linewidth" else self.max_step_mA2  # type: ignore[return-value]
+
+    def init(self, problem: Problem, p0_mA2, *, hint: StartHint | None = None) -> ChilState:
         """Start at ``p0_mA2``. Without a hint the first gradient is -G_max (the steep left branch);
         a hint's gradient is used as given, its slope signs give the model's slope at the first reading."""
-        p0 = self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, dtype=float), self.target.shape))
-        grad = np.full(p0.shape, -self.model.g_max_per_mA2)
+        p0 = problem.start(p0_mA2)
+        grad = np.full(p0.shape, -problem.model.g_max_per_mA2)
         sign = None
         if hint is not None and hint.gradient_per_mA2 is not None:
             grad = np.broadcast_to(np.asarray(hint.gradient_per_mA2, dtype=float), p0.shape).copy()
@@ -116,31 +100,35 @@ class Chil:
             warm_sign=sign,
         )
 
-    def ask(self, s: ChilState) -> Ask:
+    def ask(self, problem: Problem, s: ChilState) -> Ask:
+        """The controls of the next iterate, and the weights the secant predicts there."""
         expected = None if s.w_prev is None else s.w_prev + s.grad * (s.p_mA2 - s.p_prev)
         return Ask(p_mA2=s.p_mA2, expected=expected, jump=np.any(s.just_switched, axis=(-2, -1)))
 
-    def tell(self, s: ChilState, p_mA2, w) -> ChilState:
+    def tell(self, problem: Problem, s: ChilState, p_mA2, w) -> ChilState:
+        """Secant gradient, Newton-like step, right-branch switch."""
         p, w = np.asarray(p_mA2, dtype=float), np.asarray(w, dtype=float)
+        model, target = problem.model, problem.target
         usable = np.isfinite(w)
-        err = np.where(usable, w - self.target, 0.0)
+        err = np.where(usable, w - target, 0.0)
         if s.warm_sign is not None and s.p_prev is None:
+            shape = LineShape.from_model(model, full_depth=True)
             grad = np.where(
                 usable,
-                self.shape.slope_per_mA2(
-                    w, sign=s.warm_sign, g_min_per_mA2=self.model.g_min_per_mA2, g_max_per_mA2=self.model.g_max_per_mA2
+                shape.slope_per_mA2(
+                    w, sign=s.warm_sign, g_min_per_mA2=model.g_min_per_mA2, g_max_per_mA2=model.g_max_per_mA2
                 ),
                 s.grad,
             )
         else:
-            grad = self._gradient(s, p, w, usable)
-        p_next, right, switched = self._update(s, p, err, grad)
-        w_keep = np.where(usable, w, self.target if s.w_prev is None else s.w_prev)
+            grad = self._gradient(problem, s, p, w, usable)
+        p_next, right, switched = self._update(problem, s, p, err, grad)
+        w_keep = np.where(usable, w, target if s.w_prev is None else s.w_prev)
         return ChilState(p_mA2=p_next, p_prev=p, w_prev=w_keep, grad=grad, right_branch=right, just_switched=switched)
 
-    def _gradient(self, s: ChilState, p, w, usable) -> np.ndarray:
+    def _gradient(self, problem: Problem, s: ChilState, p, w, usable) -> np.ndarray:
         """Secant gradient (eq. 1) with its magnitude clamped to [G_min, G_max]; kept where it cannot be formed."""
-        m = self.model
+        m = problem.model
         if s.p_prev is None:
             return s.grad
         dp = p - s.p_prev
@@ -150,18 +138,19 @@ class Chil:
         sign = np.where(g == 0, np.sign(s.grad), np.sign(g))
         # a ring held at P = 0 on the left branch with its weight above target must heat up:
         # there the slope is negative (otherwise a wrong secant sign would hold it at 0 for ever)
-        held_at_zero = (p <= 1e-9) & usable & (w > self.target) & ~s.right_branch
+        held_at_zero = (p <= 1e-9) & usable & (w > problem.target) & ~s.right_branch
         sign = np.where(held_at_zero, -1.0, sign)
         g = sign * np.clip(np.abs(g), m.g_min_per_mA2, m.g_max_per_mA2)
         # the secant across a branch switch spans the resonance: on the right branch dW/dP > 0
         return np.where(s.just_switched, m.g_max_per_mA2, g)
 
-    def _update(self, s: ChilState, p, err, grad):
+    def _update(self, problem: Problem, s: ChilState, p, err, grad):
         """Newton-like step (eq. 2), step cap, right-branch switch, limits."""
         step = -self.eta * err / grad
-        if self.max_step_mA2 is not None:
-            step = np.clip(step, -self.max_step_mA2, self.max_step_mA2)
+        cap = self.step_cap_mA2(problem.model)
+        if cap is not None:
+            step = np.clip(step, -cap, cap)
         p_next = p + step
         switch = (p <= 1e-9) & (err < 0) & (p_next < 0) & ~s.right_branch
-        p_next = np.where(switch, self.model.p_switch_mA2, p_next)
-        return self.limits.clip(p_next), s.right_branch | switch, switch
+        p_next = np.where(switch, problem.model.p_switch_mA2, p_next)
+        return problem.limits.clip(p_next), s.right_branch | switch, switch

@@ -26,10 +26,11 @@ A NaN weight (unusable reading) carries no information: that ring's P and slope 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from chil.control.method import Ask, StartHint
+from chil.control.method import Ask, Hyperparameters, Problem, StartHint, check_count, check_fraction
 from chil.control.model.lineshape import LineShape
 from chil.control.model.one_ring import OneRingModel
 from chil.metrics import bits_from_rmse
@@ -53,10 +54,10 @@ class ChilLineshapeState:
     branch_known: bool = False  # a warm start gave each ring's branch: no first-step margin
 
 
-class ChilLineshape:
+@dataclass(frozen=True, kw_only=True)
+class ChilLineshape(Hyperparameters):
     """ChiL with line-shape steps in detuning space (a programming method, see module docstring).
 
-    model, target, limits : as :class:`chil.control.methods.chil.Chil`.
     eta : fraction of the detuning step taken (1 = full model step).
     floor_average, average_from_bits : readings averaged once the precision passes this (bit).
     first_margin_nm : extra blue detuning of the first step for rings found near their dip bottom.
@@ -64,46 +65,22 @@ class ChilLineshape:
         secant flips a ring's branch; the ring's own step, gamma |dP|, must also exceed it.
     """
 
-    name = "chil-lineshape"
-    one_shot = False
+    name: ClassVar[str] = "chil-lineshape"
+    one_shot: ClassVar[bool] = False
 
-    def __init__(
-        self,
-        model: OneRingModel,
-        target,
-        limits,
-        *,
-        eta: float = 0.9,
-        floor_average: int = 16,
-        average_from_bits: float = 8.0,
-        first_margin_nm: float = 0.05,
-        flip_min_nm: float = 0.005,
-    ):
-        if not 0 < eta <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {eta}")
-        if int(floor_average) < 1:
-            raise ValueError(f"floor_average must be >= 1 reading, got {floor_average}")
-        self.model, self.limits = model, limits
-        self.target = np.asarray(target, dtype=float)
-        self.eta, self.floor_average, self.average_from_bits = float(eta), int(floor_average), float(average_from_bits)
-        self.first_margin_nm, self.flip_min_nm = float(first_margin_nm), float(flip_min_nm)
-        self.shape = LineShape.from_model(model)
+    eta: float = 0.9
+    floor_average: int = 16
+    average_from_bits: float = 8.0
+    first_margin_nm: float = 0.05
+    flip_min_nm: float = 0.005
 
-    @property
-    def options(self) -> dict:
-        return {
-            "eta": self.eta,
-            "floor_average": self.floor_average,
-            "average_from_bits": self.average_from_bits,
-            "fwhm_nm": self.shape.fwhm_nm,
-        }
+    def __post_init__(self):
+        check_fraction("eta", self.eta)
+        check_count("floor_average", self.floor_average)
 
-    def detuning_nm(self, w) -> np.ndarray:
-        """Distance (nm) of the resonance blue of the laser that gives weight ``w`` on the left branch."""
-        return self.shape.detuning_nm(w)
-
-    def init(self, p0_mA2, *, hint: StartHint | None = None) -> ChilLineshapeState:
-        p0 = self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, dtype=float), self.target.shape))
+    def init(self, problem: Problem, p0_mA2, *, hint: StartHint | None = None) -> ChilLineshapeState:
+        """Start at ``p0_mA2`` on the left branch, or on the branches a warm start's slope signs give."""
+        p0 = problem.start(p0_mA2)
         branch = np.ones(p0.shape)
         sign = None if hint is None else hint.slope_sign
         known = sign is not None
@@ -113,34 +90,38 @@ class ChilLineshape:
             p_mA2=p0,
             p_prev=None,
             d_prev=None,
-            slope=np.full(p0.shape, self.model.gamma_nm_per_mA2),
+            slope=np.full(p0.shape, problem.model.gamma_nm_per_mA2),
             branch=branch,
             aim=branch.copy(),
             branch_known=known,
         )
 
-    def ask(self, s: ChilLineshapeState) -> Ask:
+    def ask(self, problem: Problem, s: ChilLineshapeState) -> Ask:
+        """The controls of the next iterate, its averaging and the weights the line shape predicts there."""
         return Ask(p_mA2=s.p_mA2, n_average=s.n_average, expected=s.expected, jump=s.jump)
 
-    def tell(self, s: ChilLineshapeState, p_mA2, w) -> ChilLineshapeState:
+    def tell(self, problem: Problem, s: ChilLineshapeState, p_mA2, w) -> ChilLineshapeState:
+        """Detuning from the reading, secant in detuning space, the step to the target's detuning."""
+        shape = LineShape.from_model(problem.model)
+        target = problem.target
         p, w = np.asarray(p_mA2, dtype=float), np.asarray(w, dtype=float)
         usable = np.isfinite(w)
-        d = s.branch * self.detuning_nm(np.where(usable, w, 0.5))  # signed detuning: laser - resonance (nm)
+        d = s.branch * shape.detuning_nm(np.where(usable, w, 0.5))  # signed detuning: laser - resonance (nm)
         if s.d_prev is not None:
             d = np.where(usable, d, s.d_prev)
-        branch, d, slope = self._secant(s, p, d, usable)
-        d_target = s.aim * self.detuning_nm(self.target)
+        branch, d, slope = self._secant(problem.model, s, p, d, usable)
+        d_target = s.aim * shape.detuning_nm(target)
         if s.p_prev is None and not s.branch_known:
             # near the dip bottom the branch is ambiguous: aim the first step further blue so a ring
             # that was in fact just red of its laser also lands on the left branch
             d_target = d_target + np.where(np.abs(d) < self.first_margin_nm, self.first_margin_nm, 0.0)
-        aim, d_target = self._right_branch_switch(p, d, d_target, s.aim)
-        p_next = self.limits.clip(np.where(usable, p + self.eta * (d - d_target) / slope, p))
+        aim, d_target = self._right_branch_switch(shape, target, p, d, d_target, s.aim)
+        p_next = problem.limits.clip(np.where(usable, p + self.eta * (d - d_target) / slope, p))
         # the step aims at a branch: a ring planned to cross its resonance is expected there next
         d_plan = d - slope * (p_next - p)
         branch = np.where(d_plan > 0, 1.0, -1.0)
         with np.errstate(invalid="ignore"):
-            err = np.where(usable, w - self.target, np.nan)
+            err = np.where(usable, w - target, np.nan)
             bits = bits_from_rmse(np.sqrt(np.nanmean(err**2, axis=(-2, -1))))
         n_avg = self.floor_average if np.any(bits >= self.average_from_bits) else s.n_average
         return ChilLineshapeState(
@@ -151,12 +132,12 @@ class ChilLineshape:
             branch=branch,
             aim=aim,
             n_average=n_avg,
-            expected=self.shape.weight(d_plan),
+            expected=shape.weight(d_plan),
             jump=np.any(aim != s.aim, axis=(-2, -1)),
             branch_known=s.branch_known,
         )
 
-    def _secant(self, s: ChilLineshapeState, p, d, usable):
+    def _secant(self, model: OneRingModel, s: ChilLineshapeState, p, d, usable):
         """Per-ring slope d delta / dP (nm/mA^2) from the last two iterates, and branch flips.
 
         ``p`` controls (mA^2) and ``d`` signed detuning (nm) under the assumed branch. The slope is
@@ -166,7 +147,7 @@ class ChilLineshape:
         ``flip_min_nm``: a smaller step is swamped by the neighbours' heat and the reading noise.
         Returns (branch, d, slope).
         """
-        g = self.model.gamma_nm_per_mA2
+        g = model.gamma_nm_per_mA2
         if s.p_prev is None:
             return s.branch, d, s.slope
         dp = p - s.p_prev
@@ -179,7 +160,8 @@ class ChilLineshape:
         slope = np.clip(np.nan_to_num(np.where(flip, s.slope, s_new), nan=g), 0.5 * g, 2.0 * g)
         return np.where(flip, -s.branch, s.branch), np.where(flip, -d, d), slope
 
-    def _right_branch_switch(self, p, d, d_target, aim):
+    @staticmethod
+    def _right_branch_switch(shape: LineShape, target, p, d, d_target, aim):
         """Rings held at P = 0 that need still more blue detuning aim at the right branch instead.
 
         ``p`` controls (mA^2), ``d`` measured signed detuning and ``d_target`` the wanted one (nm,
@@ -190,5 +172,5 @@ class ChilLineshape:
         """
         switch = (aim > 0) & (p <= 1e-9) & (d < d_target)
         aim = np.where(switch, -1.0, aim)
-        d_target = np.where(switch, -self.detuning_nm(self.target), d_target)
+        d_target = np.where(switch, -shape.detuning_nm(target), d_target)
         return aim, d_target

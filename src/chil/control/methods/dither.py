@@ -15,12 +15,14 @@ step (:func:`.finite_difference.newton_step`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 from scipy.linalg import hadamard
 
-from chil.control.method import Ask
-from chil.control.methods.finite_difference import GradientState, newton_step
-from chil.control.model.one_ring import OneRingModel
+from chil.control.method import Ask, Hyperparameters, Problem, check_fraction
+from chil.control.methods.finite_difference import GradientState, gradient_step
 
 __all__ = ["Dither", "walsh_codes"]
 
@@ -33,50 +35,44 @@ def walsh_codes(n: int) -> np.ndarray:
     return hadamard(length)[:, 1 : n + 1].astype(float)
 
 
-class Dither:
-    """Dithering as a programming method (module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class Dither(Hyperparameters):
+    """Dithering as a programming method (module docstring).
 
-    name = "dither"
-    one_shot = False
+    eta : fraction of the Newton-like step taken; amplitude_mA2 : the dither amplitude of each heater (mA^2).
+    """
 
-    def __init__(self, model: OneRingModel, target, limits, *, eta: float = 0.3, amplitude_mA2: float = 0.3):
-        if not 0 < eta <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {eta}")
-        if not amplitude_mA2 > 0:
-            raise ValueError(f"amplitude_mA2 must be > 0 mA^2, got {amplitude_mA2}")
-        self.model, self.limits = model, limits
-        self.target = np.asarray(target, dtype=float)
-        self.eta, self.amplitude_mA2 = float(eta), float(amplitude_mA2)
-        self.codes = walsh_codes(self.target.shape[-1])  # (L, cols)
+    name: ClassVar[str] = "dither"
+    one_shot: ClassVar[bool] = False
 
-    @property
-    def options(self) -> dict:
-        return {"eta": self.eta, "amplitude_mA2": self.amplitude_mA2}
+    eta: float = 0.3
+    amplitude_mA2: float = 0.3
 
-    def init(self, p0_mA2, *, hint=None) -> GradientState:
-        return GradientState(p_mA2=self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, float), self.target.shape)))
+    def __post_init__(self):
+        check_fraction("eta", self.eta)
+        if not self.amplitude_mA2 > 0:
+            raise ValueError(f"amplitude_mA2 must be > 0 mA^2, got {self.amplitude_mA2}")
 
-    def ask(self, s: GradientState) -> Ask:
+    def init(self, problem: Problem, p0_mA2, *, hint=None) -> GradientState:
+        """Start at ``p0_mA2``: the iterate is read first."""
+        return GradientState(p_mA2=problem.start(p0_mA2))
+
+    def ask(self, problem: Problem, s: GradientState) -> Ask:
+        """The iterate, or the next dither pattern (a probe)."""
         if s.phase == 0:
             return Ask(p_mA2=s.p_mA2)
-        q = s.p_mA2 + self.amplitude_mA2 * self.codes[s.phase - 1]  # code of column j on every row's ring j
-        return Ask(p_mA2=self.limits.clip(q), probe=True)
+        codes = walsh_codes(problem.target.shape[-1])  # (L, cols): code of column j on every row's ring j
+        q = s.p_mA2 + self.amplitude_mA2 * codes[s.phase - 1]
+        return Ask(p_mA2=problem.limits.clip(q), probe=True)
 
-    def tell(self, s: GradientState, p_mA2, w) -> GradientState:
+    def tell(self, problem: Problem, s: GradientState, p_mA2, w) -> GradientState:
+        """The iterate's weights, the lock-in sums of the probes, the step after the last code."""
         if s.phase == 0:
             return GradientState(p_mA2=s.p_mA2, phase=1, w_base=np.asarray(w, float), g=np.zeros_like(s.p_mA2))
-        length = len(self.codes)
+        codes = walsh_codes(problem.target.shape[-1])
+        length = len(codes)
         w = np.where(np.isfinite(w), w, np.nan)  # an unusable probe reading leaves that ring without a gradient
-        g = s.g + self.codes[s.phase - 1] * w / (self.amplitude_mA2 * length)
+        g = s.g + codes[s.phase - 1] * w / (self.amplitude_mA2 * length)
         if s.phase < length:
             return GradientState(p_mA2=s.p_mA2, phase=s.phase + 1, w_base=s.w_base, g=g)
-        p = newton_step(
-            s.p_mA2,
-            s.w_base,
-            self.target,
-            np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
-            eta=self.eta,
-            g_floor_per_mA2=self.model.g_min_per_mA2,
-            limits=self.limits,
-        )
-        return GradientState(p_mA2=p)
+        return GradientState(p_mA2=gradient_step(problem, s.p_mA2, s.w_base, g, eta=self.eta))

@@ -14,13 +14,13 @@ Parameters are tuned on the paper chip as described in docs/performance.md.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
-from chil.control.method import Ask
-from chil.control.model.one_ring import OneRingModel
+from chil.control.method import Ask, Hyperparameters, Problem, check_fraction
 
-__all__ = ["FiniteDifference", "GradientState", "newton_step"]
+__all__ = ["FiniteDifference", "GradientState", "newton_step", "gradient_step"]
 
 
 @dataclass(frozen=True)
@@ -40,46 +40,48 @@ def newton_step(p_mA2, w, target, g, *, eta: float, g_floor_per_mA2: float, limi
     return limits.clip(p_mA2 + step)
 
 
-class FiniteDifference:
-    """Finite differences as a programming method (module docstring)."""
+@dataclass(frozen=True, kw_only=True)
+class FiniteDifference(Hyperparameters):
+    """Finite differences as a programming method (module docstring).
 
-    name = "finite-difference"
-    one_shot = False
+    eta : fraction of the Newton-like step taken; delta_mA2 : the perturbation of each heater (mA^2).
+    """
 
-    def __init__(self, model: OneRingModel, target, limits, *, eta: float = 0.8, delta_mA2: float = 1.0):
-        if not 0 < eta <= 1:
-            raise ValueError(f"eta must be in (0, 1], got {eta}")
-        if not delta_mA2 > 0:
-            raise ValueError(f"delta_mA2 must be > 0 mA^2, got {delta_mA2}")
-        self.model, self.limits = model, limits
-        self.target = np.asarray(target, dtype=float)
-        self.eta, self.delta_mA2 = float(eta), float(delta_mA2)
-        self.n = self.target.shape[-2] * self.target.shape[-1]
+    name: ClassVar[str] = "finite-difference"
+    one_shot: ClassVar[bool] = False
 
-    @property
-    def options(self) -> dict:
-        return {"eta": self.eta, "delta_mA2": self.delta_mA2}
+    eta: float = 0.8
+    delta_mA2: float = 1.0
 
-    def init(self, p0_mA2, *, hint=None) -> GradientState:
-        return GradientState(p_mA2=self.limits.clip(np.broadcast_to(np.asarray(p0_mA2, float), self.target.shape)))
+    def __post_init__(self):
+        check_fraction("eta", self.eta)
+        if not self.delta_mA2 > 0:
+            raise ValueError(f"delta_mA2 must be > 0 mA^2, got {self.delta_mA2}")
 
-    def _ring(self, phase: int) -> tuple[int, int]:
-        return divmod(phase - 1, self.target.shape[-1])
+    def init(self, problem: Problem, p0_mA2, *, hint=None) -> GradientState:
+        """Start at ``p0_mA2``: the iterate is read first."""
+        return GradientState(p_mA2=problem.start(p0_mA2))
 
-    def ask(self, s: GradientState) -> Ask:
+    @staticmethod
+    def _ring(problem: Problem, phase: int) -> tuple[int, int]:
+        return divmod(phase - 1, problem.target.shape[-1])
+
+    def ask(self, problem: Problem, s: GradientState) -> Ask:
+        """The iterate, or the probe of the next ring (its column read alone)."""
         if s.phase == 0:
             return Ask(p_mA2=s.p_mA2)
-        i, j = self._ring(s.phase)
+        i, j = self._ring(problem, s.phase)
         q = s.p_mA2.copy()
-        up = q[..., i, j] + self.delta_mA2 <= np.broadcast_to(self.limits.p_max_mA2, q.shape)[..., i, j]
+        up = q[..., i, j] + self.delta_mA2 <= np.broadcast_to(problem.limits.p_max_mA2, q.shape)[..., i, j]
         q[..., i, j] += np.where(up, 1.0, -1.0) * self.delta_mA2
-        return Ask(p_mA2=self.limits.clip(q), columns=(j,), probe=True)
+        return Ask(p_mA2=problem.limits.clip(q), columns=(j,), probe=True)
 
-    def tell(self, s: GradientState, p_mA2, w) -> GradientState:
+    def tell(self, problem: Problem, s: GradientState, p_mA2, w) -> GradientState:
+        """The iterate's weights, one ring's derivative per probe, the step after the last probe."""
         if s.phase == 0:
             return GradientState(p_mA2=s.p_mA2, phase=1, w_base=np.asarray(w, float), g=np.zeros_like(s.p_mA2))
         assert s.g is not None and s.w_base is not None  # set when the iterate was told (phase 0)
-        i, j = self._ring(s.phase)
+        i, j = self._ring(problem, s.phase)
         g = s.g.copy()
         dp = np.asarray(p_mA2)[..., i, j] - s.p_mA2[..., i, j]
         w_ij = np.asarray(w, float)[..., i, j]
@@ -87,15 +89,14 @@ class FiniteDifference:
             g[..., i, j] = np.where(np.isfinite(w_ij), w_ij - s.w_base[..., i, j], np.nan) / np.where(
                 dp != 0, dp, np.nan
             )
-        if s.phase < self.n:
+        if s.phase < problem.target.shape[-2] * problem.target.shape[-1]:
             return GradientState(p_mA2=s.p_mA2, phase=s.phase + 1, w_base=s.w_base, g=g)
-        p = newton_step(
-            s.p_mA2,
-            s.w_base,
-            self.target,
-            np.nan_to_num(g, nan=-self.model.g_min_per_mA2),
-            eta=self.eta,
-            g_floor_per_mA2=self.model.g_min_per_mA2,
-            limits=self.limits,
-        )
-        return GradientState(p_mA2=p)
+        return GradientState(p_mA2=gradient_step(problem, s.p_mA2, s.w_base, g, eta=self.eta))
+
+
+def gradient_step(problem: Problem, p_mA2, w, g, *, eta: float) -> np.ndarray:
+    """The Newton-like step of a measured gradient ``g`` (NaN: not measured, taken as -G_min)."""
+    g_min = problem.model.g_min_per_mA2
+    return newton_step(
+        p_mA2, w, problem.target, np.nan_to_num(g, nan=-g_min), eta=eta, g_floor_per_mA2=g_min, limits=problem.limits
+    )

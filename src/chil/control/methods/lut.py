@@ -12,12 +12,13 @@ the k points cover the part of the tuning curve the targets use.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from chil.chip import Chip, Counters
 from chil.control.bringup.initialise import zero_current_resonances
-from chil.control.method import Ask
+from chil.control.method import Ask, Hyperparameters, Problem
 from chil.control.model.one_ring import OneRingModel
 
 __all__ = ["LookupTable", "build_lut", "Lut", "OneShotState"]
@@ -87,26 +88,22 @@ class OneShotState:
     p_mA2: np.ndarray
 
 
-class Lut:
-    """Lookup-table programming as a one-shot method: the table's controls, applied once and read."""
+@dataclass(frozen=True, kw_only=True)
+class Lut(Hyperparameters):
+    """Lookup-table programming as a one-shot method: the table's controls (``problem.data``), applied once and read."""
 
-    name = "lut"
-    one_shot = True
+    name: ClassVar[str] = "lut"
+    one_shot: ClassVar[bool] = True
 
-    def __init__(self, table: LookupTable, target, limits):
-        self.table, self.limits = table, limits
-        self.target = np.asarray(target, dtype=float)
+    def init(self, problem: Problem, p0_mA2, *, hint=None) -> OneShotState:
+        """The interpolated controls of every ring's table."""
+        p = problem.data.controls_for(np.broadcast_to(problem.target, np.shape(p0_mA2)))
+        return OneShotState(p_mA2=problem.limits.clip(p))
 
-    @property
-    def options(self) -> dict:
-        return {"k": self.table.k}
-
-    def init(self, p0_mA2, *, hint=None) -> OneShotState:
-        p = self.table.controls_for(np.broadcast_to(self.target, np.shape(p0_mA2)))
-        return OneShotState(p_mA2=self.limits.clip(p))
-
-    def ask(self, s: OneShotState) -> Ask:
+    def ask(self, problem: Problem, s: OneShotState) -> Ask:
+        """The table's controls."""
         return Ask(p_mA2=s.p_mA2)
 
-    def tell(self, s: OneShotState, p_mA2, w) -> OneShotState:
+    def tell(self, problem: Problem, s: OneShotState, p_mA2, w) -> OneShotState:
+        """Nothing to learn: the method is applied once."""
         return s

@@ -17,11 +17,12 @@ then are applied once and measured (``LutCrosstalk``, status ONE_SHOT).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
 from chil.chip import Chip, Counters
-from chil.control.method import Ask
+from chil.control.method import Ask, Hyperparameters, Problem
 from chil.control.methods.lut import LookupTable, OneShotState, build_lut
 from chil.control.model.one_ring import OneRingModel
 from chil.control.weights import read_weights
@@ -80,28 +81,25 @@ def build_crosstalk_lut(
     return CrosstalkLut(lut=lut, crosstalk=x, counters=chip.counters.since(start))
 
 
-class LutCrosstalk:
-    """Solve X P = P_eff(target), apply once, measure (a one-shot programming method)."""
+@dataclass(frozen=True, kw_only=True)
+class LutCrosstalk(Hyperparameters):
+    """Solve X P = P_eff(target) with ``problem.data`` (a :class:`CrosstalkLut`), apply once, measure."""
 
-    name = "lut-crosstalk"
-    one_shot = True
+    name: ClassVar[str] = "lut-crosstalk"
+    one_shot: ClassVar[bool] = True
 
-    def __init__(self, cal: CrosstalkLut, target, limits):
-        self.cal, self.limits = cal, limits
-        self.target = np.asarray(target, dtype=float)
-
-    @property
-    def options(self) -> dict:
-        return {"k": self.cal.lut.k}
-
-    def init(self, p0_mA2, *, hint=None) -> OneShotState:
-        p_eff = self.cal.lut.controls_for(np.broadcast_to(self.target, np.shape(p0_mA2)))
+    def init(self, problem: Problem, p0_mA2, *, hint=None) -> OneShotState:
+        """The tables' controls with the measured crosstalk inverted."""
+        cal: CrosstalkLut = problem.data
+        p_eff = cal.lut.controls_for(np.broadcast_to(problem.target, np.shape(p0_mA2)))
         flat = p_eff.reshape(-1, p_eff.shape[-2] * p_eff.shape[-1])
-        p = np.linalg.solve(self.cal.crosstalk, flat.T).T.reshape(p_eff.shape)
-        return OneShotState(p_mA2=self.limits.clip(p))
+        p = np.linalg.solve(cal.crosstalk, flat.T).T.reshape(p_eff.shape)
+        return OneShotState(p_mA2=problem.limits.clip(p))
 
-    def ask(self, s: OneShotState) -> Ask:
+    def ask(self, problem: Problem, s: OneShotState) -> Ask:
+        """The compensated controls."""
         return Ask(p_mA2=s.p_mA2)
 
-    def tell(self, s: OneShotState, p_mA2, w) -> OneShotState:
+    def tell(self, problem: Problem, s: OneShotState, p_mA2, w) -> OneShotState:
+        """Nothing to learn: the method is applied once."""
         return s

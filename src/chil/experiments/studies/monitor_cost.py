@@ -12,6 +12,7 @@ import numpy as np
 
 from chil.chip import ChipLimits
 from chil.control import Chil, HealthConfig, OneRingModel
+from chil.control.method import Problem
 from chil.control.monitor import HealthMonitor
 from chil.experiments.studies import Study
 
@@ -21,19 +22,20 @@ def _time_ms(rows: int, cols: int, checks: bool, steps: int) -> float:
     target = rng.uniform(0.05, 0.9, (rows, cols))
     model = OneRingModel.paper()
     limits = ChipLimits(np.full((rows, cols), 100.0), np.full((rows, cols), 380.0), 1e9)
-    method = Chil(model, target, limits)
+    method, problem = Chil(), Problem(target=target, model=model, limits=limits)
     monitor = HealthMonitor(
         HealthConfig(checks=checks), g_min_per_mA2=model.g_min_per_mA2, limits=limits, target=target
     )
-    s, ms = method.init(np.full((rows, cols), 10.0)), monitor.init(np.full((rows, cols), 10.0))
+    s, ms = method.init(problem, np.full((rows, cols), 10.0)), monitor.init(np.full((rows, cols), 10.0))
     w, times = np.zeros((rows, cols)), []
     for _ in range(steps):
         w = target + (w - target) * 0.5 + 1e-3 * rng.standard_normal(w.shape)
         t0 = time.process_time()
-        ask = method.ask(s)
+        ask = method.ask(problem, s)
         p = monitor.controls(ms, ask.p_mA2)
-        ms, w_clean, usable, counted, _ = monitor.observe(ms, p, w, active=np.ones((), bool), expected=ask.expected)
-        s = method.tell(s, p, np.where(usable, w_clean, np.nan))
+        obs = monitor.observe(ms, p, w, active=np.ones((), bool), expected=ask.expected)
+        ms = obs.state
+        s = method.tell(problem, s, p, np.where(obs.usable, obs.weights, np.nan))
         times.append(time.process_time() - t0)
     return float(np.median(times)) * 1e3
 

@@ -8,6 +8,7 @@ import pytest
 import catalogue
 from chil.control import DEFAULT_METHOD, StartHint, build_model, initialise, program
 from chil.control.driver import drive
+from chil.control.method import Problem
 from chil.control.methods.chil_fast.chil_fast import ChilFast
 from chil.control.model.one_ring import OneRingModel
 from chil.control.stop import StopRule
@@ -56,18 +57,17 @@ def test_the_crosstalk_it_learns_is_the_chips():
     prep = catalogue.prepared("gen-8x8")
     targets = random_targets(np.random.default_rng(7), (2, 8, 8))
     chip = trial_chip(prep, 2, seed=8)
-    method = ChilFast(prep.model, targets, chip.limits, channels_nm=chip.channel_wavelengths_nm)
+    problem = Problem(target=targets, model=prep.model, limits=chip.limits, channels_nm=chip.channel_wavelengths_nm)
     states = []
     drive(
         chip,
-        method,
-        targets,
-        model=prep.model,
+        ChilFast(),
+        problem,
         p0_mA2=np.broadcast_to(prep.init.p_mA2, targets.shape),
-        stop=StopRule(max_iterations=3, patience=5),
+        stop_rule=StopRule(max_iterations=3, patience=5),
         callback=lambda rs: states.append(rs.method_state),
     )
-    learned = states[-1].coupling
+    learned = states[-1].fit.coupling
     assert np.all(learned.coef >= 0) and not learned.coarse
     dp = np.random.default_rng(9).uniform(-6, 0, (8, 8))  # a first-step-like move of every heater
     heat = (bank_matrix(chip) @ dp.ravel()).reshape(8, 8) - dp  # the twin's crosstalk (the test may look)
@@ -90,19 +90,25 @@ def test_a_branch_hint_starts_rings_on_the_right_branch():
     from chil.chip import ChipLimits
 
     limits = ChipLimits(np.full((1, 2), 100.0), np.full((1, 2), 380.0), 1000.0)
-    opt = ChilFast(OneRingModel.paper(), np.full((1, 2), 0.5), limits)
-    s = opt.init(np.full((1, 2), 10.0), hint=StartHint(slope_sign=np.array([[1.0, -1.0]])))
-    assert s.branch.tolist() == [[-1.0, 1.0]] and s.aim.tolist() == [[-1.0, 1.0]] and s.branch_known
+    problem = Problem(target=np.full((1, 2), 0.5), model=OneRingModel.paper(), limits=limits)
+    s = ChilFast().init(problem, np.full((1, 2), 10.0), hint=StartHint(slope_sign=np.array([[1.0, -1.0]])))
+    assert s.rings.branch.tolist() == [[-1.0, 1.0]] and s.rings.aim.tolist() == [[-1.0, 1.0]] and s.branch_known
 
 
 def test_bad_options_are_refused():
-    m = OneRingModel.paper()
     for kw, match in (
         ({"eta": 0}, "eta"),
         ({"floor_average": 0}, "floor_average"),
         ({"coupling": "dense"}, "coupling"),
         ({"gain_forget": 2}, "gain_forget"),
-        ({"channels_nm": [1550.0]}, "one wavelength"),
     ):
         with pytest.raises(ValueError, match=match):
-            ChilFast(m, np.zeros((2, 2)), None, **kw)
+            ChilFast(**kw)
+    with pytest.raises(TypeError):  # hyperparameters only, by name: the problem goes to init
+        ChilFast(OneRingModel.paper())  # type: ignore[misc]
+    from chil.chip import ChipLimits
+
+    limits = ChipLimits(np.full((2, 2), 100.0), np.full((2, 2), 380.0), 1000.0)
+    bad = Problem(target=np.zeros((2, 2)), model=OneRingModel.paper(), limits=limits, channels_nm=[1550.0])
+    with pytest.raises(ValueError, match="one wavelength"):
+        ChilFast().init(bad, np.zeros((2, 2)))

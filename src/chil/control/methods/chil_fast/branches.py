@@ -23,30 +23,28 @@ def resolve_branches(s, p, d, usable, var, *, flip_min_nm: float):
     ``d`` the signed detunings (nm) under the assumed branches, ``var`` their variances (nm^2).
     Returns (state, signed d).
     """
-    if s.planned is None or not np.any(s.n_hist > 0):
+    m = s.memory
+    if s.outlook.planned is None or not np.any(m.n > 0):
         return s, d
-    memory = s.hist_d.shape[-3]
-    prev = s.hist_d[..., -1, :, :]
-    dp_plan = s.p_mA2 - s.hist_p[..., -1, :, :]
-    dp = p - s.hist_p[..., -1, :, :]
+    memory = m.d.shape[-3]
+    prev = m.d[..., -1, :, :]
+    dp_plan = s.p_mA2 - m.p[..., -1, :, :]
+    dp = p - m.p[..., -1, :, :]
     moved = np.abs(dp_plan) > 1e-12
-    planned = s.planned * np.where(moved, dp / np.where(moved, dp_plan, 1.0), 0.0)
+    planned = s.outlook.planned * np.where(moved, dp / np.where(moved, dp_plan, 1.0), 0.0)
     misfit = [np.abs(a * prev - b * d - planned) for a, b in ((1, 1), (1, -1), (-1, 1), (-1, -1))]
     best = np.argmin(np.stack(misfit), axis=0)
     best_misfit = np.min(np.stack(misfit), axis=0)
     sigma = np.sqrt(
-        np.where(np.isfinite(var), var, 0.0)
-        + np.where(np.isfinite(s.hist_var[..., -1, :, :]), s.hist_var[..., -1, :, :], 0.0)
+        np.where(np.isfinite(var), var, 0.0) + np.where(np.isfinite(m.var[..., -1, :, :]), m.var[..., -1, :, :], 0.0)
     )
-    has = (s.n_hist > 0)[..., None, None] & usable & np.isfinite(s.hist_var[..., -1, :, :])
+    has = (m.n > 0)[..., None, None] & usable & np.isfinite(m.var[..., -1, :, :])
     # a ring that was not moved (held by the driver, or by this method) cannot tell its branch from a move
     change = has & (np.abs(dp) > 1e-9) & (misfit[0] - best_misfit > np.maximum(flip_min_nm, 3.0 * sigma))
     best = np.where(change, best, 0)
     flip_now = (best == 1) | (best == 3)
     flip_prev = best >= 2
-    hist_d = s.hist_d.copy()
+    hist_d = m.d.copy()
     hist_d[..., -1, :, :] = np.where(flip_prev, -prev, prev)
-    hist_var = np.where(
-        flip_prev[..., None, :, :] & (np.arange(memory) < memory - 1)[:, None, None], np.inf, s.hist_var
-    )
-    return dataclasses.replace(s, hist_d=hist_d, hist_var=hist_var), np.where(flip_now, -d, d)
+    hist_var = np.where(flip_prev[..., None, :, :] & (np.arange(memory) < memory - 1)[:, None, None], np.inf, m.var)
+    return dataclasses.replace(s, memory=dataclasses.replace(m, d=hist_d, var=hist_var)), np.where(flip_now, -d, d)
