@@ -29,17 +29,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from chil.chip import Chip, Counters
+from chil.control.bringup.dip_corrector import DipCorrector, row_spectra, track_dips, with_crosstalk
 from chil.control.driver import drive
 from chil.control.method import Problem
 from chil.control.methods.chil import Chil
 from chil.control.model.lineshape import scan_grid
 from chil.control.model.one_ring import OneRingModel
-from chil.control.model.spectra import dip_widths_nm, find_dips, nearest_dips
+from chil.control.model.spectra import dip_widths_nm, find_dips
 from chil.control.result import ProgramResult
 from chil.control.stop import StopRule
 from chil.control.weights import read_weights
 
-__all__ = ["initialise", "initialise_tracked", "InitResult", "zero_current_resonances", "ALIGNED_WEIGHT"]
+__all__ = [
+    "initialise",
+    "initialise_tracked",
+    "InitResult",
+    "zero_current_resonances",
+    "ALIGNED_WEIGHT",
+    "with_crosstalk",
+]
 
 #: With ``check_by_reading``, spectral corrections stop once every ring reads below this weight: each
 #: ring is then within about 1.5 line widths of its laser (a Lorentzian dip of depth A passes w at
@@ -65,13 +73,6 @@ class InitResult:
 def _grid(chip: Chip) -> np.ndarray:
     """The initialisation's scan window around the chip's channels (:func:`lineshape.scan_grid`)."""
     return scan_grid(chip.channel_wavelengths_nm)
-
-
-def _row_spectra(chip: Chip, grid) -> np.ndarray:
-    """Every row's spectrum (rows, L) -- one multi-row sweep where the bench reads all rows at once; the
-    first trial of a batched chip."""
-    s = np.asarray(chip.read_spectra(grid))
-    return s if s.ndim == 2 else s.reshape(s.shape[0], -1, s.shape[-1])[:, 0]
 
 
 def assign_resonances(dips: np.ndarray, lasers: np.ndarray, widths_nm: np.ndarray | None = None) -> np.ndarray:
@@ -108,7 +109,7 @@ def zero_current_resonances(chip: Chip, grid=None) -> tuple[np.ndarray, np.ndarr
     """Zero-current resonances (rows, cols) in nm from one spectrum per row, and the spectra."""
     grid = _grid(chip) if grid is None else grid
     chip.set_controls(np.zeros(chip.control_shape))
-    spectra = _row_spectra(chip, grid)
+    spectra = row_spectra(chip, grid)
     lasers = chip.channel_wavelengths_nm
     lam0 = np.stack([_row_resonances(grid, s, lasers) for s in spectra])
     return lam0, spectra
@@ -117,7 +118,7 @@ def zero_current_resonances(chip: Chip, grid=None) -> tuple[np.ndarray, np.ndarr
 def _spectral_correction(chip: Chip, p, gamma, grid) -> tuple[np.ndarray, float]:
     """Move every resonance onto its laser; returns new controls and the largest offset (nm)."""
     lasers = chip.channel_wavelengths_nm
-    spectra = _row_spectra(chip, grid)
+    spectra = row_spectra(chip, grid)
     res = np.stack([_row_resonances(grid, s, lasers) for s in spectra])
     offset = lasers - res
     return p + offset / gamma, float(np.max(np.abs(offset)))
@@ -218,7 +219,7 @@ def align_to_lasers(
     )
     if not np.array_equal(chip.controls(), align.p_mA2):
         chip.set_controls(align.p_mA2)
-    aligned = _row_spectra(chip, grid) if record_aligned else np.empty((0, grid.size))
+    aligned = row_spectra(chip, grid) if record_aligned else np.empty((0, grid.size))
     return InitResult(
         p_mA2=align.p_mA2,
         lambda0_nm=lam0,
@@ -227,15 +228,6 @@ def align_to_lasers(
         spectra_cold=cold,
         spectra_aligned=aligned,
         counters=chip.counters.since(start),
-    )
-
-
-def _track(grid, spectra, predicted_nm, window_nm):
-    """Each ring's dip: the dip of its row nearest to its predicted resonance (NaN if none within the window,
-    one number or one per ring, nm)."""
-    window = np.broadcast_to(np.asarray(window_nm, dtype=float), np.shape(predicted_nm))
-    return np.stack(
-        [nearest_dips(find_dips(grid, s), predicted_nm[i], window_nm=window[i]) for i, s in enumerate(spectra)]
     )
 
 
@@ -262,34 +254,14 @@ def initialise_tracked(
     grid = _grid(chip)
     lam0, cold = zero_current_resonances(chip, grid)
     gamma = model.gamma_nm_per_mA2
-    lasers = chip.channel_wavelengths_nm
-    p = chip.limits.clip(np.broadcast_to(damping * (lasers - lam0) / gamma, chip.control_shape))
-    p_prev = np.zeros_like(p)
-    gain = 1.0  # shift per gamma dP, learned: self-heating plus the common-mode heating of all other heaters
-    res_prev = lam0
-    for _ in range(int(rounds)):
-        chip.set_controls(p)
-        dp_flat = (p - p_prev) if p.ndim == 2 else (p - p_prev)[0]
-        res = res_prev + gain * gamma * dp_flat
-        dips = _track(grid, _row_spectra(chip, grid), res, window_nm)
-        found = np.isfinite(dips) & (np.abs(dp_flat) > 0.5)
-        if np.count_nonzero(found) >= 3:
-            gain = float(np.clip(np.median((dips[found] - res_prev[found]) / (gamma * dp_flat[found])), 0.5, 5.0))
-        res = np.where(np.isfinite(dips), dips, res_prev + gain * gamma * dp_flat)
-        p_prev, res_prev = p, res
-        p = chip.limits.clip(p + damping * (lasers - res) / (gain * gamma))
+    p = chip.limits.clip(damping * (chip.channel_wavelengths_nm - lam0) / gamma)
+    corrector = DipCorrector(
+        grid=grid, slope_nm_per_mA2=gamma, window_nm=window_nm, damping=damping, gain_range=(0.5, 5.0)
+    )
+    p = corrector.run(chip, p, lam0, rounds=rounds)
     return align_to_lasers(
         chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=4
     )
-
-
-def with_crosstalk(b_mA2, fraction) -> np.ndarray:
-    """P solving (1 - k_i) P_i + k_i sum_l P_l = b_i: each ring's own heating plus the share k_i
-    (``fraction``, per ring or one number) of every other heater's that the identification measured."""
-    b = np.asarray(b_mA2, dtype=float)
-    k = np.nan_to_num(np.broadcast_to(np.asarray(fraction, dtype=float), b.shape), nan=0.0)
-    total = np.sum(b / (1.0 - k)) / (1.0 + np.sum(k / (1.0 - k)))
-    return (b - k * total) / (1.0 - k)
 
 
 def initialise_planned(
@@ -340,38 +312,24 @@ def initialise_planned(
     lo = min(float(np.min(planned[known])) - 0.3 if np.any(known) else lasers[0], lasers[0] - 1.5)
     grid = np.arange(lo, lasers[-1] + 0.8, 0.002)
     chip.set_controls(np.zeros(chip.control_shape))
-    cold = _row_spectra(chip, grid)
-    seen = _track(grid, cold, np.nan_to_num(planned, nan=-1.0), window)
+    cold = row_spectra(chip, grid)
+    seen = track_dips(grid, cold, np.nan_to_num(planned, nan=-1.0), window)
     drift = float(np.nanmedian(seen - planned)) if np.any(np.isfinite(seen) & known) else 0.0
     lam0 = planned + drift
     p_max = np.asarray(chip.limits.p_max_mA2, dtype=float)
     k = rmap.ring_crosstalk()
     p = np.where(known, np.clip(with_crosstalk(np.nan_to_num((lasers - lam0) / slope), k), 0.0, p_max), 0.0)
-    p_prev, res_prev, gain = np.zeros_like(p), lam0, 1.0
-    for _ in range(int(rounds)):
-        chip.set_controls(chip.limits.clip(np.broadcast_to(p, chip.control_shape)))
-        dp = p - p_prev
-        predicted = res_prev + gain * slope * (dp + k * (dp.sum() - dp))
-        dips = _track(grid, _row_spectra(chip, grid), np.nan_to_num(predicted, nan=-1.0), window)
-        moved = np.isfinite(dips) & known & (np.abs(dp) > 0.5)
-        if np.count_nonzero(moved) >= 3:
-            ratio = (dips[moved] - res_prev[moved]) / (predicted[moved] - res_prev[moved])
-            gain = float(np.clip(gain * np.median(ratio), 0.5, 2.0))
-        res = np.where(np.isfinite(dips), dips, predicted)
-        offset = np.where(known, lasers - res, 0.0)
-        p_prev, res_prev = p, res
-        if np.max(np.abs(offset)) < tolerance_nm:
-            break
-        p = np.where(known, np.clip(p + damping * with_crosstalk(offset / (gain * slope), k), 0.0, p_max), 0.0)
-    return align_to_lasers(
-        chip,
-        model,
-        chip.limits.clip(np.broadcast_to(p, chip.control_shape)),
-        lam0=lam0,
+    corrector = DipCorrector(
         grid=grid,
-        cold=cold,
-        start=start,
-        max_iterations=max_iterations,
-        eta=eta,
-        patience=6,
+        slope_nm_per_mA2=slope,
+        window_nm=window,
+        damping=damping,
+        gain_range=(0.5, 2.0),
+        crosstalk=k,
+        known=known,
+        tolerance_nm=tolerance_nm,
+    )
+    p = corrector.run(chip, chip.limits.clip(p), lam0, rounds=rounds)
+    return align_to_lasers(
+        chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=6
     )

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from chil.control.bringup.dip_corrector import with_crosstalk
 from chil.control.bringup.identify.identify import RingMap
 from chil.files import atomic_write_text, to_jsonable
 
@@ -131,8 +132,7 @@ class ChannelPlan:
 
     def initial_controls_mA2(self, *, p_max_mA2) -> np.ndarray:
         """Controls (mA^2) that put every ring's resonance on its laser with the crosstalk each ring was
-        measured to feel (:func:`chil.control.bringup.initialise.with_crosstalk`)."""
-        from chil.control.bringup.initialise import with_crosstalk
+        measured to feel (:func:`chil.control.bringup.dip_corrector.with_crosstalk`)."""
 
         s = self.ring_map.ring_shift_nm_per_mA2()
         b = np.nan_to_num((self.wavelengths_nm[None, :] - self.cold_nm) / s, nan=0.0)
