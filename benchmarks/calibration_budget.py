@@ -20,7 +20,7 @@ per reading). Pipelines:
   aligned-spectra sweep at the end (a diagnostic, not needed to program);
 * ``prototype+coupling``: the same, and the crosstalk the initialisation measured is handed to the
   default method (``StartHint.coupling``), so that its first step already compensates it;
-* ``default``: what ``chil program`` runs now, :func:`chil.control.bringup.preparation.prepare_chip` (one cold
+* ``default``: what ``chil program`` runs now, :func:`chil.prepare` (one cold
   sweep for the model and the initialisation, readings instead of spectral rounds where a reading
   shows the rings near their lasers, no aligned-spectra sweep).
 
@@ -42,10 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
+from chil import prepare
 from chil.chip import Counters
 from chil.control import build_model, initialise, program
 from chil.control.bringup.initialise import InitResult, assign_resonances
-from chil.control.bringup.preparation import prepare_chip
 from chil.control.driver import drive
 from chil.control.method import Problem, StartHint
 from chil.control.methods.chil import Chil
@@ -155,7 +155,7 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
         "pipeline": pipeline,
         "model": _part(c1.since(c0)),
         "init": _part(c2.since(c1)),
-        "init_bits": float(init.chil.bits),
+        "init_bits": float(init.bits),
         **prog,
     }
     out["total_lab_time_s"] = out["model"]["lab_time_s"] + out["init"]["lab_time_s"] + prog["median_lab_time_s"]
@@ -163,14 +163,15 @@ def run_pipeline(chip, pipeline: str, targets, true_weights) -> dict:
 
 
 def _run_default(chip, targets, true_weights) -> dict:
-    """What ``chil program`` runs: :func:`chil.control.bringup.preparation.prepare_chip` (the fast preparation)."""
-    model, init, cost = prepare_chip(chip)
+    """What ``chil program`` runs: :func:`chil.prepare` (the fast preparation)."""
+    session = prepare(chip)
+    model, init, cost = session.model, session.init, session.cost
     prog = _program_targets(chip, model, init.p_mA2, targets, true_weights)
     out = {
         "pipeline": "default",
         "model": _part(cost["model_counters"]),
         "init": _part(cost["init_counters"]),
-        "init_bits": float(init.chil.bits),
+        "init_bits": float(init.bits),
         **prog,
     }
     out["total_lab_time_s"] = out["model"]["lab_time_s"] + out["init"]["lab_time_s"] + prog["median_lab_time_s"]

@@ -16,8 +16,9 @@ import argparse
 
 import numpy as np
 
+from chil import prepare
 from chil.control import DEFAULT_METHOD, program
-from chil.experiments.sweeps import _chip_params, _prepare, oracle_ring_map, task_trials
+from chil.experiments.sweeps import chip_params, oracle_ring_map, task_trials
 from chil.metrics import bit_precision
 from chil.twin import make_twin
 
@@ -34,9 +35,10 @@ def main() -> None:
     a = ap.parse_args()
     n = a.rows
     task = dict(name="fab_resonance_sigma_nm", value=a.sigma, seed=a.seed, rows=n, cols=n, trials=a.trials, fixed={})
-    chip = make_twin(_chip_params(task), seed=a.seed)
-    model, init, plan, cal = _prepare(chip, "auto")
-    truth = oracle_ring_map(make_twin(_chip_params(task), seed=a.seed))
+    chip = make_twin(chip_params(task), seed=a.seed)
+    session = prepare(chip, plan="auto")  # as `chil sweep --plan auto` prepares the chip
+    model, init, plan, cal = session.model, session.init, session.plan, session.calibration
+    truth = oracle_ring_map(make_twin(chip_params(task), seed=a.seed))
     err = plan.ring_map.lambda0_nm - truth.lambda0_nm
     err = (err + truth.fsr_nm / 2) % truth.fsr_nm - truth.fsr_nm / 2
     print("channels (nm)", np.round(plan.wavelengths_nm, 4), "spacing", np.round(np.diff(plan.wavelengths_nm), 3))
@@ -45,7 +47,7 @@ def main() -> None:
     )
     print("left-branch margin (nm)\n", np.round(plan.margin_nm, 3))
     print("identification error (pm)\n", np.round(err * 1e3).astype(int))
-    print("initialisation flagged", list(init.chil.flagged_rings))
+    print("initialisation flagged", list(init.flagged_rings))
     trial, targets, p0 = task_trials({**task, "name": "fab_resonance_sigma_nm"}, chip, init)
     extra = {} if a.patience is None else {"patience": a.patience}
     res = program(

@@ -82,8 +82,8 @@ def today(rows, cols, procedure="readings"):
         "spectra": c.spectra,
         "readings": c.readings,
         "lab_time_s": c.lab_time_s,
-        "init_bits": init.chil.bits,
-        "init_flagged_rings": len(init.chil.flagged_rings),
+        "init_bits": init.bits,
+        "init_flagged_rings": len(init.flagged_rings),
     }
 
 
@@ -114,8 +114,8 @@ def prototype(rows, cols):
         "spectra": c.spectra,
         "readings": c.readings,
         "lab_time_s": c.lab_time_s,
-        "init_bits": init.chil.bits,
-        "init_flagged_rings": len(init.chil.flagged_rings),
+        "init_bits": init.bits,
+        "init_flagged_rings": len(init.flagged_rings),
     }
 
 

@@ -7,7 +7,7 @@ Methods: the paper's rule (``chil``), the line-shape method that was the default
 Jacobian (``chil-lineshape``) and the default (``chil-fast``), on the same chip, targets and noise seed.
 Chips: the bank of ``chil compare`` at each size (16 = paper-4x4, 64 = ``generated_bank(8, 8)``,
 1 024 = ``generated_bank(64, 16, **LARGE_DIE)``), prepared as ``chil program`` prepares a cold chip
-(:func:`chil.control.bringup.preparation.prepare_chip`), and the same bank with other physics:
+(:func:`chil.prepare`), and the same bank with other physics:
 
 * ``xt-shape``: another crosstalk kernel (a stronger, longer short-range term and a weaker floor):
   ``crosstalk_short_fraction=0.045, crosstalk_short_length_um=45, crosstalk_floor_fraction=0.003,
@@ -37,10 +37,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from chil.control import program  # noqa: E402
-from chil.control.bringup.preparation import prepare_chip  # noqa: E402
+from chil import prepare  # noqa: E402
 from chil.experiments.compare import SIZES, compare_params  # noqa: E402
-from chil.experiments.pipeline import Prepared, run_trials, true_bits  # noqa: E402
+from chil.experiments.pipeline import run_trials, true_bits  # noqa: E402
 from chil.experiments.targets import random_targets  # noqa: E402
 from chil.metrics import bit_precision  # noqa: E402
 from chil.records import atomic_write_json  # noqa: E402
@@ -75,31 +74,29 @@ def _summary(res, tb) -> dict:
 
 def twin_runs(rows, cols, overrides, trials, seed, preparation="fast") -> tuple[float, int, dict]:
     chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
-    start = chip.counters.snapshot()
-    model, init, _ = prepare_chip(chip, preparation=preparation)  # default: as `chil program` prepares a cold chip
-    prep = Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start))
+    prep = prepare(chip, preparation=preparation)  # default: as `chil program` prepares a cold chip
+    init = prep.init
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     out = {}
     for m in METHODS:
         res, tc = run_trials(prep, targets, method=m, seed=seed + 1, target_bits=9.0)
         out[m] = _summary(res, true_bits(tc, res))
-    return init.chil.bits, len(init.chil.flagged_rings), out
+    return init.bits, len(init.flagged_rings), out
 
 
 def independent_runs(rows, cols, trials, seed, preparation="fast") -> tuple[float, int, dict]:
     from independent_chip import make_independent
 
     chip = make_independent(rows, cols, seed=seed)
-    model, init, _ = prepare_chip(chip, preparation=preparation)
+    prep = prepare(chip, preparation=preparation)
+    init = prep.init
     targets = random_targets(np.random.default_rng([seed, 2]), (trials, rows, cols))
     out = {}
     for m in METHODS:
         trial = chip.for_trials(trials, seed=seed + 1)
-        res = program(
-            trial, targets, model, method=m, p0_mA2=np.broadcast_to(init.p_mA2, targets.shape), target_bits=9.0
-        )
+        res = prep.on(trial).program(targets, method=m, target_bits=9.0)
         out[m] = _summary(res, bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
-    return init.chil.bits, len(init.chil.flagged_rings), out
+    return init.bits, len(init.flagged_rings), out
 
 
 if __name__ == "__main__":

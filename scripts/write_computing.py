@@ -500,11 +500,11 @@ def api_section() -> str:
 
 ```python
 import numpy as np
+import chil
 from chil.apps.mvm import PhotonicMatrix, measure_range
-from chil.experiments.pipeline import prepare
-from chil.twin import paper_4x4
+from chil.twin import make_twin, paper_4x4
 
-prep = prepare(paper_4x4(), seed=0)                      # one-ring model + initialisation
+prep = chil.prepare(make_twin(paper_4x4(), seed=0))     # one-ring model + initialisation
 chip = prep.chip
 t_range = measure_range(chip, prep.model, p0_mA2=prep.init.p_mA2, n_average=100)
 a = np.random.default_rng(1).uniform(-1, 1, (4, 4))      # any real matrix (larger ones are tiled)

@@ -194,7 +194,7 @@ def compare_section() -> str:
     return """## Every method side by side: `chil compare`
 
 One fabricated chip per size, characterised and initialised once the way `chil program` prepares a
-cold chip (`chil.control.bringup.preparation.prepare_chip`: the fast preparation on paper-4x4 and on its 2-ring
+cold chip (`chil.prepare`: the fast preparation on paper-4x4 and on its 2-ring
 cut, the tracked initialisation on generated banks: 64 = `generated_bank(8, 8)`, 1 024 = `generated_bank(64, 16, **LARGE_DIE)`); every
 registered method then programs the same random targets from it and stops at 9 measured bits
 (or by its own patience). "readings" = power-meter readings of the programming run; "with calib."
@@ -317,7 +317,7 @@ def scale_plan_section() -> str:
 
     {d["command"]}
 
-The same generated banks brought up as `chil program --plan auto` does (`prepare_on(chip,
+The same generated banks brought up as `chil program --plan auto` does (`chil.prepare(chip,
 plan="auto")`: one-ring model, ring identification a block of 512 rows at a time, channel plan, lasers
 set, initialisation from the plan; see [bring-up.md](bring-up.md)), then the default method on 4
 random targets. Precision is pooled over the rings of each trial (true weights); the rings the plan
@@ -577,8 +577,8 @@ crosstalk fit.
 
 ## The preparation `chil program` runs, and the 5 s goal
 
-`chil program`, `chil demo`, `chil track`, the bench path and `prepare_on` prepare a cold chip with
-`chil.control.bringup.preparation.prepare_chip` (the `default` pipeline of the calibration table); the paper's
+`chil program`, `chil demo`, `chil track`, the bench path and the Python API prepare a cold chip with
+`chil.prepare` (the `default` pipeline of the calibration table); the paper's
 figures keep the paper's preparation. What it does, from the measurements of the prototype pipelines:
 
 1. **The model's cold sweep is the initialisation's**: one spectrum per row, taken once.

@@ -37,10 +37,10 @@ def make(name, **kw):
 @functools.cache
 def prepared(name):
     """Model + initialisation for a catalogue chip (cached per test session; do not mutate)."""
-    from chil.experiments.pipeline import prepare
+    from chil import prepare
 
     factory, seed = CHIPS[name]
-    return prepare(factory(), seed=seed)
+    return prepare(make_twin(factory(), seed=seed), preparation="paper")
 
 
 # ---------------------------------------------------------------------- bring-up (issue 13)

@@ -255,13 +255,13 @@ def run_pipeline(chip, *, plan: bool, trials: int = 6, seed: int = 0) -> dict:
     model) or is a twin. Returns true bits pooled over ``trials`` random targets, the plan (or None),
     the initialisation and the method.
     """
-    from chil.control import DEFAULT_METHOD, program
-    from chil.experiments.pipeline import prepare_on
+    from chil import prepare
+    from chil.control import DEFAULT_METHOD
     from chil.experiments.targets import random_targets
     from chil.metrics import bit_precision
 
-    prep = prepare_on(chip, plan="auto" if plan else "none")  # what `chil program --plan auto|none` runs
-    model, init, the_plan = prep.model, prep.init, prep.plan
+    prep = prepare(chip, plan="auto" if plan else "none")  # what `chil program --plan auto|none` runs
+    init, the_plan = prep.init, prep.plan
     targets = random_targets(np.random.default_rng([seed, 2]), (trials, chip.rows, chip.cols))
     if hasattr(chip, "for_trials"):
         trial = chip.for_trials(trials, seed=seed + 1)
@@ -270,15 +270,7 @@ def run_pipeline(chip, *, plan: bool, trials: int = 6, seed: int = 0) -> dict:
 
         trial = TwinChip(chip.bank, np.random.default_rng([seed, 3]), batch=trials)
         trial.set_controls(np.broadcast_to(init.p_mA2, trial.control_shape))
-    res = program(
-        trial,
-        targets,
-        model,
-        method=DEFAULT_METHOD,
-        p0_mA2=np.broadcast_to(init.p_mA2, targets.shape),
-        target_bits=9.0,
-        plan=the_plan,
-    )
+    res = prep.on(trial).program(targets, target_bits=9.0)
     true_bits = float(bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
     return {
         "true_bits": true_bits,

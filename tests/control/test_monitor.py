@@ -214,11 +214,11 @@ def test_faults_act_on_the_virtual_bench_too(tmp_path):
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "bench"))
     from benchfiles import local_chip, paper_bench_dict
 
+    from chil import prepare
     from chil.bench.virtual import virtual_twin
-    from chil.experiments.pipeline import prepare_on
 
     chip, vb = local_chip(paper_bench_dict(), record=tmp_path / "run.json")
-    prep = prepare_on(virtual_twin(vb.config))  # same fabricated chip, characterised on a plain twin (fast)
+    prep = prepare(virtual_twin(vb.config))  # same fabricated chip, characterised on a plain twin (fast)
     with chip:
         vb.twin.faults.append(F.OpenHeater([(3, 0)], shape=SHAPE))
         target = random_targets(np.random.default_rng(7), SHAPE)

@@ -140,8 +140,7 @@ def program_cmd(
     check_wiring,
 ):
     """Program one target: one-ring model (unless given), initialisation from a cold chip, then the method."""
-    from chil.control import program
-    from chil.experiments.pipeline import prepare_on
+    from chil.session import prepare
 
     options = {k: v for k, v in (("target_bits", target_bits), ("max_iterations", max_iterations)) if v is not None}
     with (
@@ -152,19 +151,10 @@ def program_cmd(
     ):
         if check_wiring:
             _check_wiring(chip, bench_path)
-        prep = prepare_on(chip, model=_load_model(model_path), plan=plan)
+        prep = prepare(chip, model=_load_model(model_path), plan=plan)
         t = load_target(target, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
-        res = program(
-            chip,
-            t,
-            prep.model,
-            method=method,
-            p0_mA2=prep.init.p_mA2,
-            calibration=prep.calibration,
-            plan=prep.plan,
-            **options,
-        )
+        res = prep.program(t, method=method, **options)
         if hasattr(chip, "record_extra"):
             chip.record_extra["result"] = res.summary()
     out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips)

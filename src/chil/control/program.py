@@ -100,7 +100,7 @@ def program(
     requested_bits : the precision the caller needs (default: ``target_bits`` if given, else 9 bits);
         ``result.reached`` says whether it was met.
     plan : the :class:`chil.control.bringup.plan.make_plan.ChannelPlan` the chip was brought up with (already applied;
-        see :func:`chil.experiments.pipeline.prepare_on`); its report of the rings it ruled out becomes
+        see :func:`chil.prepare`); its report of the rings it ruled out becomes
         ``result.plan`` and is named in the message.
     options : the method's own options (``chil.control.registry.METHODS[method].options``).
     """

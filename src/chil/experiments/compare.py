@@ -30,16 +30,14 @@ import time
 import numpy as np
 
 from chil.control import METHODS, get_method
-from chil.control.bringup.preparation import prepare_chip
-from chil.experiments.pipeline import Prepared, run_trials, true_bits
+from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.targets import random_targets
+from chil.session import Session, prepare
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
 
 __all__ = [
     "compare_params",
-    "compare_prepare",
-    "compare_prepare_timed",
     "compare_size",
     "SIZES",
     "LARGE_DIE",
@@ -72,21 +70,6 @@ def compare_params(rows: int, cols: int):
     return generated_bank(rows=rows, cols=cols, **extra)
 
 
-def compare_prepare(rows: int, cols: int, *, seed: int = 0) -> Prepared:
-    """Model and initialisation as ``chil program`` prepares a chip (:func:`.preparation.prepare_chip`,
-    the fast preparation: one cold sweep, readings where they suffice; tracked on generated banks)."""
-    return compare_prepare_timed(rows, cols, seed=seed)[0]
-
-
-def compare_prepare_timed(rows: int, cols: int, *, seed: int = 0) -> tuple[Prepared, dict]:
-    """``compare_prepare`` and the CPU time (s, this process) of its parts: {"model": ..., "init": ...}."""
-    chip = make_twin(compare_params(rows, cols), seed=seed)
-    start = chip.counters.snapshot()
-    model, init, cost = prepare_chip(chip)
-    cpu = {"model": cost["model"], "init": cost["init"]}
-    return Prepared(chip=chip, model=model, init=init, calibration=chip.counters.since(start)), cpu
-
-
 #: Quantities of a record that ``ratio_to_chil`` divides by the paper's rule's.
 RATIO_KEYS = (
     "iterations_to_9bit",
@@ -100,7 +83,7 @@ RATIO_KEYS = (
 )
 
 
-def _run(method: str, prep: Prepared, targets, *, seed: int, ambient=None, cache: dict):
+def _run(method: str, prep: Session, targets, *, seed: int, ambient=None, cache: dict):
     """Program ``targets`` with ``method``; returns (result, chip). A calibrated method's data (its
     tables) is built once per run on the characterisation chip and kept in ``cache`` with its CPU time."""
     spec = get_method(method)
@@ -175,7 +158,8 @@ def compare_size(
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}; allowed: {', '.join(METHODS)}")
-    prep, prep_cpu = compare_prepare_timed(rows, cols, seed=seed)
+    prep = prepare(make_twin(compare_params(rows, cols), seed=seed))  # as `chil program` prepares a cold chip
+    prep_cpu = prep.cost
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     cache: dict = {}
     records = []

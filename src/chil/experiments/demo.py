@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
-from chil.control import DEFAULT_METHOD, program
-from chil.experiments.pipeline import prepare_on
+from chil.control import DEFAULT_METHOD
 from chil.experiments.targets import random_targets
 from chil.files import atomic_write_json
 from chil.metrics import bit_precision
+from chil.session import prepare
 
 #: The methods the demo runs, in order, with their display names.
 DEMO_METHODS = ((DEFAULT_METHOD, f"{DEFAULT_METHOD} (default)"), ("chil", "chil (paper's rule)"), ("lut", "LUT (k=50)"))
@@ -25,7 +25,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
     console = Console(stderr=quiet)
     twin = hasattr(chip, "true_weights")
     with console.status("characterising one ring and initialising the cold chip ..."):
-        prep = prepare_on(chip)
+        prep = prepare(chip)
     m = prep.model
     truth = f" (twin: {chip.bank.gamma_nm_per_mA2[m.ring]:.4f})" if twin else ""
     console.print(
@@ -37,14 +37,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
     rows: list[dict] = []
     with console.status("programming with each method ..."):
         for method, label in DEMO_METHODS:
-            res = program(
-                chip,
-                target,
-                m,
-                method=method,
-                p0_mA2=prep.init.p_mA2,
-                calibration=None if method == "lut" else prep.calibration,
-            )
+            res = prep.program(target, method=method, calibration=None if method == "lut" else prep.calibration)
             results[method] = res
             rows.append(
                 {

@@ -16,11 +16,13 @@ from pathlib import Path
 import numpy as np
 
 from chil.control import DEFAULT_METHOD, program
-from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.pipeline import trial_chip
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.records import Checkpoint, RunRecord, atomic_write_json, atomic_write_text, to_jsonable
+from chil.session import prepare
 from chil.twin import faults as F
+from chil.twin import make_twin
 from chil.twin.params import paper_4x4, parse_param
 
 __all__ = ["FaultMatrixConfig", "SCENARIOS", "run_fault_matrix"]
@@ -173,7 +175,8 @@ def run_fault_matrix(out, *, config: FaultMatrixConfig | None = None, resume: bo
     else:
         run = RunRecord.create(out, command=COMMAND, config=asdict(cfg), seed=cfg.seed)
     ckpt = Checkpoint(out / "blocks")
-    prep = prepare(paper_4x4(**dict(parse_param(p) for p in cfg.params)), seed=cfg.seed)
+    params = paper_4x4(**dict(parse_param(p) for p in cfg.params))
+    prep = prepare(make_twin(params, seed=cfg.seed), preparation="paper")
     targets = random_targets(np.random.default_rng([cfg.seed, 1]), (cfg.n_targets, 4, 4))
     rows = []
     for stream, name in enumerate(SCENARIOS):

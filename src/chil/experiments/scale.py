@@ -117,12 +117,14 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
     (model and initialisation apart), and the true bits over the rings the initialisation aligned
     (rings it flagged excluded).
     """
-    from chil.experiments.compare import compare_prepare_timed
+    from chil.experiments.compare import compare_params
     from chil.experiments.pipeline import run_trials, true_bits
     from chil.experiments.targets import random_targets
+    from chil.session import prepare
 
     t0 = time.process_time()
-    prep, cpu = compare_prepare_timed(rows, cols, seed=seed)
+    prep = prepare(make_twin(compare_params(rows, cols), seed=seed))  # as `chil program` prepares a cold chip
+    cpu = prep.cost
     out = {
         "rings": rows * cols,
         "rows": rows,
@@ -135,12 +137,12 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
         "prepare_cpu_s": time.process_time() - t0,
         "model_cpu_s": cpu["model"],
         "init_cpu_s": cpu["init"],
-        "init_bits": prep.init.chil.bits,
+        "init_bits": prep.init.bits,
     }
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     # rings the initialisation could not align (flagged through the chip interface): a bench would map them out
     usable = np.ones((rows, cols), bool)
-    for ring in prep.init.chil.flagged_rings:
+    for ring in prep.init.flagged_rings:
         usable[tuple(ring[-2:])] = False
     out["init_flagged_rings"] = int((~usable).sum())
     for name in methods:
@@ -168,7 +170,7 @@ def scale_precision_planned(
     rows: int, cols: int, *, trials: int = 4, seed: int = 0, method: str = DEFAULT_METHOD, **overrides
 ) -> dict:
     """``method`` on a generated rows x cols bank brought up with a channel plan, as ``chil program --plan
-    auto`` does (:func:`chil.experiments.pipeline.prepare_on`): identification, plan, lasers set, initialisation.
+    auto`` does (:func:`chil.prepare` with ``plan="auto"``): identification, plan, lasers set, initialisation.
 
     Returns the bring-up's cost (CPU, spectra, lab time), the plan (feasible, the number of rings it ruled
     out and why), and per trial the pooled true precision over every ring and over the rings the plan kept
@@ -176,12 +178,13 @@ def scale_precision_planned(
     of ``compare.compare_params``.
     """
     from chil.experiments.compare import compare_params
-    from chil.experiments.pipeline import prepare_on, run_trials
+    from chil.experiments.pipeline import run_trials
     from chil.experiments.targets import random_targets
+    from chil.session import prepare
 
     chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
     t0 = time.process_time()
-    prep = prepare_on(chip, plan="auto")
+    prep = prepare(chip, plan="auto")
     prepare_cpu = time.process_time() - t0
     plan = prep.plan
     assert plan is not None  # bring-up always makes a plan
@@ -208,7 +211,7 @@ def scale_precision_planned(
         "plan_unreachable_rings": int((~kept).sum()),
         "plan_unreachable_reasons": reasons,
         "plan_unreachable_first": [list(r) for r in plan.unreachable_rings()[:20]],
-        "init_flagged_rings": len(prep.init.chil.flagged_rings),
+        "init_flagged_rings": len(prep.init.flagged_rings),
         "status": [s.name for s in res.trial_status],
         "bits_measured": res.bits,
         "true_bits_per_trial": [float(bit_precision(w, t, axis=None)) for w, t in zip(true_w, targets, strict=True)],

@@ -96,22 +96,14 @@ def sweep_tasks(
     ]
 
 
-def _chip_params(task: dict):
+def chip_params(task: dict):
+    """The bank of one sweep task: the comparison bank with the task's fixed and swept parameters."""
     from chil.experiments.compare import compare_params
 
     params = compare_params(task["rows"], task["cols"]).with_overrides(**task.get("fixed", {}))
     if task["name"] != "ambient_offset_K":  # calibrated at 0 K, programmed at the offset
         params = params.with_overrides(**{task["name"]: task["value"]})
     return params
-
-
-def _prepare(chip, plan_mode: str):
-    """(model, initialisation, plan or None, calibration counters) for one chip, as ``plan_mode`` says
-    (the same preparation as ``chil program --plan``: :func:`chil.experiments.pipeline.prepare_on`)."""
-    from chil.experiments.pipeline import prepare_on
-
-    prep = prepare_on(chip, plan=plan_mode)
-    return prep.model, prep.init, prep.plan, prep.calibration
 
 
 def oracle_ring_map(chip):
@@ -174,20 +166,20 @@ def task_trials(task: dict, chip, init):
 
 def run_task(task: dict) -> dict:
     """Fabricate, bring up and program one chip (pure function of ``task``); returns one table row."""
-    from chil.control import DEFAULT_METHOD, program
+    from chil.control import DEFAULT_METHOD
     from chil.metrics import bit_precision
+    from chil.session import prepare
     from chil.twin import make_twin
 
     row = {k: v for k, v in task.items() if k != "fixed"}
     row.update(fixed=";".join(f"{k}={v}" for k, v in sorted(task.get("fixed", {}).items())), method=DEFAULT_METHOD)
-    plan = None
+    model, plan = None, None
     try:
-        chip = make_twin(_chip_params(task), seed=task["seed"])
-        model, init, plan, cal = _prepare(chip, task.get("plan", "none"))
-        trial, targets, p0 = task_trials(task, chip, init)
-        res = program(
-            trial, targets, model, method=DEFAULT_METHOD, p0_mA2=p0, target_bits=9.0, calibration=cal, plan=plan
-        )
+        chip = make_twin(chip_params(task), seed=task["seed"])
+        session = prepare(chip, plan=task.get("plan", "none"))  # as `chil program --plan` prepares it
+        model, plan, cal = session.model, session.plan, session.calibration
+        trial, targets, p0 = task_trials(task, chip, session.init)
+        res = session.on(trial).program(targets, p0_mA2=p0, target_bits=9.0)
         true = float(bit_precision(trial.true_weights(res.p_mA2), targets, axis=None))
         row.update(
             bits=res.bits,
@@ -207,10 +199,10 @@ def run_task(task: dict) -> dict:
             error=str(e)[:200],
         )
     oracle, wrong = None, None
-    if plan is not None:  # would a plan exist with perfect knowledge of the rings (twin only)?
+    if plan is not None and model is not None:  # would a plan exist with perfect knowledge of the rings (twin only)?
         from chil.control.bringup.plan.make_plan import make_plan
 
-        probe = make_twin(_chip_params(task), seed=task["seed"])
+        probe = make_twin(chip_params(task), seed=task["seed"])
         truth = oracle_ring_map(probe)
         oracle = make_plan(probe, model, ring_map=truth, tune=task.get("plan") == "auto").feasible
         err = plan.ring_map.lambda0_nm - truth.lambda0_nm

@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.control import program
-from chil.control.tracking.track import TrackingConfig, track
-from chil.experiments.pipeline import prepare_on
+from chil.control.tracking.track import TrackingConfig
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
+from chil.session import prepare
 
 __all__ = ["run_tracking", "plot_tracking"]
 
@@ -34,9 +33,9 @@ def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int =
     twin = hasattr(chip, "true_weights")
     if profile is not None and not twin:
         raise ValueError("a temperature profile can only be imposed on the twin; on a bench the drift is real")
-    prep = prepare_on(chip)
+    prep = prepare(chip)
     target = random_targets(np.random.default_rng([seed, 11]), (chip.rows, chip.cols))
-    prog = program(chip, target, prep.model, method=config.method, p0_mA2=prep.init.p_mA2)
+    prog = prep.program(target, method=config.method)
     temps = []
     probe = None
     if twin:
@@ -47,7 +46,7 @@ def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int =
             temps.append(float(np.asarray(c.delta_T_K())))
             return float(bit_precision(c.true_weights(), target, axis=None))
 
-    res = track(chip, target, prep.model, duration_s=duration_s, compute=_busy, config=config, probe=probe)
+    res = prep.track(target, duration_s=duration_s, compute=_busy, config=config, probe=probe)
     out = res.summary()
     out.update(
         {

@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 import catalogue
+from chil import prepare
 from chil.control import program
 from chil.control.bringup.initialise import initialise
-from chil.control.bringup.preparation import prepare_chip, uses_tracked_initialisation
+from chil.control.bringup.preparation import uses_tracked_initialisation
 from chil.control.model.build import build_model
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
@@ -21,8 +22,8 @@ def _program(chip, model, init, seed=1):
 
 def test_fast_preparation_takes_two_spectra_per_row_and_reaches_the_same_precision():
     fast_chip, paper_chip = catalogue.make("paper"), catalogue.make("paper")
-    model_f, init_f, _ = prepare_chip(fast_chip, preparation="fast")
-    model_p, init_p, _ = prepare_chip(paper_chip, preparation="paper")
+    fast, paper = prepare(fast_chip, preparation="fast"), prepare(paper_chip, preparation="paper")
+    model_f, init_f, model_p, init_p = fast.model, fast.init, paper.model, paper.init
     # one cold sweep serves the model and the initialisation, one spectral correction, then readings
     assert fast_chip.counters.spectra == 2 * fast_chip.rows
     assert paper_chip.counters.spectra >= 4 * paper_chip.rows
@@ -52,11 +53,11 @@ def test_fast_preparation_tracks_the_initialisation_of_large_banks():
 
 def test_fast_preparation_on_the_independent_model():
     chip = catalogue.make_independent("indep")
-    model, init, _ = prepare_chip(chip)
-    res, true_bits = _program(chip, model, init)
+    session = prepare(chip)
+    res, true_bits = _program(chip, session.model, session.init)
     assert res.reached and true_bits >= 9.0
 
 
 def test_unknown_preparation_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown preparation 'quick'; allowed: fast, paper"):
-        prepare_chip(catalogue.make("paper"), preparation="quick")
+        prepare(catalogue.make("paper"), preparation="quick")

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import catalogue
+from chil import prepare
 from chil.control import program
 from chil.control.tracking.track import (
     TrackingConfig,
@@ -14,8 +15,8 @@ from chil.control.tracking.track import (
     reference_dips,
     track,
 )
-from chil.experiments.pipeline import prepare
 from chil.metrics import bit_precision
+from chil.twin import make_twin
 from chil.twin.ambient import RampTemperature, StepTemperature
 
 
@@ -36,7 +37,7 @@ def test_common_shift_resolves_more_than_half_the_channel_spacing():
 
 
 def _programmed(seed=1):
-    prep = prepare(catalogue.params("paper"), seed=seed)
+    prep = prepare(make_twin(catalogue.params("paper"), seed=seed), preparation="paper")
     chip = prep.chip
     target = np.random.default_rng(seed).uniform(0.1, 0.9, (4, 4))
     res = program(chip, target, prep.model)

@@ -59,15 +59,25 @@ ALIGNED_WEIGHT = 0.9
 
 @dataclass(frozen=True)
 class InitResult:
-    """p_mA2: initialisation controls (rows, cols); chil: the W = 0 alignment run."""
+    """p_mA2: initialisation controls (rows, cols); chil: the W = 0 alignment run (None for a loaded preparation)."""
 
     p_mA2: np.ndarray
     lambda0_nm: np.ndarray
-    chil: ProgramResult
+    chil: ProgramResult | None
     wavelength_nm: np.ndarray
     spectra_cold: np.ndarray
     spectra_aligned: np.ndarray
     counters: Counters
+
+    @property
+    def bits(self) -> float:
+        """Measured precision of the W = 0 alignment (NaN for a loaded preparation)."""
+        return float("nan") if self.chil is None else self.chil.bits
+
+    @property
+    def flagged_rings(self) -> dict:
+        """Rings the health monitor flagged during the alignment (empty for a loaded preparation)."""
+        return {} if self.chil is None else self.chil.flagged_rings
 
 
 def _grid(chip: Chip) -> np.ndarray:

@@ -1,5 +1,5 @@
-"""Preparing a cold chip for programming: the one-ring model and the initialisation, in as few spectra as
-the chip needs.
+"""The steps of :func:`chil.prepare`: the one-ring model, the bring-up when a plan is asked for, and the
+initialisation, in as few spectra as the chip needs.
 
 Two preparations, both through the chip interface only:
 
@@ -7,7 +7,7 @@ Two preparations, both through the chip interface only:
   readings, :func:`chil.control.model.build.build_model`), then the initialisation (cold spectra of every
   row, up to ``spectral_rounds`` spectral corrections, the paper's rule to W = 0, and the spectra of
   the aligned bank for the record). The paper's figures use it.
-* ``"fast"`` (the default of ``chil program`` and :func:`chil.experiments.pipeline.prepare_on`) -- the
+* ``"fast"`` (the default of ``chil program`` and :func:`chil.prepare`) -- the
   same physics with fewer spectra: one cold spectrum per row serves both the model and the
   initialisation; after the first spectral correction, one reading before each further one checks
   whether every ring is already near its laser (:data:`chil.control.bringup.initialise.ALIGNED_WEIGHT`), and
@@ -23,16 +23,21 @@ precision reached is the same.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 
 from chil.chip import Chip
 from chil.control.bringup.initialise import InitResult, _grid, initialise, initialise_tracked, zero_current_resonances
+from chil.control.bringup.plan.channel_plan import ChannelPlan
 from chil.control.model.build import build_model
 from chil.control.model.one_ring import OneRingModel
 
-__all__ = ["PREPARATIONS", "prepare_chip", "uses_tracked_initialisation"]
+__all__ = ["PREPARATIONS", "PLAN_MODES", "Steps", "prepare_steps", "uses_tracked_initialisation"]
 
-#: The preparations :func:`prepare_chip` knows.
+#: The preparations without a plan.
 PREPARATIONS = ("fast", "paper")
+
+#: What ``plan=`` accepts besides a ChannelPlan or a plan file.
+PLAN_MODES = ("none", "auto", "fixed")
 
 #: Banks with more rings than this use the tracked initialisation in the fast preparation: below it the
 #: initialisation with the reading check is as fast and holds up better under fabrication spread (the
@@ -45,17 +50,45 @@ def uses_tracked_initialisation(chip: Chip) -> bool:
     return chip.rows * chip.cols > TRACKED_ABOVE_RINGS
 
 
-def prepare_chip(
-    chip: Chip, *, model: OneRingModel | None = None, preparation: str = "fast", spectral_rounds: int = 4
-) -> tuple[OneRingModel, InitResult, dict]:
-    """The one-ring model (unless given) and the initialisation of a cold ``chip``.
+@dataclass(frozen=True)
+class Steps:
+    """What the preparation's steps produced: the model, the initialisation, the plan (or None), how it was
+    prepared, and per part the CPU seconds of this process and the chip's counters (``cost``: "model",
+    "init", "model_counters", "init_counters"; only for a preparation without a plan)."""
 
-    Returns (model, initialisation, cost): ``cost`` holds the CPU seconds of this process per part
-    ({"model", "init"}) and the chip's counters per part ({"model_counters", "init_counters"}; the
-    shared cold sweep of the fast preparation is counted with the model).
-    """
+    model: OneRingModel
+    init: InitResult
+    plan: ChannelPlan | None
+    how: str
+    cost: dict = field(default_factory=dict)
+
+
+def prepare_steps(chip: Chip, *, plan="none", model=None, preparation="fast", spectral_rounds: int = 4) -> Steps:
+    """The steps of :func:`chil.prepare` (see it for the arguments)."""
     if preparation not in PREPARATIONS:
         raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
+    if isinstance(plan, str) and plan in PLAN_MODES:
+        if plan != "none":
+            from chil.control.bringup.bring_up import bring_up
+
+            up = bring_up(chip, model=model, tune=plan == "auto")
+            return Steps(model=up.model, init=up.init, plan=up.plan, how=f"plan {plan}")
+        plan = None
+    if plan is None:
+        return _without_plan(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+    if not isinstance(plan, ChannelPlan):
+        plan = ChannelPlan.load(plan)
+    from chil.control.bringup.bring_up import model_for_plan
+    from chil.control.bringup.plan.make_plan import apply_plan
+
+    apply_plan(chip, plan)
+    model = model_for_plan(chip, plan)[0] if model is None else model
+    init = initialise(chip, model, spectral_rounds=spectral_rounds, plan=plan)
+    return Steps(model=model, init=init, plan=plan, how="plan file")
+
+
+def _without_plan(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
+    """The one-ring model (unless given) and the initialisation at the present channels."""
     c0 = chip.counters.snapshot()
     t0 = time.process_time()
     if preparation == "paper":
@@ -79,5 +112,10 @@ def prepare_chip(
             record_aligned=False,
             check_by_reading=True,
         )
-    cost = {"model": t1 - t0, "init": time.process_time() - t1}
-    return model, init, {**cost, "model_counters": c1.since(c0), "init_counters": chip.counters.since(c1)}
+    cost = {
+        "model": t1 - t0,
+        "init": time.process_time() - t1,
+        "model_counters": c1.since(c0),
+        "init_counters": chip.counters.since(c1),
+    }
+    return Steps(model=model, init=init, plan=None, how=preparation, cost=cost)

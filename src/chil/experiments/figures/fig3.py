@@ -24,10 +24,11 @@ import numpy as np
 from chil.control import build_lut, program
 from chil.control.feasibility import diagnose
 from chil.control.tracking.track import compensate_drift, correct, model_gradient, reference_dips
-from chil.experiments.pipeline import Prepared, prepare, run_lut_trials, trial_chip
+from chil.experiments.pipeline import run_lut_trials, trial_chip, twin_of
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
-from chil.twin import TwinChip
+from chil.session import Session, prepare
+from chil.twin import TwinChip, make_twin
 from chil.twin.ambient import ConstantTemperature, StepTemperature
 from chil.twin.params import paper_4x4, preset
 
@@ -80,10 +81,10 @@ class Fig3Config:
 
 # ---------------------------------------------------------------------------------------- (a)
 def tuning_curves(
-    prep: Prepared, *, offsets_C=(-2.0, 0.0, 2.0), ring=None, n_points: int = 121, n_average: int = 16, seed: int = 0
+    prep: Session, *, offsets_C=(-2.0, 0.0, 2.0), ring=None, n_points: int = 121, n_average: int = 16, seed: int = 0
 ) -> dict:
     """Measured weight vs heater current (mA) of one ring at each offset (K = degC of offset)."""
-    bank = prep.chip.bank
+    bank = twin_of(prep).bank
     ring = tuple(prep.model.ring) if ring is None else tuple(ring)
     i, j = ring
     i_max = float(np.sqrt(prep.chip.limits.p_max_mA2[i, j]))
@@ -104,16 +105,14 @@ def tuning_curves(
 
 
 # ---------------------------------------------------------------------------------------- (b)
-def _start(chip: TwinChip, prep: Prepared, method: str) -> None:
+def _start(chip: TwinChip, prep: Session, method: str) -> None:
     if method == "chil+realign":
         compensate_drift(chip, prep.model, chip.channel_wavelengths_nm)
     elif method != "chil":
         raise ValueError(f"unknown ChiL start {method!r}; allowed: {', '.join(CHIL_METHODS)}")
 
 
-def chil_at_offset(
-    prep: Prepared, targets, *, delta_T_C: float, method: str = "chil", seed: int = 0, **options
-) -> dict:
+def chil_at_offset(prep: Session, targets, *, delta_T_C: float, method: str = "chil", seed: int = 0, **options) -> dict:
     """ChiL on every target at a constant offset, from the 22 degC model and initialisation."""
     chip = trial_chip(prep, len(targets), seed=seed, ambient=ConstantTemperature(float(delta_T_C)))
     start = chip.counters.snapshot()
@@ -144,7 +143,7 @@ def chil_at_offset(
     }
 
 
-def lut_at_offset(prep: Prepared, lut, targets, *, delta_T_C: float, seed: int = 0) -> dict:
+def lut_at_offset(prep: Session, lut, targets, *, delta_T_C: float, seed: int = 0) -> dict:
     """LUT (built at 22 degC) applied at a constant offset."""
     res, chip = run_lut_trials(prep, targets, seed=seed, lut=lut, ambient=ConstantTemperature(float(delta_T_C)))
     report = diagnose(res, prep.model, chip.limits)
@@ -204,7 +203,7 @@ def recovery(
     while len(out["seeds"]) < n_seeds and s < first_seed + 3 * n_seeds:
         s += 1
         try:
-            prep = prepare(params, seed=int(s))
+            prep = prepare(make_twin(params, seed=int(s)), preparation="paper")
         except RuntimeError as e:
             out["skipped_seeds"][int(s)] = str(e)
             continue
@@ -266,8 +265,8 @@ def recovery(
 def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
     """Every Fig. 3 experiment; returns the JSON-ready record (figures drawn by the caller)."""
     rng = np.random.default_rng([cfg.seed, 33])
-    prep = prepare(paper_4x4(), seed=cfg.seed)
-    prep_lut = prepare(LUT_2X1(), seed=cfg.seed)
+    prep = prepare(make_twin(paper_4x4(), seed=cfg.seed), preparation="paper")
+    prep_lut = prepare(make_twin(LUT_2X1(), seed=cfg.seed), preparation="paper")
     lut = build_lut(prep_lut.chip, prep_lut.model, k=50)
     t44 = np.tile(random_targets(rng, (cfg.n_targets, 4, 4)), (cfg.repeats, 1, 1))
     t21 = np.tile(random_targets(rng, (cfg.n_targets, 2, 1)), (cfg.repeats, 1, 1))
@@ -287,7 +286,7 @@ def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
         log(f"offset {dT:+.1f} degC: " + ", ".join(f"{r['method']} {r['bits']:.2f} bit" for r in records[-3:]))
     for name, n in cfg.wide_presets:
         p = preset(name)
-        wp = prep if name == "paper-4x4" else prepare(p, seed=cfg.seed)
+        wp = prep if name == "paper-4x4" else prepare(make_twin(p, seed=cfg.seed), preparation="paper")
         targets = random_targets(rng, (n, p.rows, p.cols))
         for k, dT in enumerate(cfg.wide_offsets_C):
             for method in CHIL_METHODS:

@@ -31,8 +31,10 @@ from chil.apps.eigen import (
     reference_eigh,
 )
 from chil.apps.mvm import PhotonicMatrix, measure_range
-from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.pipeline import trial_chip
 from chil.records import atomic_write_json
+from chil.session import prepare
+from chil.twin import make_twin
 
 __all__ = ["run_fig4", "solve_size", "mvm_accuracy", "averaging_levels", "PAPER"]
 
@@ -304,7 +306,7 @@ def run_fig4(
 
     params = paper_4x4() if params is None else params
     sizes = (QUICK_SIZES if quick else FULL_SIZES) if sizes is None else sizes
-    prep = prepare(params, seed=seed)
+    prep = prepare(make_twin(params, seed=seed), preparation="paper")
     t_range = measure_range(
         trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2, n_average=n_average, method=method
     )

@@ -18,8 +18,10 @@ from pathlib import Path
 
 from chil.apps.mvm import measure_range
 from chil.experiments.figures.fig4 import PAPER, solve_size
-from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.pipeline import trial_chip
 from chil.records import atomic_write_json
+from chil.session import prepare
+from chil.twin import make_twin
 
 __all__ = ["VARIANTS", "run_fig4_limits"]
 
@@ -73,7 +75,7 @@ def run_fig4_limits(
     for name, (options, overrides) in variants.items():
         key = tuple(sorted(overrides.items()))
         if key not in preps:
-            prep = prepare(paper_4x4(**overrides), seed=seed)
+            prep = prepare(make_twin(paper_4x4(**overrides), seed=seed), preparation="paper")
             t_range = measure_range(
                 trial_chip(prep, 1, seed=seed + 1),
                 prep.model,

@@ -30,8 +30,10 @@ from chil.apps import mnist, pnn
 from chil.apps.bounds import NetworkHead
 from chil.apps.certified import certified_inference
 from chil.apps.mvm import measure_range
-from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.pipeline import trial_chip, twin_of
 from chil.records import atomic_write_json
+from chil.session import prepare
+from chil.twin import make_twin
 
 __all__ = ["run_fig5", "LinearRamp", "load_data", "PAPER", "SPLITS"]
 
@@ -80,7 +82,7 @@ def _programmed_conv(
     """Program the kernels at constant temperature on a fresh bench, then (optionally) start the ramp."""
     from chil.twin import TwinChip
 
-    chip = TwinChip(prep.chip.bank, np.random.default_rng(np.random.SeedSequence([seed, 5])))
+    chip = TwinChip(twin_of(prep).bank, np.random.default_rng(np.random.SeedSequence([seed, 5])))
     chip.start_clock_at(prep.chip.counters.lab_time_s)
     chip.set_controls(prep.init.p_mA2)
     conv = pnn.PhotonicConv.program(
@@ -230,7 +232,7 @@ def run_fig5(
     head = NetworkHead.from_net(net)
 
     params = paper_4x4() if params is None else params
-    prep = prepare(params, seed=seed)
+    prep = prepare(make_twin(params, seed=seed), preparation="paper")
     t_range = measure_range(
         trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2, n_average=program_average, method=method
     )

@@ -12,8 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control import program
-from chil.experiments.pipeline import prepare, trial_chip
-from chil.twin import TwinChip
+from chil.experiments.pipeline import trial_chip, twin_of
+from chil.session import prepare
+from chil.twin import TwinChip, make_twin
 from chil.twin.ambient import ConstantTemperature
 from chil.twin.params import paper_4x4
 
@@ -55,7 +56,7 @@ def run_figs3(
 ) -> dict:
     """Program one ring to ``target`` at ``delta_T_C``; start at ``start_fraction`` x its 22 degC W = 0 current."""
     params = ONE_RING() if params is None else params
-    prep = prepare(params, seed=seed)
+    prep = prepare(make_twin(params, seed=seed), preparation="paper")
     chip = trial_chip(prep, 1, seed=seed, ambient=ConstantTemperature(float(delta_T_C)))
     p0 = start_fraction * np.asarray(prep.init.p_mA2)[None]
     res = program(chip, np.full((1, 1, 1), target), prep.model, method="chil", p0_mA2=p0, max_iterations=max_iterations)
@@ -63,7 +64,9 @@ def run_figs3(
     w = res.history.weights[:, 0, 0, 0]
     ph = phases(p, p_switch_mA2=prep.model.p_switch_mA2)
     # panel (a): the measured tuning curve at the same temperature (own laser)
-    sweep = TwinChip(prep.chip.bank, np.random.default_rng([seed, 5]), ambient=ConstantTemperature(float(delta_T_C)))
+    sweep = TwinChip(
+        twin_of(prep).bank, np.random.default_rng([seed, 5]), ambient=ConstantTemperature(float(delta_T_C))
+    )
     grid = np.linspace(0.0, 30.0, 151)
     curve = []
     for v in grid:

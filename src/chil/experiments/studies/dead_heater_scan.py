@@ -11,15 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control import program
-from chil.experiments.pipeline import prepare, trial_chip
+from chil.experiments.pipeline import trial_chip
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
-from chil.twin import faults, paper_4x4
+from chil.session import prepare
+from chil.twin import faults, make_twin, paper_4x4
 
 
 def run(*, seed: int, targets: int, method: str) -> list:
-    prep = prepare(paper_4x4(), seed=seed)
+    prep = prepare(make_twin(paper_4x4(), seed=seed), preparation="paper")
     t = random_targets(np.random.default_rng([seed, 1]), (targets, 4, 4))
     out = []
     for ring in np.ndindex(4, 4):

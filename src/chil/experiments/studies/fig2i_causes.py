@@ -14,10 +14,11 @@ from __future__ import annotations
 import numpy as np
 
 from chil.experiments.convergence import convergence_statistics
-from chil.experiments.pipeline import prepare, run_trials
+from chil.experiments.pipeline import run_trials
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
-from chil.twin import paper_4x4
+from chil.session import prepare
+from chil.twin import make_twin, paper_4x4
 
 VARIANTS = {
     "twin as calibrated": {},
@@ -40,7 +41,7 @@ def run(*, seed: int, targets: int, iterations: int, variants: tuple) -> list:
     t = random_targets(np.random.default_rng([seed, 50]), (targets, 4, 4))
     out = []
     for name in variants:
-        prep = prepare(paper_4x4(**VARIANTS[name]), seed=seed)
+        prep = prepare(make_twin(paper_4x4(**VARIANTS[name]), seed=seed), preparation="paper")
         for method, opts in RUNS:
             res, chip = run_trials(
                 prep, t, method=method, seed=seed + 1, max_iterations=iterations, patience=iterations, **opts

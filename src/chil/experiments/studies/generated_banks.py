@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.control import program
-from chil.experiments.pipeline import prepare_on
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
+from chil.session import prepare
 from chil.twin import generated_bank, make_twin
 
 
@@ -17,10 +16,10 @@ def run(*, rows: int, cols: int, seeds: tuple, methods: tuple) -> list:
     out = []
     for seed in seeds:
         chip = make_twin(generated_bank(rows=rows, cols=cols), seed=seed)
-        prep = prepare_on(chip)
+        prep = prepare(chip)
         target = random_targets(np.random.default_rng(seed + 1), (rows, cols))  # as chil program --seed S
         for method in methods:
-            res = program(chip, target, prep.model, method=method, p0_mA2=prep.init.p_mA2, calibration=prep.calibration)
+            res = prep.program(target, method=method)
             out.append(
                 {
                     "rows": rows,

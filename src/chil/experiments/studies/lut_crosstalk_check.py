@@ -6,16 +6,18 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control.methods.lut_crosstalk import CrosstalkLut, build_crosstalk_lut
-from chil.experiments.compare import compare_prepare
-from chil.experiments.pipeline import run_trials
+from chil.experiments.compare import compare_params
+from chil.experiments.pipeline import run_trials, twin_of
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
+from chil.session import prepare
+from chil.twin import make_twin
 
 
 def run(*, seed: int, targets: int, biases: tuple, probes_mA2: tuple) -> list:
-    prep = compare_prepare(4, 4, seed=seed)
+    prep = prepare(make_twin(compare_params(4, 4), seed=seed))
     n = prep.chip.rows * prep.chip.cols
-    x_true = prep.chip.bank.crosstalk.matrix
+    x_true = twin_of(prep).bank.crosstalk.matrix
     t = random_targets(np.random.default_rng(0), (targets, 4, 4))
     off = ~np.eye(n, dtype=bool)
     out, cal = [], None

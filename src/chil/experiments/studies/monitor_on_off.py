@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.experiments.pipeline import prepare, run_trials, true_bits
+from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
-from chil.twin import paper_4x4
+from chil.session import prepare
+from chil.twin import make_twin, paper_4x4
 
 
 def run(*, seed: int, targets: int, draws: tuple, methods: tuple) -> list:
-    prep = prepare(paper_4x4(), seed=seed)
+    prep = prepare(make_twin(paper_4x4(), seed=seed), preparation="paper")
     out = []
     for method in methods:
         for draw in draws:

@@ -10,16 +10,18 @@ import itertools
 
 import numpy as np
 
-from chil.experiments.compare import compare_prepare
+from chil.experiments.compare import compare_params
 from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
+from chil.session import prepare
+from chil.twin import make_twin
 
 _AMPLITUDE = {"finite-difference": "delta_mA2", "dither": "amplitude_mA2"}
 
 
 def run(*, seed: int, targets: int, etas: tuple, amplitudes_mA2: tuple) -> list:
-    prep = compare_prepare(4, 4, seed=seed)
+    prep = prepare(make_twin(compare_params(4, 4), seed=seed))
     t = random_targets(np.random.default_rng(5), (targets, 4, 4))
     out = []
     for method, amp in _AMPLITUDE.items():

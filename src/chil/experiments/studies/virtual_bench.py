@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from chil.control import DEFAULT_METHOD, program
-from chil.experiments.pipeline import prepare_on
+from chil.control import DEFAULT_METHOD
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
+from chil.session import prepare
 
 EXAMPLES = Path(__file__).resolve().parents[4] / "examples"
 
@@ -40,14 +40,13 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
         VirtualBenchServer(vb) as server,
         BenchChip(config.with_addresses(server.addresses), record_path=record) as chip,
     ):
-        prep = prepare_on(chip)  # what `chil program --bench` runs first
-        model, init = prep.model, prep.init
+        prep = prepare(chip)  # what `chil program --bench` runs first
         calibration = chip.counters.snapshot()
         trips0 = chip.message_stats()["total"]["queries"]
         goal = random_targets(np.random.default_rng([seed, 1]), (targets, config.rows, config.cols))
         measured, true, iterations = [], [], []
         for target in goal:
-            res = program(chip, target, model, p0_mA2=init.p_mA2)
+            res = prep.program(target)
             measured.append(res.weights)
             true.append(vb.twin.true_weights())
             iterations.append(int(res.iterations_to(9.0)))

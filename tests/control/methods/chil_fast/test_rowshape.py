@@ -25,10 +25,10 @@ def test_without_channels_it_is_the_one_ring_model():
 
 
 def test_tails_explain_the_twins_readings_better_than_the_lone_ring(rng):
-    from chil.experiments.pipeline import prepare
-    from chil.twin import paper_4x4
+    from chil import prepare
+    from chil.twin import make_twin, paper_4x4
 
-    prep = prepare(paper_4x4(q_spread_rel=0.0), seed=3)  # every ring of one width
+    prep = prepare(make_twin(paper_4x4(q_spread_rel=0.0), seed=3), preparation="paper")  # every ring of one width
     bank = prep.chip.bank
     p = prep.init.p_mA2 - rng.uniform(0.5, 6.0, (4, 4))  # every ring some way up its left branch
     d_true = bank.channel_nm - bank.resonance_nm(p)

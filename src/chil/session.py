@@ -1,0 +1,213 @@
+"""The front door: ``chil.prepare(chip) -> Session``, then ``session.program(target)``.
+
+    import chil
+    from chil.twin import make_twin, paper_4x4
+
+    session = chil.prepare(make_twin(paper_4x4(), seed=0))     # model, (bring-up,) initialisation
+    result = session.program(target)                            # the default method
+    session.save("prep.json")                                   # the whole preparation, to reuse it
+
+:func:`prepare` is the one way to get a cold chip ready to program, on the twin and on the bench alike
+(its steps live in :mod:`chil.control.bringup`); a :class:`Session` holds what it produced and programs,
+tracks, reports and saves against it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from chil.chip import Chip, Counters
+from chil.control.bringup.initialise import InitResult
+from chil.control.bringup.plan.channel_plan import ChannelPlan
+from chil.control.bringup.preparation import PLAN_MODES, PREPARATIONS, prepare_steps
+from chil.control.model.one_ring import OneRingModel
+from chil.control.program import program
+from chil.control.registry import DEFAULT_METHOD
+from chil.control.result import ProgramResult
+from chil.files import atomic_write_text, to_jsonable
+
+__all__ = ["prepare", "Session", "SESSION_SCHEMA", "PLAN_MODES", "PREPARATIONS"]
+
+SESSION_SCHEMA = "chil.session/1"
+
+
+@dataclass(frozen=True)
+class Session:
+    """A prepared chip: everything :func:`prepare` measured, and what to do with it.
+
+    chip : the chip (a twin or a lab bench) it was prepared on; model : the one-ring model;
+    init : the initialisation (every ring on its laser); plan : the channel plan applied, or None;
+    calibration : what the preparation cost (counters: readings, spectra, lab time); preparation : how it
+    was prepared ("fast", "paper", "plan auto", "plan fixed", "plan file", "loaded"); cost : per part of a
+    preparation without a plan, the CPU seconds of this process ("model", "init") and the chip's counters
+    ("model_counters", "init_counters").
+    """
+
+    chip: Chip
+    model: OneRingModel
+    init: InitResult
+    plan: ChannelPlan | None
+    calibration: Counters
+    preparation: str = "fast"
+    cost: dict = field(default_factory=dict)
+
+    def program(self, target, *, method: str = DEFAULT_METHOD, **options) -> ProgramResult:
+        """Program ``target`` (…, rows, cols) from the initialisation with ``method``.
+
+        ``options``: anything :func:`chil.control.program.program` takes (the stop rule's fields, the
+        method's hyperparameters, ``callback``, ``n_average``, ``p0_mA2`` to start elsewhere, ...).
+        """
+        kwargs = {"p0_mA2": self.init.p_mA2, "calibration": self.calibration, "plan": self.plan, **options}
+        return program(self.chip, target, self.model, method=method, **kwargs)
+
+    def track(self, target, *, duration_s: float, compute, **kwargs):
+        """Keep ``target`` programmed for ``duration_s`` of lab time while ``compute(chip, seconds)`` uses the chip
+        (:func:`chil.control.tracking.track.track`; ``kwargs``: ``config``, ``probe``)."""
+        from chil.control.tracking.track import track
+
+        return track(self.chip, target, self.model, duration_s=duration_s, compute=compute, **kwargs)
+
+    def on(self, chip: Chip) -> Session:
+        """This preparation used on another chip of the same design (e.g. a batched twin of the same fabricated
+        bank, or the bench reconnected)."""
+        _check_shape(chip, self.init.p_mA2.shape[-2:], "the session")
+        return dataclasses.replace(self, chip=chip)
+
+    def report(self) -> str:
+        """What the preparation did and found, for people."""
+        m, c = self.model, self.calibration
+        lines = [
+            f"preparation    {self.preparation} on a {self.chip.rows} x {self.chip.cols} bank",
+            f"one-ring model ring {m.ring}: gamma = {m.gamma_nm_per_mA2:.5f} nm/mA^2, "
+            f"|dW/dP| in [{m.g_min_per_mA2:.4f}, {m.g_max_per_mA2:.4f}] /mA^2",
+            f"initialisation every ring on its laser at P = {np.min(self.init.p_mA2):.2f}-"
+            f"{np.max(self.init.p_mA2):.2f} mA^2 (heater currents {np.sqrt(np.min(self.init.p_mA2)):.2f}-"
+            f"{np.sqrt(np.max(self.init.p_mA2)):.2f} mA)",
+            f"cost           {c.readings} readings, {c.spectra} spectra, {c.lab_time_s:.1f} s of lab time",
+        ]
+        if self.plan is not None:
+            lines.append("channel plan   " + self.plan.report().replace("\n", "\n               "))
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict:
+        """The whole preparation as plain data (what :meth:`save` writes)."""
+        chip = self.chip
+        return {
+            "schema": SESSION_SCHEMA,
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "preparation": self.preparation,
+            "chip": {
+                "kind": type(chip).__name__,
+                "rows": chip.rows,
+                "cols": chip.cols,
+                "channel_wavelengths_nm": np.asarray(chip.channel_wavelengths_nm, dtype=float),
+            },
+            "model": json.loads(self.model.to_json()),
+            "init": {
+                "p_mA2": np.asarray(self.init.p_mA2, dtype=float),
+                "lambda0_nm": np.asarray(self.init.lambda0_nm, dtype=float),
+                "alignment_bits": None if self.init.chil is None else float(self.init.chil.bits),
+            },
+            "plan": None if self.plan is None else self.plan.as_dict(),
+            "calibration": self.calibration.as_dict(),
+        }
+
+    def save(self, path) -> None:
+        """Write the whole preparation to ``path`` (JSON, atomically) so that :meth:`load` can reuse it."""
+        atomic_write_text(path, json.dumps(to_jsonable(self.as_dict()), indent=1))
+
+    @classmethod
+    def load(cls, path, chip: Chip) -> Session:
+        """The preparation saved at ``path``, on ``chip`` (same bank shape); a saved channel plan is applied to
+        the chip's lasers. A ValueError names the file and the field that is wrong."""
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"preparation file {p} does not exist; write one with Session.save or `chil calibrate`")
+        try:
+            d = json.loads(p.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}: not valid JSON ({e})") from None
+        if not isinstance(d, dict) or d.get("schema") != SESSION_SCHEMA:
+            raise ValueError(f'{p}: not a chil preparation (expected "schema": "{SESSION_SCHEMA}")')
+        return _from_dict(d, chip, source=str(p))
+
+
+def _check_shape(chip: Chip, shape, source: str) -> None:
+    if tuple(shape) != (chip.rows, chip.cols):
+        raise ValueError(
+            f"{source} is for a {shape[0]} x {shape[1]} bank; this chip is {chip.rows} x {chip.cols} (rows x cols)"
+        )
+
+
+def _from_dict(d: dict, chip: Chip, *, source: str) -> Session:
+    try:
+        model = OneRingModel.from_json(json.dumps(d["model"]), source=f"{source} (model)")
+        init_d, cal = d["init"], d["calibration"]
+        p = np.asarray(init_d["p_mA2"], dtype=float)
+        lam0 = np.asarray(init_d["lambda0_nm"], dtype=float)
+        counters = Counters(
+            readings=int(cal["readings"]),
+            spectra=int(cal["spectra"]),
+            control_updates=int(cal["control_updates"]),
+            lab_time_s=float(cal["lab_time_s"]),
+        )
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{source}: missing or malformed field {e}") from None
+    _check_shape(chip, p.shape, source)
+    if not np.all(np.isfinite(p)) or np.any(p < 0):
+        raise ValueError(f"{source}: init.p_mA2 must hold finite controls >= 0 mA^2")
+    plan = None
+    if d.get("plan") is not None:
+        from chil.control.bringup.plan.make_plan import apply_plan
+
+        plan = ChannelPlan.from_json(json.dumps(d["plan"]), source=f"{source} (plan)")
+        apply_plan(chip, plan)
+    empty = np.empty((0, 0))
+    init = InitResult(
+        p_mA2=p,
+        lambda0_nm=lam0,
+        chil=None,
+        wavelength_nm=np.empty(0),
+        spectra_cold=empty,
+        spectra_aligned=empty,
+        counters=Counters(),
+    )
+    return Session(chip=chip, model=model, init=init, plan=plan, calibration=counters, preparation="loaded")
+
+
+def prepare(
+    chip: Chip,
+    *,
+    plan="none",
+    model: OneRingModel | None = None,
+    preparation: str = "fast",
+    spectral_rounds: int = 4,
+) -> Session:
+    """Get a cold ``chip`` ready to program, through its interface only: what ``chil program`` runs first.
+
+    plan : "none" (initialise at the present channels, rings assigned to dips by the paper's procedure);
+        "auto" (bring-up: identify every ring, choose and set the channel wavelengths); "fixed" (identify
+        and plan at the present lasers); a :class:`ChannelPlan` or the path of a plan file written by
+        ``chil plan`` (applied to the lasers, then every ring initialised from its identified resonance).
+    model : a one-ring model to use instead of characterising one ring.
+    preparation : without a plan, "fast" (the default: one cold spectrum per row for the model and the
+        initialisation, readings where they suffice) or "paper" (Supplementary 4-5 as the paper's figures
+        use them); see :mod:`chil.control.bringup.preparation`.
+    """
+    start = chip.counters.snapshot()
+    steps = prepare_steps(chip, plan=plan, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+    return Session(
+        chip=chip,
+        model=steps.model,
+        init=steps.init,
+        plan=steps.plan,
+        calibration=chip.counters.since(start),
+        preparation=steps.how,
+        cost=steps.cost,
+    )
