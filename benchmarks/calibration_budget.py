@@ -44,14 +44,14 @@ import numpy as np
 
 from chil import prepare
 from chil.chip import Counters
-from chil.control import build_model, initialise, program
-from chil.control.bringup.initialise import InitResult, assign_resonances
+from chil.control import program
+from chil.control.bringup.initialise import InitResult, assign_resonances, initialise
 from chil.control.driver import drive
 from chil.control.method import Problem, StartHint
 from chil.control.methods.chil import Chil
 from chil.control.methods.chil_fast.chil_fast import ChilFast
 from chil.control.methods.chil_fast.coupling import fit_coupling, gain_sums, ring_gains, solve_coupled
-from chil.control.model.build import cold_spectra
+from chil.control.model.build import build_model, cold_spectra
 from chil.control.model.lineshape import scan_grid
 from chil.control.model.spectra import dip_widths_nm, find_dips
 from chil.control.stop import StopRule

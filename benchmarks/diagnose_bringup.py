@@ -36,7 +36,7 @@ def main() -> None:
     n = a.rows
     task = dict(name="fab_resonance_sigma_nm", value=a.sigma, seed=a.seed, rows=n, cols=n, trials=a.trials, fixed={})
     chip = make_twin(chip_params(task), seed=a.seed)
-    session = prepare(chip, plan="auto")  # as `chil sweep --plan auto` prepares the chip
+    session = prepare(chip, bringup="auto")  # as `chil sweep --plan auto` prepares the chip
     model, init, plan, cal = session.model, session.init, session.plan, session.calibration
     truth = oracle_ring_map(make_twin(chip_params(task), seed=a.seed))
     err = plan.ring_map.lambda0_nm - truth.lambda0_nm

@@ -64,8 +64,8 @@ def profile(label: str, fn) -> dict:
 
 
 def today(rows, cols, procedure="readings"):
-    from chil.control import build_model, initialise
-    from chil.control.bringup.initialise import initialise_tracked
+    from chil.control.bringup.initialise import initialise, initialise_tracked
+    from chil.control.model.build import build_model
     from chil.experiments.compare import compare_params
     from chil.twin import make_twin
 
@@ -95,8 +95,7 @@ def before(rows, cols):
 def prototype(rows, cols):
     from calibration_budget import prototype_initialise
 
-    from chil.control import build_model
-    from chil.control.model.build import cold_spectra
+    from chil.control.model.build import build_model, cold_spectra
     from chil.experiments.compare import compare_params
     from chil.twin import make_twin
 

@@ -318,7 +318,7 @@ def scale_plan_section() -> str:
     {d["command"]}
 
 The same generated banks brought up as `chil program --plan auto` does (`chil.prepare(chip,
-plan="auto")`: one-ring model, ring identification a block of 512 rows at a time, channel plan, lasers
+bringup="auto")`: one-ring model, ring identification a block of 512 rows at a time, channel plan, lasers
 set, initialisation from the plan; see [bring-up.md](bring-up.md)), then the default method on 4
 random targets. Precision is pooled over the rings of each trial (true weights); the rings the plan
 ruled out are reported and left out of the stop rule, and "rings the plan kept" is the precision

@@ -260,7 +260,7 @@ def run_pipeline(chip, *, plan: bool, trials: int = 6, seed: int = 0) -> dict:
     from chil.experiments.targets import random_targets
     from chil.metrics import bit_precision
 
-    prep = prepare(chip, plan="auto" if plan else "none")  # what `chil program --plan auto|none` runs
+    prep = prepare(chip, bringup="auto" if plan else "none")  # what `chil program --plan auto|none` runs
     init, the_plan = prep.init, prep.plan
     targets = random_targets(np.random.default_rng([seed, 2]), (trials, chip.rows, chip.cols))
     if hasattr(chip, "for_trials"):

@@ -25,14 +25,14 @@ import numpy as np
 from chil.chip import Chip, Counters
 from chil.control.bringup.initialise import InitResult
 from chil.control.bringup.plan.channel_plan import ChannelPlan
-from chil.control.bringup.preparation import PLAN_MODES, PREPARATIONS, prepare_steps
+from chil.control.bringup.preparation import BRINGUPS, PREPARATIONS, prepare_steps
 from chil.control.model.one_ring import OneRingModel
 from chil.control.program import program
 from chil.control.registry import DEFAULT_METHOD
 from chil.control.result import ProgramResult
 from chil.files import atomic_write_text, to_jsonable
 
-__all__ = ["prepare", "Session", "SESSION_SCHEMA", "PLAN_MODES", "PREPARATIONS"]
+__all__ = ["prepare", "Session", "SESSION_SCHEMA", "BRINGUPS", "PREPARATIONS"]
 
 SESSION_SCHEMA = "chil.session/1"
 
@@ -44,7 +44,7 @@ class Session:
     chip : the chip (a twin or a lab bench) it was prepared on; model : the one-ring model;
     init : the initialisation (every ring on its laser); plan : the channel plan applied, or None;
     calibration : what the preparation cost (counters: readings, spectra, lab time); preparation : how it
-    was prepared ("fast", "paper", "plan auto", "plan fixed", "plan file", "loaded"); cost : per part of a
+    was prepared ("fast", "paper", "bring-up auto", "bring-up fixed", "plan file", "loaded"); cost : per part of a
     preparation without a plan, the CPU seconds of this process ("model", "init") and the chip's counters
     ("model_counters", "init_counters").
     """
@@ -184,24 +184,28 @@ def _from_dict(d: dict, chip: Chip, *, source: str) -> Session:
 def prepare(
     chip: Chip,
     *,
-    plan="none",
+    bringup: str = "none",
+    plan: ChannelPlan | str | Path | None = None,
     model: OneRingModel | None = None,
     preparation: str = "fast",
     spectral_rounds: int = 4,
 ) -> Session:
     """Get a cold ``chip`` ready to program, through its interface only: what ``chil program`` runs first.
 
-    plan : "none" (initialise at the present channels, rings assigned to dips by the paper's procedure);
-        "auto" (bring-up: identify every ring, choose and set the channel wavelengths); "fixed" (identify
-        and plan at the present lasers); a :class:`ChannelPlan` or the path of a plan file written by
-        ``chil plan`` (applied to the lasers, then every ring initialised from its identified resonance).
+    bringup : "none" (initialise at the present channels, rings assigned to dips by the paper's procedure);
+        "auto" (identify every ring, choose a channel plan and tune the lasers to it); "fixed" (identify and
+        plan at the present lasers).
+    plan : a :class:`ChannelPlan` or the path of a plan file written by ``chil plan``, applied to the lasers;
+        every ring is then initialised from its identified resonance.
     model : a one-ring model to use instead of characterising one ring.
     preparation : without a plan, "fast" (the default: one cold spectrum per row for the model and the
         initialisation, readings where they suffice) or "paper" (Supplementary 4-5 as the paper's figures
         use them); see :mod:`chil.control.bringup.preparation`.
     """
     start = chip.counters.snapshot()
-    steps = prepare_steps(chip, plan=plan, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+    steps = prepare_steps(
+        chip, bringup=bringup, plan=plan, model=model, preparation=preparation, spectral_rounds=spectral_rounds
+    )
     return Session(
         chip=chip,
         model=steps.model,

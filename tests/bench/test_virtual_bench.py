@@ -16,7 +16,9 @@ from benchfiles import EXAMPLE_FILES, EXAMPLES, small_bench_dict
 from chil.bench import BenchChip, load_bench, parse_bench
 from chil.bench.server import VirtualBenchServer
 from chil.bench.virtual import VirtualBench, virtual_twin
-from chil.control import build_model, initialise, program
+from chil.control import program
+from chil.control.bringup.initialise import initialise
+from chil.control.model.build import build_model
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 

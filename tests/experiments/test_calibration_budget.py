@@ -9,8 +9,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 
 from calibration_budget import prototype_initialise  # noqa: E402
 
-from chil.control import build_model  # noqa: E402
-from chil.control.model.build import cold_spectra  # noqa: E402
+from chil.control.model.build import (
+    build_model,  # noqa: E402
+    cold_spectra,  # noqa: E402
+)
 from chil.twin import make_twin, paper_4x4  # noqa: E402
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import build_lut
+from chil.control.methods.lut import build_lut
 from chil.experiments.figures.fig3 import chil_at_offset, lut_at_offset, recovery
 from chil.experiments.figures.figs3 import phases, run_figs3
 from chil.experiments.targets import random_targets

@@ -22,6 +22,7 @@ from chil.cli.common import (
     handle_errors,
     load_target,
     method_option,
+    preparation_args,
 )
 
 
@@ -56,7 +57,7 @@ def _load_model(path):
 @handle_errors
 def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, out):
     """Build the one-ring model (Supplementary 4) and save it as JSON."""
-    from chil.control import build_model
+    from chil.control.model.build import build_model
 
     with open_chip(
         bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
@@ -151,7 +152,7 @@ def program_cmd(
     ):
         if check_wiring:
             _check_wiring(chip, bench_path)
-        prep = prepare(chip, model=_load_model(model_path), plan=plan)
+        prep = prepare(chip, model=_load_model(model_path), **preparation_args(plan))
         t = load_target(target, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
         res = prep.program(t, method=method, **options)

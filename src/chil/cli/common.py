@@ -162,6 +162,13 @@ def echo_json(obj) -> None:
     click.echo(json.dumps(to_jsonable(obj), indent=2))
 
 
+def preparation_args(plan: str) -> dict:
+    """``chil.prepare``'s arguments for ``--plan none|auto|fixed|FILE``: a bring-up by name, or a plan file."""
+    from chil.control.bringup.preparation import BRINGUPS
+
+    return {"bringup": plan} if plan in BRINGUPS else {"plan": plan}
+
+
 def load_target(spec: str, shape, rng: np.random.Generator) -> np.ndarray:
     """Target weights: 'random' (uniform in the default target range) or a .npy/.csv/.json (rows, cols) file."""
     from chil.experiments.targets import load_target_file, random_targets

@@ -17,7 +17,8 @@ def register(cli):
 def _model(chip, model_path):
     """The one-ring model: from a file, or characterised on the chip (the paper's model as a prior when no
     ring can be: the plan itself relies on what the identification measures)."""
-    from chil.control import OneRingModel, build_model
+    from chil.control import OneRingModel
+    from chil.control.model.build import build_model
 
     if model_path is not None:
         return OneRingModel.load(model_path), "file"

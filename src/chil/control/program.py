@@ -1,6 +1,8 @@
 """``program(chip, target, model)``: the Python API of chil's programming, every method by name.
 
-    from chil.control import build_model, initialise, program
+    from chil.control import program
+    from chil.control.model.build import build_model
+    from chil.control.bringup.initialise import initialise
     model = build_model(chip)                    # one ring (Supplementary 4)
     init = initialise(chip, model)               # every ring on its laser (Supplementary 5)
     result = program(chip, target, model, p0_mA2=init.p_mA2)     # the default method

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.control import DEFAULT_METHOD, build_lut, get_method
+from chil.control import DEFAULT_METHOD, get_method
+from chil.control.methods.lut import build_lut
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
 from chil.session import Session

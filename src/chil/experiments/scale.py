@@ -170,7 +170,7 @@ def scale_precision_planned(
     rows: int, cols: int, *, trials: int = 4, seed: int = 0, method: str = DEFAULT_METHOD, **overrides
 ) -> dict:
     """``method`` on a generated rows x cols bank brought up with a channel plan, as ``chil program --plan
-    auto`` does (:func:`chil.prepare` with ``plan="auto"``): identification, plan, lasers set, initialisation.
+    auto`` does (:func:`chil.prepare` with ``bringup="auto"``): identification, plan, lasers set, initialisation.
 
     Returns the bring-up's cost (CPU, spectra, lab time), the plan (feasible, the number of rings it ruled
     out and why), and per trial the pooled true precision over every ring and over the rings the plan kept
@@ -184,7 +184,7 @@ def scale_precision_planned(
 
     chip = make_twin(compare_params(rows, cols).with_overrides(**overrides), seed=seed)
     t0 = time.process_time()
-    prep = prepare(chip, plan="auto")
+    prep = prepare(chip, bringup="auto")
     prepare_cpu = time.process_time() - t0
     plan = prep.plan
     assert plan is not None  # bring-up always makes a plan

@@ -176,7 +176,7 @@ def run_task(task: dict) -> dict:
     model, plan = None, None
     try:
         chip = make_twin(chip_params(task), seed=task["seed"])
-        session = prepare(chip, plan=task.get("plan", "none"))  # as `chil program --plan` prepares it
+        session = prepare(chip, bringup=task.get("plan", "none"))  # as `chil program --plan` prepares it
         model, plan, cal = session.model, session.plan, session.calibration
         trial, targets, p0 = task_trials(task, chip, session.init)
         res = session.on(trial).program(targets, p0_mA2=p0, target_bits=9.0)

@@ -3,8 +3,8 @@
 import numpy as np
 
 import catalogue
-from chil.control import build_model
 from chil.control.bringup.initialise import initialise_tracked
+from chil.control.model.build import build_model
 
 
 def test_initialisation_aligns_every_ring_from_a_cold_chip(paper_prepared):

@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import Chil, OneRingModel, build_model, program
+from chil.control import OneRingModel, program
 from chil.control.method import Problem
+from chil.control.methods.chil import Chil
+from chil.control.model.build import build_model
 from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.targets import random_targets
 

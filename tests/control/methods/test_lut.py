@@ -3,7 +3,8 @@
 import numpy as np
 
 import catalogue
-from chil.control import Status, build_lut, program
+from chil.control import Status, program
+from chil.control.methods.lut import build_lut
 from chil.experiments.pipeline import run_lut_trials
 from chil.experiments.targets import random_targets
 

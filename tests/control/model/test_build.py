@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import OneRingModel, build_model
+from chil.control import OneRingModel
+from chil.control.model.build import build_model
 from chil.twin import make_twin, paper_4x4
 from independent_chip import make_independent
 

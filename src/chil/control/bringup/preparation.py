@@ -31,13 +31,14 @@ from chil.control.bringup.plan.channel_plan import ChannelPlan
 from chil.control.model.build import build_model
 from chil.control.model.one_ring import OneRingModel
 
-__all__ = ["PREPARATIONS", "PLAN_MODES", "Steps", "prepare_steps", "uses_tracked_initialisation"]
+__all__ = ["PREPARATIONS", "BRINGUPS", "Steps", "prepare_steps", "uses_tracked_initialisation"]
 
 #: The preparations without a plan.
 PREPARATIONS = ("fast", "paper")
 
-#: What ``plan=`` accepts besides a ChannelPlan or a plan file.
-PLAN_MODES = ("none", "auto", "fixed")
+#: The bring-ups :func:`prepare_steps` knows: none, identification and a plan at the present lasers, or with
+#: the lasers tuned to the plan.
+BRINGUPS = ("none", "fixed", "auto")
 
 #: Banks with more rings than this use the tracked initialisation in the fast preparation: below it the
 #: initialisation with the reading check is as fast and holds up better under fabrication spread (the
@@ -63,17 +64,21 @@ class Steps:
     cost: dict = field(default_factory=dict)
 
 
-def prepare_steps(chip: Chip, *, plan="none", model=None, preparation="fast", spectral_rounds: int = 4) -> Steps:
+def prepare_steps(
+    chip: Chip, *, bringup="none", plan=None, model=None, preparation="fast", spectral_rounds: int = 4
+) -> Steps:
     """The steps of :func:`chil.prepare` (see it for the arguments)."""
     if preparation not in PREPARATIONS:
         raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
-    if isinstance(plan, str) and plan in PLAN_MODES:
-        if plan != "none":
-            from chil.control.bringup.bring_up import bring_up
+    if bringup not in BRINGUPS:
+        raise ValueError(f"unknown bring-up {bringup!r}; allowed: {', '.join(BRINGUPS)}")
+    if plan is not None and bringup != "none":
+        raise ValueError(f"give a channel plan or a bring-up ({bringup!r}) that makes one, not both")
+    if bringup != "none":
+        from chil.control.bringup.bring_up import bring_up
 
-            up = bring_up(chip, model=model, tune=plan == "auto")
-            return Steps(model=up.model, init=up.init, plan=up.plan, how=f"plan {plan}")
-        plan = None
+        up = bring_up(chip, model=model, tune=bringup == "auto")
+        return Steps(model=up.model, init=up.init, plan=up.plan, how=f"bring-up {bringup}")
     if plan is None:
         return _without_plan(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
     if not isinstance(plan, ChannelPlan):

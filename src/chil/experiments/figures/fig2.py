@@ -25,7 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from chil.control import DEFAULT_METHOD, build_lut, build_model, initialise, program
+from chil.control import DEFAULT_METHOD, program
+from chil.control.bringup.initialise import initialise
+from chil.control.methods.lut import build_lut
+from chil.control.model.build import build_model
 from chil.experiments.convergence import convergence_statistics
 from chil.experiments.targets import TARGET_HIGH, TARGET_LOW, random_targets
 from chil.metrics import bit_precision

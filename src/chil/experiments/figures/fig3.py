@@ -21,8 +21,9 @@ from typing import Any
 
 import numpy as np
 
-from chil.control import build_lut, program
+from chil.control import program
 from chil.control.feasibility import diagnose
+from chil.control.methods.lut import build_lut
 from chil.control.tracking.track import compensate_drift, correct, model_gradient, reference_dips
 from chil.experiments.pipeline import run_lut_trials, trial_chip, twin_of
 from chil.experiments.targets import random_targets

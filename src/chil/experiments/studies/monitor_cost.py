@@ -11,8 +11,9 @@ import time
 import numpy as np
 
 from chil.chip import ChipLimits
-from chil.control import Chil, HealthConfig, OneRingModel
+from chil.control import HealthConfig, OneRingModel
 from chil.control.method import Problem
+from chil.control.methods.chil import Chil
 from chil.control.monitor import HealthMonitor
 from chil.experiments.studies import Study
 

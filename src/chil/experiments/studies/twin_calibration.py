@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.control import build_model
+from chil.control.model.build import build_model
 from chil.experiments.figures.fig2 import Fig2Config, _program_block
 from chil.experiments.studies import Study
 from chil.experiments.targets import random_targets

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import build_model
 from chil.control.bringup.identify.identify import RingMap, column_codes, identification_grid, identify, probe_patterns
 from chil.control.bringup.initialise import zero_current_resonances
+from chil.control.model.build import build_model
 from chil.twin import make_twin, paper_4x4
 from chil.twin.faults import OpenHeater
 

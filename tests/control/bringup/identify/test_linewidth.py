@@ -2,9 +2,9 @@
 
 import numpy as np
 
-from chil.control import build_model
 from chil.control.bringup.identify.decode import cold_linewidth_nm, single_dip_linewidth_nm
 from chil.control.bringup.identify.identify import _first_trial, identification_grid, identify
+from chil.control.model.build import build_model
 from chil.experiments.compare import compare_params
 from chil.physics import ring as ringphys
 from chil.twin import make_twin

@@ -5,9 +5,10 @@ import pytest
 
 import catalogue
 from chil.chip import LimitError
-from chil.control import build_model, initialise
 from chil.control.bringup.identify.identify import identify
+from chil.control.bringup.initialise import initialise
 from chil.control.bringup.plan.make_plan import PLAN_SCHEMA, ChannelPlan, apply_plan, make_plan
+from chil.control.model.build import build_model
 
 
 @pytest.fixture(scope="module")

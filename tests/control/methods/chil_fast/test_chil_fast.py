@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import DEFAULT_METHOD, StartHint, build_model, initialise, program
+from chil.control import DEFAULT_METHOD, StartHint, program
+from chil.control.bringup.initialise import initialise
 from chil.control.driver import drive
 from chil.control.method import Problem
 from chil.control.methods.chil_fast.chil_fast import ChilFast
+from chil.control.model.build import build_model
 from chil.control.model.one_ring import OneRingModel
 from chil.control.stop import StopRule
 from chil.experiments.pipeline import run_trials, trial_chip, true_bits
