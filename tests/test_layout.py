@@ -1,5 +1,6 @@
-"""The source tree stays readable: modules of a few hundred lines, no import circle (lazy imports included),
-and the control layer does not import the records layer."""
+"""The source tree stays readable: modules of a few hundred lines that say what they own, packages of at most 15
+modules at one level, no import circle (lazy and typing-only imports included), and the control layer does not
+import the records layer."""
 
 import ast
 from pathlib import Path
@@ -18,19 +19,11 @@ def _modules() -> dict:
 
 
 def _imports(name: str, path: Path, modules: dict) -> set:
-    """Every chil module ``name`` imports, at module level or inside functions (not under TYPE_CHECKING)."""
+    """Every chil module ``name`` imports: at module level, inside functions, and under TYPE_CHECKING."""
     tree = ast.parse(path.read_text())
-    typing_only = {
-        id(n)
-        for node in ast.walk(tree)
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
-        for n in ast.walk(node)
-    }
     package = name.split(".") if path.name == "__init__.py" else name.split(".")[:-1]
     found = set()
     for node in ast.walk(tree):
-        if id(node) in typing_only:
-            continue
         if isinstance(node, ast.Import):
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -93,3 +86,32 @@ def test_control_does_not_import_records():
     modules = _modules()
     bad = [n for n, f in modules.items() if n.startswith("chil.control") and "chil.records" in _imports(n, f, modules)]
     assert bad == []
+
+
+MAX_MODULES = 15
+
+
+def test_no_package_has_more_than_15_modules_at_one_level():
+    crowded = {}
+    for pkg in [p for p in (SRC / "chil").rglob("__init__.py")]:
+        n = len([f for f in pkg.parent.glob("*.py") if f.name != "__init__.py"])
+        if n > MAX_MODULES:
+            crowded[str(pkg.parent.relative_to(SRC))] = n
+    assert not crowded, f"packages with more than {MAX_MODULES} modules at one level: {crowded}"
+
+
+def test_every_module_and_package_says_what_it_owns():
+    silent = [
+        str(f.relative_to(SRC)) for f in (SRC / "chil").rglob("*.py") if not ast.get_docstring(ast.parse(f.read_text()))
+    ]
+    assert not silent, f"modules without a docstring saying what they own: {silent}"
+
+
+def test_public_functions_and_classes_have_a_docstring():
+    missing = []
+    for f in (SRC / "chil").rglob("*.py"):
+        for node in ast.parse(f.read_text()).body:
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and not node.name.startswith("_"):
+                if not ast.get_docstring(node):
+                    missing.append(f"{f.relative_to(SRC)}:{node.name}")
+    assert not missing, f"public functions and classes without a docstring: {missing}"

@@ -66,6 +66,7 @@ def to_jsonable(obj):
 
 
 def atomic_write_json(path, data) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically (NumPy values made plain)."""
     atomic_write_text(path, json.dumps(to_jsonable(data), indent=2))
 
 

@@ -42,6 +42,8 @@ __all__ = [
 
 
 class Status(enum.Enum):
+    """Why a power iteration ended."""
+
     CONVERGED = "successive iterates agree within the tolerance"
     MAX_ITERATIONS = "iteration limit reached before the tolerance"
 
@@ -71,6 +73,8 @@ class Averaging:
 
 @dataclass(frozen=True)
 class PowerState:
+    """The power iteration's state after ``k`` products (per trial of a batch)."""
+
     k: int
     v: np.ndarray  # (batch..., n) unit vectors
     change: np.ndarray  # (batch...) 1 - |v_k . v_{k-1}|
@@ -82,6 +86,8 @@ class PowerState:
 
 @dataclass(frozen=True)
 class PowerResult:
+    """An eigenpair estimate from the power iteration: vector, Rayleigh quotient, iterations, status."""
+
     vector: np.ndarray  # (batch..., n) unit eigenvector estimate
     value: np.ndarray  # (batch...) Rayleigh quotient
     iterations: np.ndarray  # (batch...)

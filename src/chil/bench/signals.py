@@ -26,6 +26,7 @@ SIGNAL_NAMES = ("SIGTERM", "SIGHUP")
 
 
 def now_utc() -> str:
+    """The present time in UTC, ISO 8601 to the second (for run records)."""
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 

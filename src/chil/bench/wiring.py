@@ -46,6 +46,8 @@ class RingResponse:
 
 @dataclass
 class WiringReport:
+    """What the wiring map found: every heater's response and the row each meter channel really sees."""
+
     responses: list
     row_channels: dict = field(default_factory=dict)  # file row -> row actually seen through its meter channel
 

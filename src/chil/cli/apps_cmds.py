@@ -17,12 +17,6 @@ def _command_line() -> str:
     return "chil " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
-def register(cli):
-    cli.commands["reproduce"].add_command(fig4_cmd)
-    cli.commands["reproduce"].add_command(fig4_limits_cmd)
-    cli.commands["reproduce"].add_command(fig5_cmd)
-
-
 @click.command("fig4")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for fig4.json and the panels")
 @click.option("--quick", is_flag=True, help="fewer matrices (4x4: 20, 8x8: 5), for a smoke test")
@@ -287,3 +281,8 @@ def fig5_cmd(
         )
     click.echo(f"paper: 97.0 % / 97.0 %, identical confusion matrices; programmed with method {rec['method']}")
     click.echo(f"record: {Path(out) / 'fig5.json'}")
+
+
+#: The commands this module adds to ``chil`` and to ``chil reproduce``.
+COMMANDS = ()
+REPRODUCE = (fig4_cmd, fig4_limits_cmd, fig5_cmd)

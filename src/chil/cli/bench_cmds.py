@@ -15,11 +15,6 @@ import numpy as np
 from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, handle_errors
 
 
-def register(cli):
-    for cmd in (virtual_bench_cmd, bench_check_cmd):
-        cli.add_command(cmd)
-
-
 # ---------------------------------------------------------------------------------- shared
 def open_bench(path, *, dry_run: bool = False, record: str | None = None):
     """An unconnected BenchChip for a bench file (dry run: prints SCPI, answers from the virtual bench)."""
@@ -208,3 +203,7 @@ def bench_check_cmd(bench_path, dry_run, do_map, heat_fraction):
     click.echo(
         f"wiring: every heater heats its ring and every meter channel sees its row ({len(report.responses)} rings)"
     )
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (virtual_bench_cmd, bench_check_cmd)

@@ -26,11 +26,6 @@ from chil.cli.common import (
 )
 
 
-def register(cli):
-    for cmd in (calibrate_cmd, program_cmd, demo_cmd):
-        cli.add_command(cmd)
-
-
 def _ring(text):
     if text is None:
         return None
@@ -232,3 +227,7 @@ def demo_cmd(seed, out, params, bench_path, dry_run):
         params=params,
     ) as chip:
         run_demo(chip, seed=seed, out=out, quiet=dry_run)
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (calibrate_cmd, program_cmd, demo_cmd)

@@ -73,6 +73,7 @@ def open_chip(
 
 
 def is_twin(chip) -> bool:
+    """Whether ``chip`` is the digital twin (it knows its true weights; a bench does not)."""
     return hasattr(chip, "true_weights")
 
 

@@ -159,6 +159,7 @@ def exit_code_for(result) -> int:
 
 
 def echo_json(obj) -> None:
+    """Print ``obj`` as one indented JSON object (NumPy values made plain)."""
     click.echo(json.dumps(to_jsonable(obj), indent=2))
 
 

@@ -11,12 +11,6 @@ from chil.cli.chips import open_chip
 from chil.cli.common import bench_options, chip_options, handle_errors, method_option
 
 
-def register(cli):
-    cli.add_command(track_cmd)
-    cli.commands["reproduce"].add_command(fig3_cmd)
-    cli.commands["reproduce"].add_command(figs3_cmd)
-
-
 @click.command("fig3", short_help="Fig. 3: precision vs temperature offset, recovery, +-5 degC sweep.")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for the panels and fig3.json")
 @click.option("--quick", is_flag=True, help="fewer offsets, targets and seeds (about a minute)")
@@ -178,3 +172,8 @@ def track_cmd(
         {"command": cmd, "profile": profile, "summary": agg, "runs": summaries, "series": [r["series"] for r in runs]},
     )
     click.echo(f"-> {out / 'tracking.png'}, {out / 'tracking.json'}", err=dry_run)
+
+
+#: The commands this module adds to ``chil`` and to ``chil reproduce``.
+COMMANDS = (track_cmd,)
+REPRODUCE = (fig3_cmd, figs3_cmd)

@@ -7,10 +7,6 @@ import click
 from chil.cli.common import build_params, chip_options, handle_errors
 
 
-def register(cli):
-    cli.add_command(params_cmd)
-
-
 @click.command("params")
 @click.option("--presets", is_flag=True, help="list the presets instead")
 @click.option("--markdown", is_flag=True, help="print the parameter table as Markdown (docs/parameters.md)")
@@ -44,3 +40,7 @@ def params_markdown(table) -> str:
         )
     lines += ["", "Sources:", ""] + [f"- **{k}**: {v}" for k, v in SOURCES.items()]
     return "\n".join(lines) + "\n"
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (params_cmd,)

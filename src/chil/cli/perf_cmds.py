@@ -9,11 +9,6 @@ import click
 from chil.cli.common import handle_errors
 
 
-def register(cli):
-    cli.add_command(compare_cmd)
-    cli.commands["reproduce"].add_command(table1_cmd)
-
-
 def _sizes(text: str) -> list[int]:
     from chil.experiments.compare import SIZES
 
@@ -130,3 +125,8 @@ def table1_cmd(trials, seed, out_dir):
         from chil.records import atomic_write_json
 
         atomic_write_json(Path(out_dir) / "table1.json", {"schema": "chil.table1/1", "rows": rows})
+
+
+#: The commands this module adds to ``chil`` and to ``chil reproduce``.
+COMMANDS = (compare_cmd,)
+REPRODUCE = (table1_cmd,)

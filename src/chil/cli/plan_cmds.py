@@ -10,10 +10,6 @@ import click
 from chil.cli.common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, handle_errors
 
 
-def register(cli):
-    cli.add_command(plan_cmd)
-
-
 def _model(chip, model_path):
     """The one-ring model: from a file, or characterised on the chip (the paper's model as a prior when no
     ring can be: the plan itself relies on what the identification measures)."""
@@ -148,3 +144,7 @@ def plan_cmd(
         click.echo(f"plan -> {out_path}{where}")
     if not plan.feasible:
         sys.exit(EXIT_NOT_CONVERGED)
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (plan_cmd,)

@@ -7,10 +7,6 @@ import click
 from chil.cli.common import handle_errors
 
 
-def register(cli):
-    cli.add_command(resume_cmd)
-
-
 def _resume_fig2(folder, config: dict) -> None:
     from chil.experiments.figures.fig2 import Fig2Config, run_fig2
 
@@ -51,3 +47,7 @@ def resume_cmd(record):
     except TypeError as e:  # a config field this version does not know
         raise ValueError(f"{rec.path}: field 'config' does not fit '{command}' ({e})") from None
     click.echo(f"resumed '{command}' in {rec.folder}: complete")
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (resume_cmd,)

@@ -7,10 +7,6 @@ import click
 from chil.cli.common import echo_json, handle_errors, method_option
 
 
-def register(cli):
-    cli.add_command(faults_cmd)
-
-
 @click.command("faults")
 @click.option(
     "--out",
@@ -43,3 +39,7 @@ def faults_cmd(out, seed, n_targets, resume, params, method, as_json):
         echo_json(res)
     else:
         click.echo(markdown_table(res["scenarios"], cfg))
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (faults_cmd,)

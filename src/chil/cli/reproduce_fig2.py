@@ -7,10 +7,6 @@ import click
 from chil.cli.common import echo_json, handle_errors
 
 
-def register(cli):
-    cli.commands["reproduce"].add_command(fig2_cmd)
-
-
 @click.command("fig2", short_help="Fig. 2: ChiL vs LUT precision for 2-16 rings, convergence.")
 @click.option("--out", type=click.Path(file_okay=False), default="fig2", show_default=True, help="output folder")
 @click.option("--quick", is_flag=True, help="reduced run (20 targets, 1 repeat) for CI")
@@ -48,3 +44,8 @@ def fig2_cmd(out, quick, seed, resume, params, as_json):
     tr = res["two_ring"]
     console.print(f"Fig. 2c-d two rings: ChiL {tr['chil']['bits']:.2f} bit, LUT {tr['lut']['bits']:.2f} bit")
     console.print(f"panels and fig2.json in {out}")
+
+
+#: The commands this module adds to ``chil`` and to ``chil reproduce``.
+COMMANDS = ()
+REPRODUCE = (fig2_cmd,)

@@ -10,10 +10,6 @@ import click
 from chil.cli.common import handle_errors
 
 
-def register(cli):
-    cli.add_command(study_cmd)
-
-
 @click.command("study")
 @click.argument("name", required=False)
 @click.option(
@@ -47,3 +43,7 @@ def study_cmd(name, out_dir, settings, table):
     click.echo(f"{out_dir}/{name}.json ({len(record['records'])} records)", err=table)
     if table:
         click.echo(study_table(record))
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (study_cmd,)

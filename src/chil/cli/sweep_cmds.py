@@ -10,11 +10,6 @@ import click
 from chil.cli.common import handle_errors
 
 
-def register(cli):
-    cli.add_command(sweep_cmd)
-    cli.add_command(sweep_table_cmd)
-
-
 def _fixed(pairs) -> dict:
     from chil.twin.params import parse_param
 
@@ -210,3 +205,7 @@ def _cell(column: str, value) -> str:
     if column.startswith("chips"):
         return f"{int(value)}"
     return f"{value:.1%}" if column.startswith("rings") else f"{value:.0%}"
+
+
+#: The commands this module adds to ``chil``.
+COMMANDS = (sweep_cmd, sweep_table_cmd)

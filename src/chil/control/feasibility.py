@@ -38,6 +38,8 @@ __all__ = ["Reason", "RingDiagnosis", "FeasibilityReport", "diagnose", "line_wid
 
 
 class Reason(enum.Enum):
+    """Why a ring cannot reach its target within the heater limits (the value is the readable cause)."""
+
     HEATER_LIMIT = "heater current limit reached: the resonance cannot be red-shifted far enough"
     POWER_BUDGET = "total heater power budget reached: the resonance cannot be red-shifted far enough"
     PAST_LASER = "weight unreachable at zero current: the resonance has passed the laser (chip too warm)"

@@ -32,6 +32,8 @@ COMMAND = "faults"
 
 @dataclass(frozen=True)
 class FaultMatrixConfig:
+    """Settings of ``chil faults``: seed, random targets per scenario, iteration limit, twin overrides."""
+
     seed: int = 0
     n_targets: int = 50
     max_iterations: int = 30
@@ -198,6 +200,7 @@ def _fmt(v) -> str:
 
 
 def markdown_table(rows: list, cfg: FaultMatrixConfig) -> str:
+    """The fault matrix as a Markdown table (one row per scenario), headed by the command that regenerates it."""
     lines = [
         f"Regenerate: `chil faults --out DIR --seed {cfg.seed} --targets {cfg.n_targets}`\n",
         "| scenario | injected | statuses | measured bits (all) | measured bits (healthy) | true bits (healthy) "

@@ -31,6 +31,8 @@ _PIN = "1234"
 
 
 class N7776CEmulator(ScpiEmulator):
+    """Keysight N7776C tunable laser emulated on the twin: wavelength, power, output, sweeps."""
+
     IDN = "Keysight Technologies,N7776C,VIRTUAL,chil"
     p = "SOURce#:WAVelength:SWEep"
     COMMANDS = (

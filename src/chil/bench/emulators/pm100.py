@@ -19,6 +19,8 @@ SENSOR_NM = (800.0, 1700.0)
 
 
 class PM100Emulator(ScpiEmulator):
+    """Thorlabs PM100USB power meter emulated on one row of the twin: wavelength, averaging, power."""
+
     IDN = "Thorlabs,PM100USB,VIRTUAL,chil"
     COMMANDS = (
         ("SYSTem:SENSor:IDN?", "_sensor"),

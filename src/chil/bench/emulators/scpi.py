@@ -70,6 +70,7 @@ def number(arg: str, *, default_unit: str = "") -> float:
 
 
 def boolean(arg: str) -> bool:
+    """A SCPI boolean argument (1/ON/0/OFF) as a bool; a ValueError for anything else."""
     a = arg.strip().upper()
     if a in ("1", "ON", "+1"):
         return True

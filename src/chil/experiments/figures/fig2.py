@@ -46,6 +46,8 @@ PAPER = {"chil_bits_2": 9.4, "lut_bits_2": 5.4, "lut_bits_16": 1.5, "chil_bits_1
 
 @dataclass(frozen=True)
 class Fig2Config:
+    """Settings of ``chil reproduce fig2``: seed, targets per size, repeats, the two-ring grid."""
+
     seed: int = 0
     n_targets: int = 100
     repeats: int = 3

@@ -25,6 +25,7 @@ def _save(fig, path: Path, title: str) -> str:
 
 
 def write_panels(out: Path, blocks: dict, result: dict) -> list[str]:
+    """Draw Fig. 2's panels from the blocks of the run into ``out``; returns the file names written."""
     plt = _plt()
     names = []
     a4, _ = blocks["size-4x4"]

@@ -8,6 +8,7 @@ import numpy as np
 
 
 def fig4_figures(record: dict, out: Path) -> None:
+    """Draw Fig. 4's panels (errors against size, one example's convergence) from its record into ``out``."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -91,6 +91,7 @@ def run_figs3(
 
 
 def plot_figs3(rec: dict, path) -> None:
+    """Draw Fig. S3 (tuning curve, current and weight of the three phases) from its record to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -51,6 +51,7 @@ STUDIES = tuple(_MODULES)
 
 
 def get_study(name: str) -> Study:
+    """The study called ``name``; a ValueError lists the known ones."""
     if name not in _MODULES:
         raise ValueError(f"unknown study {name!r}; allowed: {', '.join(_MODULES)}")
     return importlib.import_module(f"{__name__}.{_MODULES[name]}").STUDY

@@ -38,6 +38,7 @@ RUNS: tuple[tuple[str, dict], ...] = (
 
 
 def run(*, seed: int, targets: int, iterations: int, variants: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     t = random_targets(np.random.default_rng([seed, 50]), (targets, 4, 4))
     out = []
     for name in variants:

@@ -16,6 +16,7 @@ _PLANS: dict[str, dict] = {
 
 
 def run(*, banks: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     out = []
     for rows, cols in zip(banks[0::2], banks[1::2], strict=True):
         kernels: dict[str, dict] = {

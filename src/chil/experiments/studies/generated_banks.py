@@ -13,6 +13,7 @@ from chil.twin import generated_bank, make_twin
 
 
 def run(*, rows: int, cols: int, seeds: tuple, methods: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     out = []
     for seed in seeds:
         chip = make_twin(generated_bank(rows=rows, cols=cols), seed=seed)

@@ -15,6 +15,7 @@ from chil.twin import make_twin
 
 
 def run(*, seed: int, targets: int, biases: tuple, probes_mA2: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     prep = prepare(make_twin(compare_params(4, 4), seed=seed))
     n = prep.chip.rows * prep.chip.cols
     x_true = twin_of(prep).bank.crosstalk.matrix

@@ -42,6 +42,7 @@ def _time_ms(rows: int, cols: int, checks: bool, steps: int) -> float:
 
 
 def run(*, banks: tuple, steps: int) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     out = []
     for rows, cols in zip(banks[0::2], banks[1::2], strict=True):
         _time_ms(rows, cols, True, 2)  # warm-up

@@ -21,6 +21,7 @@ _AMPLITUDE = {"finite-difference": "delta_mA2", "dither": "amplitude_mA2"}
 
 
 def run(*, seed: int, targets: int, etas: tuple, amplitudes_mA2: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     prep = prepare(make_twin(compare_params(4, 4), seed=seed))
     t = random_targets(np.random.default_rng(5), (targets, 4, 4))
     out = []

@@ -43,6 +43,7 @@ def _evaluate(noise: float, scale: float, *, seed: int, n_targets: int) -> dict:
 
 
 def run(*, targets: int, seeds: tuple, noise: tuple, scale: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     out = []
     for nz in noise:
         for sc in scale:

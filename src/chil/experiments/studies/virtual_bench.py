@@ -69,6 +69,7 @@ def _one_file(path: Path, *, targets: int, seed: int) -> dict:
 
 
 def run(*, targets: int, seed: int, files: tuple) -> list:
+    """The study's rows (one dict each) for these options; the harness writes them to its record."""
     paths = sorted(EXAMPLES.glob("*.toml")) if not files else [EXAMPLES / f for f in files]
     return [_one_file(p, targets=targets, seed=seed) for p in paths]
 
