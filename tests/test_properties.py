@@ -170,3 +170,28 @@ def test_runs_end_within_the_lab_time_limit(paper_prepared, seed, kind, iteratio
     res, _, _ = _run(paper_prepared, seed, kind, max_lab_time_s=limit)
     assert res.counters.lab_time_s <= limit + 1e-9
     assert np.all(res.iterations <= 12)
+
+
+@SETTINGS
+@given(
+    st.integers(0, 2**31 - 1),
+    st.floats(50.0, 2000.0),
+    st.floats(0.0, 0.8),
+)
+def test_projection_onto_the_limits_keeps_fixed_rings_and_the_budget(seed, budget_mW, share_fixed):
+    """ChipLimits.clip(p, fixed=...): within every ring's limit and the total budget; rings that must not move do
+    not, while they fit in the budget (the others make room)."""
+    from chil.chip import ChipLimits
+
+    rng = np.random.default_rng(seed)
+    limits = ChipLimits(np.full((3, 4), 100.0), rng.uniform(300.0, 460.0, (3, 4)), budget_mW)
+    p = rng.uniform(-10.0, 120.0, (2, 3, 4))
+    fixed = rng.uniform(size=p.shape) < share_fixed
+    out = limits.clip(p, fixed=fixed)
+    assert np.all(out >= 0) and np.all(out <= 100.0) and np.all(limits.total_power(out) <= budget_mW * (1 + 1e-9))
+    within = np.clip(p, 0.0, 100.0)
+    fits = limits.total_power(np.where(fixed, within, 0.0)) <= budget_mW * (1 - 1e-9)
+    np.testing.assert_allclose(
+        np.where(fixed & fits[:, None, None], out, 0), np.where(fixed & fits[:, None, None], within, 0)
+    )
+    np.testing.assert_array_equal(limits.clip(within * 0.0), within * 0.0)

@@ -99,13 +99,28 @@ class ChipLimits:
         """Total heater power (mW) for control powers (..., rows, cols)."""
         return np.sum(self.heater_resistance_ohm * np.asarray(p_mA2) * 1e-3, axis=(-2, -1))
 
-    def clip(self, p_mA2: np.ndarray) -> np.ndarray:
-        """Clip to [0, p_max] per ring, then scale down uniformly where the power budget is exceeded."""
+    def clip(self, p_mA2: np.ndarray, *, fixed=None) -> np.ndarray:
+        """Project onto the limits: clip to [0, p_max] per ring, then scale down where the power budget is exceeded.
+
+        ``fixed``: (…, rows, cols) rings whose P must not move (held by the health monitor, returned to their
+        start): the others are scaled down to make room for them; only if the fixed rings alone exceed the
+        budget are they scaled too. None: every ring is scaled alike.
+        """
         p = np.clip(np.nan_to_num(np.asarray(p_mA2, dtype=float), nan=0.0), 0.0, self.p_max_mA2)
         total = self.total_power(p)
         over = total > self.total_power_mW
-        scale = np.where(over, self.total_power_mW / np.maximum(total, 1e-300) * (1 - 1e-12), 1.0)
-        return p * np.asarray(scale)[..., None, None]
+        if not np.any(over):
+            return p
+        budget = self.total_power_mW * (1 - 1e-12)
+        if fixed is None or not np.any(fixed):
+            scale = np.where(over, budget / np.maximum(total, 1e-300), 1.0)
+            return p * np.asarray(scale)[..., None, None]
+        fixed = np.broadcast_to(np.asarray(fixed, bool), p.shape)
+        held = self.total_power(np.where(fixed, p, 0.0))
+        room = np.maximum(budget - held, 0.0)
+        s_free = np.where(over, np.minimum(room / np.maximum(total - held, 1e-300), 1.0), 1.0)
+        s_fixed = np.where(over & (held > budget), budget / np.maximum(held, 1e-300), 1.0)
+        return p * np.where(fixed, s_fixed[..., None, None], s_free[..., None, None])
 
 
 @dataclass(frozen=True)

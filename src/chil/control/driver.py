@@ -170,8 +170,9 @@ class _Loop:
             ask = method.ask(self.problem, rs.method_state)
             act = rs.active[..., None, None]
             p = np.where(act, ask.p_mA2, rs.p_mA2)
-            if not ask.probe:
-                p = np.where(act, self.monitor.controls(rs.monitor_state, p), rs.p_mA2)
+            if not ask.probe:  # the monitor's holds stay where they are; the other rings make room in the budget
+                held = np.where(act, self.monitor.controls(rs.monitor_state, p), rs.p_mA2)
+                p = chip.limits.clip(held, fixed=held != p)
             if pending_w0 is not None and not ask.probe:
                 w, p, pending_w0 = pending_w0, rs.p_mA2, None
             else:
@@ -242,7 +243,8 @@ class _Loop:
         best_p, best_w = np.where(tb, p, b.p_mA2), np.where(tb, obs.weights, b.w)
         reached = (status == Status.TARGET_REACHED)[..., None, None]
         settle = np.where(reached, p, best_p)
-        settle = np.where(obs.state.fault == health.NO_RESPONSE, obs.state.p0, settle)
+        dead = obs.state.fault == health.NO_RESPONSE
+        settle = self.chip.limits.clip(np.where(dead, obs.state.p0, settle), fixed=dead)
         hold = ~rs.active[..., None, None]
         frozen = obs.suspect | rs.monitor_state.common.verify  # a re-measurement neither counts nor resets patience
         return (
