@@ -207,6 +207,7 @@ class IndependentChip(Chip):
             + p.noise_floor * rng.standard_normal(y.shape)
         ) / np.sqrt(k)
         self.counters.readings += 1
+        self.counters.raw_readings += k
         self.counters.lab_time_s += p.reading_s * k
         return y
 

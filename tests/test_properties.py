@@ -5,7 +5,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from chil.control import program
-from chil.control.result import Status
+from chil.control.result import Outcome, StopReason
 from chil.experiments.pipeline import trial_chip
 from chil.metrics import bits_from_rmse
 from chil.records import load_program, record_program
@@ -86,17 +86,19 @@ def test_statuses_are_consistent_with_the_history(paper_prepared, seed, kind, me
             if m.any():
                 expected = np.sqrt(np.mean((h.weights[k, t][m] - res.target[t][m]) ** 2))
                 assert np.isclose(h.rmse[k, t], expected)
-    for t, status in enumerate(res.trial_status):
+    for t, (reason, outcome) in enumerate(zip(res.trial_stop_reason, res.trial_outcome, strict=True)):
         last = int(res.iterations[t])
-        if status is Status.TARGET_REACHED:
-            assert bits_from_rmse(h.rmse[last, t]) >= target_bits
-        if status is Status.MAX_ITERATIONS:
+        if reason is StopReason.TARGET_REACHED:
+            assert bits_from_rmse(h.rmse[last, t]) >= target_bits + res.options["margin_bits"]
+        if reason is StopReason.MAX_ITERATIONS:
             assert last == 12
         trial_flags = [k for k in res.flagged_rings if k[0] == t]
-        if status is Status.FAULT:
-            assert trial_flags or "timeout" in res.message
-        if status in (Status.FAULT, Status.INFEASIBLE):
-            assert not res.reached_per_trial()[t]
+        if outcome is Outcome.FAULT:  # hardware evidence only: flagged rings, no light at all, an instrument error
+            no_light = not np.any(h.usable[-1, t])
+            assert trial_flags or no_light or reason is StopReason.INSTRUMENT_ERROR
+        assert (outcome is Outcome.REACHED) == bool(res.reached_per_trial()[t])
+        if outcome is Outcome.REACHED:
+            assert res.bits_per_trial()[t] >= res.requested_bits
     assert res.reached == all(res.reached_per_trial())
 
 
@@ -107,7 +109,8 @@ def test_records_round_trip(paper_prepared, tmp_path_factory, seed, kind):
     folder = tmp_path_factory.mktemp("rec")
     record_program(folder, res, config={"kind": kind}, seed=seed)
     back = load_program(folder)
-    assert back.status is res.status and back.trial_status == res.trial_status
+    assert back.outcome is res.outcome and back.trial_outcome == res.trial_outcome
+    assert back.stop_reason is res.stop_reason and back.trial_stop_reason == res.trial_stop_reason
     assert back.flagged_rings == res.flagged_rings and back.common_mode == res.common_mode
     assert np.array_equal(back.weights, res.weights, equal_nan=True)
     assert np.array_equal(back.history.weights, res.history.weights, equal_nan=True)

@@ -41,7 +41,7 @@ def test_program_record_round_trip(tmp_path, paper_prepared):
     res = _program(paper_prepared, fault=F.OpenHeater([(3, 0)], shape=(4, 4)))
     record_program(tmp_path, res, config={"preset": "paper-4x4"}, seed=2, model=paper_prepared.model)
     back = load_program(tmp_path)
-    assert back.status is res.status and back.trial_status == res.trial_status
+    assert back.outcome is res.outcome and back.trial_outcome == res.trial_outcome
     assert back.flagged_rings == res.flagged_rings and back.message == res.message
     for name in ("target", "p_mA2", "weights", "iterations", "healthy"):
         assert np.array_equal(getattr(back, name), getattr(res, name))
@@ -117,7 +117,7 @@ def test_chil_program_writes_a_record(tmp_path):
     back = load_program(tmp_path / "rec")
     meta = RunRecord.open(tmp_path / "rec").meta
     assert meta["command"] == "program" and meta["seed"] == 2 and meta["config"]["preset"] == "paper-4x4"
-    assert json.loads(r.output)["status"] == back.status.name
+    assert json.loads(r.output)["outcome"] == back.outcome.name
     assert len(back.history) == back.history.weights.shape[0] >= 2
 
 
@@ -125,4 +125,4 @@ def test_exit_code_for_fault_is_hardware(paper_prepared):
     from chil.cli.common import EXIT_HARDWARE, exit_code_for
 
     res = _program(paper_prepared, fault=F.OpenHeater([(3, 0)], shape=(4, 4)))
-    assert res.status.name == "FAULT" and exit_code_for(res) == EXIT_HARDWARE
+    assert res.outcome.name == "FAULT" and exit_code_for(res) == EXIT_HARDWARE

@@ -27,6 +27,7 @@ bench has ``batch_shape == ()``.
 from __future__ import annotations
 
 import abc
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,13 +41,19 @@ class LimitError(ValueError):
 
 @dataclass
 class Counters:
-    """Cost accounting of everything done through the chip interface."""
+    """Cost accounting of everything done through the chip interface.
 
-    readings: int = 0  # power-meter readings (one input vector each, all rows at once)
-    spectra: int = 0  # broadband row spectra
-    control_updates: int = 0  # heater updates (all rings at once)
-    # time the work takes in the lab (s): the wall clock of the instrument calls on a bench, the twin's simulated clock
+    readings : power-meter measurements (one input vector each, all rows at once), each the average of
+        ``n_average`` raw readings; raw_readings : the raw readings they averaged; spectra : broadband row
+        spectra; control_updates : heater updates (all rings at once); lab_time_s : the time the work takes in
+        the lab (s): the wall clock of the instrument calls on a bench, the twin's simulated clock.
+    """
+
+    readings: int = 0
+    spectra: int = 0
+    control_updates: int = 0
     lab_time_s: float = 0.0
+    raw_readings: int = 0
 
     @property
     def measurements(self) -> int:
@@ -54,27 +61,21 @@ class Counters:
         return self.readings + self.spectra
 
     def snapshot(self) -> Counters:
-        return Counters(self.readings, self.spectra, self.control_updates, self.lab_time_s)
+        """A copy of the counts now."""
+        return dataclasses.replace(self)
 
     def since(self, start: Counters) -> Counters:
-        return Counters(
-            self.readings - start.readings,
-            self.spectra - start.spectra,
-            self.control_updates - start.control_updates,
-            self.lab_time_s - start.lab_time_s,
-        )
+        """What was counted since ``start`` (a snapshot)."""
+        return Counters(**{f.name: getattr(self, f.name) - getattr(start, f.name) for f in dataclasses.fields(self)})
 
     def __add__(self, other: Counters) -> Counters:
-        return Counters(
-            self.readings + other.readings,
-            self.spectra + other.spectra,
-            self.control_updates + other.control_updates,
-            self.lab_time_s + other.lab_time_s,
-        )
+        return Counters(**{f.name: getattr(self, f.name) + getattr(other, f.name) for f in dataclasses.fields(self)})
 
     def as_dict(self) -> dict:
+        """The counts by name, with ``measurements`` (readings + spectra)."""
         return {
             "readings": self.readings,
+            "raw_readings": self.raw_readings,
             "spectra": self.spectra,
             "measurements": self.measurements,
             "control_updates": self.control_updates,

@@ -167,7 +167,7 @@ def _history_arrays(history) -> dict:
 def record_program(
     folder, result, *, command: str = "program", config: dict | None = None, seed=None, model=None
 ) -> RunRecord:
-    """Write a programming result (status, flags, counters, model, full history) as a run record."""
+    """Write a programming result (outcome, stop reason, flags, counters, model, full history) as a run record."""
     rec = RunRecord.create(folder, command=command, config=config or {}, seed=seed)
     arrays = {
         "target": result.target,
@@ -180,12 +180,14 @@ def record_program(
         arrays["healthy"] = result.healthy
     rec.save_arrays("result", **arrays)
     rec.finish(
-        status=result.status.name,
+        status=result.outcome.name,
         result={
             "method": result.method,
-            "status": result.status.name,
+            "outcome": result.outcome.name,
+            "stop_reason": result.stop_reason.name,
             "message": result.message,
-            "trial_status": [s.name for s in result.trial_status],
+            "trial_outcome": [s.name for s in result.trial_outcome],
+            "trial_stop_reason": [s.name for s in result.trial_stop_reason],
             "flagged_rings": [[list(k), v] for k, v in result.flagged_rings.items()],
             "counters": result.counters.as_dict(),
             "calibration": result.calibration.as_dict(),
@@ -201,7 +203,7 @@ def record_program(
 def load_program(folder):
     """Read back a :class:`~chil.control.result.ProgramResult` written by :func:`record_program`."""
     from chil.chip import Counters
-    from chil.control.result import History, ProgramResult, Status
+    from chil.control.result import History, Outcome, ProgramResult, StopReason
 
     rec = RunRecord.open(folder)
     meta = rec.meta
@@ -210,7 +212,7 @@ def load_program(folder):
     r, a = meta["result"], rec.load_arrays("result")
 
     def counters(d):
-        return Counters(d["readings"], d["spectra"], d["control_updates"], d["lab_time_s"])
+        return Counters(d["readings"], d["spectra"], d["control_updates"], d["lab_time_s"], d.get("raw_readings", 0))
 
     hist = History(
         a["history_p_mA2"],
@@ -221,7 +223,8 @@ def load_program(folder):
     )
     return ProgramResult(
         method=r["method"],
-        status=Status[r["status"]],
+        outcome=Outcome[r["outcome"]],
+        stop_reason=StopReason[r["stop_reason"]],
         message=r["message"],
         target=a["target"],
         p_mA2=a["p_mA2"],
@@ -230,7 +233,8 @@ def load_program(folder):
         iterations=a["iterations"],
         counters=counters(r["counters"]),
         calibration=counters(r["calibration"]),
-        trial_status=tuple(Status[s] for s in r["trial_status"]),
+        trial_outcome=tuple(Outcome[s] for s in r["trial_outcome"]),
+        trial_stop_reason=tuple(StopReason[s] for s in r["trial_stop_reason"]),
         flagged_rings={tuple(k): v for k, v in r["flagged_rings"]},
         options=r["options"],
         healthy=a.get("healthy"),

@@ -91,7 +91,7 @@ def test_program_names_the_rings_the_plan_ruled_out_and_exits_3():
     r = CliRunner().invoke(cli, ["program", *SPREAD, "--param", "i_max_mA=5", "--plan", "auto", "--json"])
     assert r.exit_code == 3, r.output  # not a hardware fault: the plan said these rings cannot respond
     d = json.loads(r.output)
-    assert d["status"] == "INFEASIBLE" and not d["plan"]["feasible"]
+    assert d["outcome"] == "INFEASIBLE" and not d["plan"]["feasible"]
     ruled_out = {tuple(x["ring"]) for x in d["plan"]["unreachable"]}
     assert ruled_out and all(f"({i},{j})" in d["message"] for i, j in ruled_out)
 

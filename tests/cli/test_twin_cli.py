@@ -20,7 +20,10 @@ def test_program_json_has_the_documented_fields():
     from chil.control import DEFAULT_METHOD
 
     assert tuple(out) == REPORT_KEYS
-    assert out["method"] == DEFAULT_METHOD and out["bits"] > 9 and out["reached"] and out["measurements"] > 100
+    assert out["method"] == DEFAULT_METHOD and out["bits"] > 9 and out["reached"] and out["outcome"] == "REACHED"
+    prog, cal = out["programming"], out["calibration"]  # programming and calibration apart, raw readings apart
+    assert prog["readings"] > 10 and prog["raw_readings"] >= prog["readings"] and cal["spectra"] > 0
+    assert out["lab_time_s"] == prog["lab_time_s"] + cal["lab_time_s"]
 
 
 def test_program_lut_json():

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 import catalogue
-from chil.control import Status, StopRule, program
+from chil.control import StopReason, StopRule, program
 from chil.control.method import Ask, select_trials
-from chil.control.stop import SEVERITY, IterateFacts, decide, stopped, summary_status
+from chil.control.result import Outcome
+from chil.control.stop import IterateFacts, decide, stopped, summary
 from chil.experiments.pipeline import trial_chip
 from chil.experiments.targets import random_targets
 
@@ -26,7 +27,7 @@ def test_callback_sees_every_iterate_and_can_stop(paper_prepared):
         p0_mA2=prep.init.p_mA2,
         callback=lambda state: seen.append(state.k) or state.k >= 3,
     )
-    assert res.status is Status.STOPPED and seen == [1, 2, 3]
+    assert res.stop_reason is StopReason.STOPPED and seen == [1, 2, 3]
     assert len(res.history) == 3
     assert res.counters.readings == 4 * (3 + 1)  # 3 iterations + the final verification reading
 
@@ -44,7 +45,7 @@ def test_every_trial_stops_on_its_own_and_stays_frozen(paper_prepared, method):
         target_bits=8.0,
         max_iterations=40,
     )
-    assert all(s is Status.TARGET_REACHED for s in res.trial_status)
+    assert all(s is StopReason.TARGET_REACHED for s in res.trial_stop_reason)
     p = res.history.p_mA2
     for t, k in enumerate(res.iterations):
         assert np.all(p[k:, t] == p[k, t])  # a stopped trial's controls never move again
@@ -76,7 +77,7 @@ def test_a_reading_already_taken_is_the_first_iterate(paper_prepared):
 def test_stop_rule_order_and_status_precedence():
     rule = StopRule(target_bits=9.0, patience=2, max_iterations=5)
     r = np.array([1e-4, 0.01, 0.01, 0.01, 0.01, np.nan])  # reached, stalled, not yet stalled, at the limit, ...
-    running = np.full(r.shape, Status.RUNNING, dtype=object)
+    running = np.full(r.shape, StopReason.RUNNING, dtype=object)
     facts = IterateFacts(
         rmse=r,
         best_rmse=np.array([1.0, 0.0099, 0.0099, 1.0, 0.0099, 1.0]),
@@ -88,10 +89,10 @@ def test_stop_rule_order_and_status_precedence():
         next_cost_s=0.0,
     )
     st = decide(rule, running, facts)
-    assert list(st) == [Status.TARGET_REACHED, Status.NO_PROGRESS] + [Status.MAX_ITERATIONS] * 4
+    assert list(st) == [StopReason.TARGET_REACHED, StopReason.NO_PROGRESS] + [StopReason.MAX_ITERATIONS] * 4
     st = decide(StopRule(patience=50), running, replace(facts, k=0))
-    assert list(st) == [Status.RUNNING] * 5 + [Status.FAULT]  # a trial with no usable reading cannot go on
-    assert list(decide(rule, st, facts))[-1] is Status.FAULT  # a decided status is never rewritten
+    assert list(st) == [StopReason.RUNNING] * 5 + [StopReason.NO_READINGS]  # no usable reading: cannot go on
+    assert list(decide(rule, st, facts))[-1] is StopReason.NO_READINGS  # a decided reason is never rewritten
     over = decide(
         StopRule(max_lab_time_s=1.0),
         running[:1],
@@ -106,11 +107,15 @@ def test_stop_rule_order_and_status_precedence():
             suspect=np.zeros(1, bool),
         ),
     )
-    assert list(over) == [Status.TIME_LIMIT]
-    assert list(stopped(np.array([Status.RUNNING, Status.FAULT], dtype=object))) == [Status.STOPPED, Status.FAULT]
-    assert summary_status((Status.TARGET_REACHED, Status.FAULT, Status.INFEASIBLE)) is Status.FAULT
-    assert summary_status((Status.TARGET_REACHED,) * 3) is Status.TARGET_REACHED
-    assert SEVERITY[0] is Status.FAULT and SEVERITY[-1] is Status.RUNNING
+    assert list(over) == [StopReason.TIME_LIMIT]
+    done = np.array([StopReason.RUNNING, StopReason.NO_READINGS], dtype=object)
+    assert list(stopped(done)) == [StopReason.STOPPED, StopReason.NO_READINGS]
+    reasons = (StopReason.TARGET_REACHED, StopReason.NO_PROGRESS)
+    assert summary(reasons, (Outcome.REACHED, Outcome.FAULT)) == (StopReason.NO_PROGRESS, Outcome.FAULT)
+    assert summary((StopReason.TARGET_REACHED,) * 2, (Outcome.REACHED,) * 2) == (
+        StopReason.TARGET_REACHED,
+        Outcome.REACHED,
+    )
     with pytest.raises(ValueError, match="patience must be >= 1"):
         StopRule(patience=0)
 
@@ -127,7 +132,7 @@ def test_time_limit_ends_before_the_budget(paper_prepared):
         max_lab_time_s=0.05,
         patience=100,
     )
-    assert res.status is Status.TIME_LIMIT and chip.counters.lab_time_s - start <= 0.05 + 1e-9
+    assert res.stop_reason is StopReason.TIME_LIMIT and chip.counters.lab_time_s - start <= 0.05 + 1e-9
 
 
 def test_select_trials_merges_state_fields_per_trial():

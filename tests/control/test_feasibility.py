@@ -5,7 +5,7 @@ import numpy as np
 import catalogue
 from chil.control import program
 from chil.control.feasibility import Reason, diagnose, line_width_nm
-from chil.control.result import Status
+from chil.control.result import Outcome
 from chil.experiments.pipeline import trial_chip
 from chil.twin import make_twin
 from chil.twin.ambient import ConstantTemperature
@@ -26,7 +26,7 @@ def test_warm_chip_flags_rings_whose_resonance_passed_the_laser(paper_prepared):
     target = np.full((2, 4, 4), 0.1)
     checked = program(chip, target, prep.model, method="chil", p0_mA2=np.zeros((2, 4, 4)), max_iterations=12)
     report = diagnose(checked, prep.model, chip.limits)
-    assert checked.status is Status.INFEASIBLE and not checked.success
+    assert checked.outcome is Outcome.INFEASIBLE and not checked.reached
     assert {tuple(d["index"]) for d in checked.infeasible} <= {d.index for d in report.rings}
     past = [d for d in report.rings if d.reason is Reason.PAST_LASER]
     assert len(past) >= 8
@@ -55,7 +55,7 @@ def test_a_converged_run_is_feasible(paper_prepared):
     target = np.full((3, 4, 4), 0.5)
     res = program(chip, target, paper_prepared.model)
     report = diagnose(res, paper_prepared.model, chip.limits)
-    assert report.feasible_fraction == 1.0 and not res.infeasible and res.status.name != "INFEASIBLE"
+    assert report.feasible_fraction == 1.0 and not res.infeasible and res.outcome.name != "INFEASIBLE"
 
 
 def test_runaway_to_a_limit_is_not_called_infeasible(paper_prepared):

@@ -5,7 +5,7 @@ import pytest
 
 import catalogue
 from chil.control import program
-from chil.control.result import Status
+from chil.control.result import Outcome, StopReason
 from chil.experiments.pipeline import trial_chip
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
@@ -74,7 +74,7 @@ def test_dead_heater_other_rings_reach_9_bits_and_dead_ring_is_named(paper_prepa
     assert bit_precision(chip.true_weights()[:, others], targets[:, others], axis=None) >= 9.0
     assert len(_rings(res, dead)) == 10  # named in every trial
     assert sum("no response" in res.flagged_rings[k] for k in _rings(res, dead)) >= 8
-    assert res.status is Status.FAULT and str((0,) + dead) in res.message
+    assert res.outcome is Outcome.FAULT and str((0,) + dead) in res.message
     assert not np.any(res.healthy[:, 3, 0]) and res.bits_healthy >= 9.0
 
 
@@ -115,7 +115,7 @@ def test_nan_and_inf_readings_never_reach_a_setpoint(paper_prepared):
         assert all(np.all(np.isfinite(p)) for p in seen)
         assert all(np.all(p >= 0) and np.all(p <= paper_prepared.chip.limits.p_max_mA2) for p in seen)
         assert all("NaN/inf" in res.flagged_rings.get((t, 0, j), "") for t in range(8) for j in range(4))
-        assert res.status is Status.FAULT
+        assert res.outcome is Outcome.FAULT
         assert res.bits_healthy >= 9.0  # rows 1-3 keep converging
 
 
@@ -159,14 +159,14 @@ def test_coupling_loss_is_one_common_mode_event(paper_prepared):
 
 def test_coupling_loss_before_the_run_is_diagnosed_as_common_mode(paper_prepared):
     res, _, _ = _run(paper_prepared, F.CouplingLoss(loss_dB=3.0))
-    assert res.status is Status.INFEASIBLE
+    assert res.outcome is Outcome.INFEASIBLE
     assert "common-mode change suspected" in res.message
 
 
 def test_temperature_jump_beyond_feasible_region(paper_prepared):
     start = _time_at(paper_prepared, 1)  # after the first reading, before the first step is measured
     res, _, _ = _run(paper_prepared, F.TemperatureJump(jump_K=-30.0, start_s=start), max_iterations=20)
-    assert res.status is Status.INFEASIBLE and not res.success
+    assert res.outcome is Outcome.INFEASIBLE and not res.reached
     assert res.flagged_rings
     assert np.all(res.iterations <= 20)
 
@@ -174,7 +174,7 @@ def test_temperature_jump_beyond_feasible_region(paper_prepared):
 def test_timeout_ends_with_fault_and_safe_state(paper_prepared):
     start = _time_at(paper_prepared, 3) + 1e-9
     res, chip, _ = _run(paper_prepared, F.Timeout(start_s=start))
-    assert res.status is Status.FAULT and "timeout" in res.message
+    assert res.outcome is Outcome.FAULT and res.stop_reason is StopReason.INSTRUMENT_ERROR and "timeout" in res.message
     assert np.all(chip.controls() == 0)
     assert len(res.history) >= 3
 
@@ -188,13 +188,13 @@ def test_lab_time_limit_is_respected(paper_prepared):
     limit = 10 * _iteration_s(paper_prepared)
     res, _, _ = _run(paper_prepared, None, max_lab_time_s=limit)
     assert res.counters.lab_time_s <= limit + 1e-9
-    assert res.status is Status.TIME_LIMIT
+    assert res.stop_reason is StopReason.TIME_LIMIT
 
 
 def test_healthy_chip_flags_nothing(paper_prepared):
     res, _, _ = _run(paper_prepared, None, n=20, seed=11)
     assert not res.flagged_rings and not res.common_mode
-    assert res.status is not Status.FAULT
+    assert res.outcome is not Outcome.FAULT
 
 
 def test_fault_arguments_are_validated():
@@ -223,5 +223,5 @@ def test_faults_act_on_the_virtual_bench_too(tmp_path):
         vb.twin.faults.append(F.OpenHeater([(3, 0)], shape=SHAPE))
         target = random_targets(np.random.default_rng(7), SHAPE)
         res = program(chip, target, prep.model, method="chil", p0_mA2=prep.init.p_mA2, max_iterations=30)
-    assert res.status is Status.FAULT and (3, 0) in res.flagged_rings
+    assert res.outcome is Outcome.FAULT and (3, 0) in res.flagged_rings
     assert vb.violations == []

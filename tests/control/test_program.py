@@ -15,7 +15,7 @@ def test_every_registered_method_programs_through_the_same_api(paper_prepared):
         res = program(chip, target, paper_prepared.model, method=name, p0_mA2=paper_prepared.init.p_mA2)
         assert isinstance(res, ProgramResult) and res.method == name and res.options["method"] == name
         assert np.all(np.isfinite(res.weights)) and res.counters.readings > 0
-        assert set(res.summary()) >= {"method", "status", "reached", "bits", "iterations", "measurements"}
+        assert set(res.summary()) >= {"method", "outcome", "stop_reason", "reached", "bits", "iterations", "programming"}
 
 
 def test_the_default_method_is_the_best_one(paper_prepared):
@@ -69,7 +69,9 @@ def test_reached_means_the_requested_precision_not_the_stop_rule(paper_prepared)
         max_iterations=40,
         patience=40,
     )
-    assert res.status.name == "MAX_ITERATIONS" and res.bits >= 9.0 and res.reached  # ended by the limit, yet reached
+    assert (
+        res.stop_reason.name == "MAX_ITERATIONS" and res.bits >= 9.0 and res.reached
+    )  # ended by the limit, yet reached
     res = program(
         chip,
         target,

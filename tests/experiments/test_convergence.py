@@ -3,7 +3,7 @@
 import numpy as np
 
 from chil.chip import Counters
-from chil.control import History, ProgramResult, Status
+from chil.control import History, Outcome, ProgramResult, StopReason
 from chil.experiments.convergence import convergence_statistics, first_iteration, mean_rmse_bits
 
 
@@ -13,7 +13,8 @@ def _result(rmse):
     z = np.zeros((k, b, 1, 1))
     return ProgramResult(
         method="x",
-        status=Status.NO_PROGRESS,
+        outcome=Outcome.NOT_REACHED,
+        stop_reason=StopReason.NO_PROGRESS,
         message="",
         target=np.zeros((b, 1, 1)),
         p_mA2=z[-1],

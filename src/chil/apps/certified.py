@@ -81,12 +81,7 @@ class CertifiedRun:
     def extra_cost(self) -> Counters:
         c = self.noise_cost.snapshot()
         for r in self.rounds:
-            c = Counters(
-                c.readings + r.cost.readings,
-                c.spectra + r.cost.spectra,
-                c.control_updates + r.cost.control_updates,
-                c.lab_time_s + r.cost.lab_time_s,
-            )
+            c = c + r.cost
         return c
 
     def summary(self) -> dict:

@@ -241,6 +241,7 @@ class BenchChip(Chip):
         finally:
             self._timed(t0)
         self.counters.readings += 1
+        self.counters.raw_readings += n_avg
         return p_W * 1e3 / self._full_row_mW
 
     def read_spectra(self, wavelengths_nm, *, rows=None) -> np.ndarray:

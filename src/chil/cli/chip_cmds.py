@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from chil.cli.chips import cpu_timer, open_chip, program_report
+from chil.cli.chips import cpu_timer, open_chip, program_report, report_lines
 from chil.cli.common import (
     EXIT_HARDWARE,
     bench_options,
@@ -180,9 +180,8 @@ def program_cmd(
     if as_json:
         echo_json(out)
     else:
-        for k in ("method", "status", "reached", "bits", "true_bits", "iterations", "measurements", "lab_time_s"):
-            click.echo(f"{k:14s} {out[k]}", err=dry_run)
-        click.echo(f"{'message':14s} {out['message']}", err=dry_run)
+        for line in report_lines(out):
+            click.echo(line, err=dry_run)
     code = exit_code_for(res)
     if code:
         sys.exit(code)

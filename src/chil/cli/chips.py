@@ -20,16 +20,17 @@ __all__ = ["open_chip", "is_twin", "program_report", "REPORT_KEYS"]
 #: The keys of ``chil program --json``, on the twin and on the bench.
 REPORT_KEYS = (
     "method",
-    "status",
+    "outcome",
+    "stop_reason",
     "reached",
     "requested_bits",
     "bits",
     "true_bits",
     "iterations",
     "iterations_to_9bit",
-    "measurements",
-    "lab_time_s",
+    "programming",
     "calibration",
+    "lab_time_s",
     "cpu_time_s",
     "rows",
     "cols",
@@ -97,6 +98,27 @@ def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> 
         scpi_round_trips=None if trips is None else trips - (round_trips_before or 0),
     )
     return {k: out.get(k) for k in REPORT_KEYS}
+
+
+def report_lines(out: dict) -> list[str]:
+    """The report of one programming run for people: outcome and stop reason, precision, cost of the
+    programming and of the calibration apart, the message."""
+
+    def cost(c: dict) -> str:
+        raw = f" ({c['raw_readings']} raw readings)" if c.get("raw_readings", 0) > c["readings"] else ""
+        spectra = f", {c['spectra']} spectra" if c["spectra"] else ""
+        return f"{c['readings']} readings{raw}{spectra}, {c['lab_time_s']:.2f} s of lab time"
+
+    true = "" if out["true_bits"] is None else f", {out['true_bits']:.2f} true"
+    return [
+        f"{'method':12s} {out['method']}",
+        f"{'outcome':12s} {out['outcome']} ({out['stop_reason']})",
+        f"{'precision':12s} {out['bits']:.2f} bit measured{true}; {out['requested_bits']:g} bit requested",
+        f"{'iterations':12s} {out['iterations']}",
+        f"{'programming':12s} {cost(out['programming'])}",
+        f"{'calibration':12s} {cost(out['calibration'])}",
+        f"{'message':12s} {out['message']}",
+    ]
 
 
 def _true_bits(chip, res) -> float:

@@ -149,13 +149,10 @@ def _raise_interrupt(signum, frame):
 
 
 def exit_code_for(result) -> int:
-    """Exit code of a programming result: 0 when the requested precision was reached, 4 for a hardware
-    fault (a trial ended FAULT), 3 otherwise (not reached, or rings that cannot reach their targets)."""
-    from chil.control.result import Status
-
-    if Status.FAULT in (result.trial_status or (result.status,)):
-        return EXIT_HARDWARE
-    return 0 if result.reached else EXIT_NOT_CONVERGED
+    """Exit code of a programming result, from its outcome: 0 reached, 4 hardware fault, 3 otherwise (not
+    reached, or rings that cannot reach their targets)."""
+    name = result.outcome.name
+    return 0 if name == "REACHED" else (EXIT_HARDWARE if name == "FAULT" else EXIT_NOT_CONVERGED)
 
 
 def echo_json(obj) -> None:

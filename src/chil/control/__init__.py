@@ -12,7 +12,7 @@ from chil.control.model.one_ring import OneRingModel
 from chil.control.monitor import HealthConfig
 from chil.control.program import program
 from chil.control.registry import DEFAULT_METHOD, METHODS, get_method
-from chil.control.result import History, ProgramResult, Status
+from chil.control.result import History, Outcome, ProgramResult, StopReason
 from chil.control.state import RunState
 from chil.control.stop import StopRule
 from chil.control.weights import read_weights
@@ -30,7 +30,8 @@ __all__ = [
     "get_method",
     "History",
     "ProgramResult",
-    "Status",
+    "Outcome",
+    "StopReason",
     "RunState",
     "StopRule",
     "read_weights",

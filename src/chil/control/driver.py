@@ -5,7 +5,9 @@ chip through the :class:`chil.chip.Chip` interface and owns everything around th
 
 * the loop: ask, apply the controls (within the chip's limits), read, tell;
 * the health monitor (:mod:`chil.control.monitor`) on every iterate;
-* the stop rule (:mod:`chil.control.stop`, where every status is decided), per trial;
+* the stop rule (:mod:`chil.control.stop`, where every stop reason and outcome is decided), per trial;
+  a stop at the target is confirmed by the verification reading, and a trial that falls below its
+  target there goes on while it has iterations left;
 * a trial that stops without reaching its target settles on its best measured controls;
 * the callback (``callback(run_state)`` returning True stops every trial, status STOPPED);
 * the safe state on any exception or Ctrl-C; an instrument timeout after the first iterate
@@ -28,10 +30,11 @@ from chil.control import health, stop
 from chil.control.method import Method, Problem, StartHint, select_trials
 from chil.control.monitor import HealthConfig, HealthMonitor, Observation
 from chil.control.outcome import run_result
-from chil.control.result import ProgramResult, Status
+from chil.control.result import ProgramResult, StopReason
 from chil.control.state import Best, Clock, RunState, start_state
 from chil.control.stop import IterateFacts, StopRule
 from chil.control.weights import read_weights
+from chil.metrics import bits_from_rmse
 
 __all__ = ["drive", "RunState", "safe_on_error"]
 
@@ -104,16 +107,26 @@ def drive(
         method_state=method.init(problem, p0, hint=hint),
         monitor_state=monitor.init(p0),
     )
-    loop = _Loop(chip, method, problem, monitor, stop_rule, n_average, _ring_mask(ruled_out, target.shape[-2:]))
-    timeout, final = None, None
+    excluded = _ring_mask(ruled_out, target.shape[-2:])
+    loop = _Loop(chip, method, problem, monitor, stop_rule, n_average, excluded, requested_bits)
+    timeout, final, resumed = None, None, None
     with safe_on_error(chip):
         try:
-            for latest in loop.iterates(rs, w0, callback):
-                rs = latest  # the last state is at hand if an instrument times out
-            _apply(chip, rs.p_mA2)
-            room = stop.fits(stop_rule, elapsed_s=loop.elapsed_s(), cost_s=rs.clock.cycle_s)
-            if verify and not method.one_shot and room:  # no room in the budget: report the last iterate
-                final = read_weights(chip, n_average=rs.clock.n_average) / rs.monitor_state.common.scale
+            while True:
+                for latest in loop.iterates(rs, w0, callback):
+                    rs = latest  # the last state is at hand if an instrument times out
+                w0 = None
+                _apply(chip, rs.p_mA2)
+                room = stop.fits(stop_rule, elapsed_s=loop.elapsed_s(), cost_s=rs.clock.cycle_s)
+                if not (verify and not method.one_shot and room):  # no room in the budget: report the last iterate
+                    final = None  # (a verification before a resumed trial moved on no longer holds for it)
+                    break
+                verified = read_weights(chip, n_average=rs.clock.n_average) / rs.monitor_state.common.scale
+                final = verified if resumed is None else np.where(resumed[..., None, None], verified, final)
+                resumed = loop.unconfirmed(rs, final)
+                if not np.any(resumed):
+                    break
+                rs = rs.with_reason(stop.resume(rs.reason, resumed))  # not confirmed: those trials go on
         except TimeoutError as e:
             if not rs.trace:
                 raise
@@ -150,10 +163,19 @@ def _ring_mask(rings, shape) -> np.ndarray:
 class _Loop:
     """One run's loop: ask, apply, read, tell, until every trial stopped (see :func:`drive`)."""
 
-    def __init__(self, chip, method, problem, monitor, stop_rule, n_average, excluded):
+    def __init__(self, chip, method, problem, monitor, stop_rule, n_average, excluded, requested_bits):
         self.chip, self.method, self.problem, self.monitor = chip, method, problem, monitor
         self.stop_rule, self.n_average, self.excluded = stop_rule, n_average, excluded
+        self.requested_bits = requested_bits
         self.start = chip.counters.snapshot()
+
+    def unconfirmed(self, rs: RunState, verified) -> np.ndarray:
+        """Trials that stopped at the target but whose verification reading (over the rings the stop rule
+        counted) fell below it, and that still have iterations and lab time left."""
+        counted = rs.trace.counted[-1]
+        bits = bits_from_rmse(health.masked_rmse(verified, self.problem.target, counted))
+        room = stop.fits(self.stop_rule, elapsed_s=self.elapsed_s(), cost_s=2.0 * rs.clock.cycle_s)
+        return stop.unconfirmed(self.stop_rule, rs.reason, verified_bits=bits, iterations=rs.iterations, room=room)
 
     def elapsed_s(self) -> float:
         """Lab time of the run so far (s)."""
@@ -184,7 +206,7 @@ class _Loop:
                 continue
             rs = self._iterate(rs, p, w, ask)
             if callback is not None and callback(rs):
-                rs = rs.with_status(stop.stopped(rs.status))  # every trial holds the controls of its last iterate
+                rs = rs.with_reason(stop.stopped(rs.reason))  # every trial holds the controls of its last iterate
             yield rs
 
     def _iterate(self, rs: RunState, p, w, ask) -> RunState:
@@ -200,16 +222,16 @@ class _Loop:
         told = self.method.tell(self.problem, rs.method_state, p, np.where(obs.usable, obs.weights, np.nan))
         elapsed = self.elapsed_s()
         clock = Clock(prev_s=elapsed, cycle_s=elapsed - rs.clock.prev_s, n_average=self._averaging(ask))
-        status = stop.decide(self.stop_rule, rs.status, self._facts(rs, r, obs.suspect, clock, told))
+        reason = stop.decide(self.stop_rule, rs.reason, self._facts(rs, r, obs.suspect, clock, told))
         jump = np.zeros(rs.active.shape, bool) if ask.jump is None else np.asarray(ask.jump, bool)
         improved = self.stop_rule.improved(r, rs.best.rmse) | jump
-        stopping = rs.active & (status != rs.status)
-        best, settle = self._best(rs, p, obs, r, improved, status)
+        stopping = rs.active & (reason != rs.reason)
+        best, settle = self._best(rs, p, obs, r, improved, reason)
         hold = ~rs.active[..., None, None]
         return dataclasses.replace(
             rs,
             k=rs.k + 1,
-            status=status,
+            reason=reason,
             iterations=np.where(rs.active, rs.k, rs.iterations),
             p_mA2=np.where(hold, rs.p_mA2, np.where(stopping[..., None, None], settle, p)),
             best=best,
@@ -234,14 +256,15 @@ class _Loop:
             one_shot=self.method.one_shot,
             elapsed_s=clock.prev_s,
             next_cost_s=2.0 * clock.cycle_s * scale,
+            requested_bits=self.requested_bits,
         )
 
-    def _best(self, rs: RunState, p, obs: Observation, r, improved, status) -> tuple[Best, np.ndarray]:
+    def _best(self, rs: RunState, p, obs: Observation, r, improved, reason) -> tuple[Best, np.ndarray]:
         """Every trial's best iterate after this one, and the controls a trial that stops now settles on:
         its last iterate if it reached its target, else its best, a dead ring back at its start."""
         b, tb = rs.best, improved[..., None, None]
         best_p, best_w = np.where(tb, p, b.p_mA2), np.where(tb, obs.weights, b.w)
-        reached = (status == Status.TARGET_REACHED)[..., None, None]
+        reached = (reason == StopReason.TARGET_REACHED)[..., None, None]
         settle = np.where(reached, p, best_p)
         dead = obs.state.fault == health.NO_RESPONSE
         settle = self.chip.limits.clip(np.where(dead, obs.state.p0, settle), fixed=dead)

@@ -23,6 +23,21 @@ def _flagged_text(res) -> str:
     return text
 
 
+def _reason_text(res) -> str:
+    """Why the loop stopped, in words: the stop rule's parameters where they say more."""
+    why = res.stop_reason
+    opts = res.options
+    if why.name == "NO_PROGRESS" and "patience" in opts:
+        return f"{why.value} (no {100 * opts.get('min_improvement', 0.02):g} % RMSE gain in the last iterates)"
+    if why.name == "TARGET_REACHED" and opts.get("target_bits") is not None:
+        at = opts["target_bits"] + opts.get("margin_bits", 0.0)
+        text = f"{why.value} ({at:g} bit at the last iterate"
+        return text + (")" if res.reached else ", but not at the verification reading and no iterations left)")
+    if why.name == "MAX_ITERATIONS" and "max_iterations" in opts:
+        return f"{why.value} ({opts['max_iterations']} iterations)"
+    return why.value
+
+
 def _suspects(res, config) -> list:
     """Trials in which at least half of the rings missed their targets at once (a common-mode sign)."""
     missed = np.abs(np.asarray(res.weights) - np.asarray(res.target)) > config.unreached_error
@@ -32,21 +47,26 @@ def _suspects(res, config) -> list:
 
 
 def compose_message(res, config) -> str:
-    """Status (with the share of trials that succeeded), infeasible and flagged rings, common-mode events."""
-    ts = res.trial_status or (res.status,)
+    """Outcome and stop reason (with the share of trials that reached the requested precision), infeasible and
+    flagged rings, common-mode events. The first words say whether the caller got what was asked."""
+    to = res.trial_outcome or (res.outcome,)
     n_ok = int(np.sum(res.reached_per_trial()))
-    message = f"{res.status.value}; {res.bits:.2f} bit measured" + (
-        f" (requested {res.requested_bits:g} bit: {'reached' if n_ok else 'not reached'})"
-        if len(ts) == 1
-        else f" ({n_ok}/{len(ts)} trials reached the requested {res.requested_bits:g} bit)"
-    )
+    asked = f"{res.requested_bits:g} bit"
+    if len(to) == 1:
+        head = f"{'reached' if res.reached else 'not reached'}: {res.bits:.2f} bit measured, {asked} requested"
+    else:
+        head = f"{n_ok}/{len(to)} trials reached the requested {asked} ({res.bits:.2f} bit measured over all)"
+    if res.outcome.name in ("INFEASIBLE", "FAULT"):
+        head += f"; {res.outcome.value}"
+    message = f"{head}; {_reason_text(res)}"
     if res.infeasible:
         message += f"; {len(res.infeasible)} ring(s) cannot reach their targets within the limits: " + ", ".join(
             f"{tuple(int(i) for i in d['index'])} {d['reason']}" for d in res.infeasible[:8]
         )
     if res.flagged_rings:
         message += _flagged_text(res)
-    suspects = _suspects(res, config) if res.status.name in ("INFEASIBLE", "NO_PROGRESS", "MAX_ITERATIONS") else []
+    stalled = res.stop_reason.name in ("NO_PROGRESS", "MAX_ITERATIONS")
+    suspects = _suspects(res, config) if res.outcome.name == "INFEASIBLE" or stalled else []
     if suspects:
         trial, n_missed, n = suspects[0]
         where = f"trial {trial}" if trial else "the bank"

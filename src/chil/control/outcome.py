@@ -17,7 +17,7 @@ from chil.control import stop
 from chil.control.feasibility import diagnose
 from chil.control.messages import compose_message
 from chil.control.monitor import HealthMonitor
-from chil.control.result import ProgramResult, Status
+from chil.control.result import Outcome, ProgramResult, StopReason
 from chil.control.state import RunState
 
 __all__ = ["run_result"]
@@ -38,7 +38,8 @@ def run_result(
     ruled_out: frozenset = frozenset(),
     timeout: Exception | None = None,
 ) -> ProgramResult:
-    """Statuses (decided by :func:`chil.control.stop.final`), flags, diagnosis and message of a finished run."""
+    """Outcome and stop reason (decided by :func:`chil.control.stop.final`), flags, diagnosis and message of a
+    finished run."""
     if not rs.trace:
         raise ValueError("no iteration has been measured yet")
     hist = rs.trace.history()
@@ -50,7 +51,8 @@ def run_result(
     healthy = monitor.counted(ms)
     res = ProgramResult(
         method=method.name,
-        status=Status.STOPPED,
+        outcome=Outcome.NOT_REACHED,
+        stop_reason=StopReason.STOPPED,
         message="",
         target=np.asarray(problem.target),
         p_mA2=rs.p_mA2,
@@ -74,19 +76,19 @@ def run_result(
             flagged[d.index] = f"{d.reason.value}; {d.detail}"
         for d in infeasible:
             healthy[d.index] = False
-    facts = _end_facts(
-        res, rs.status, monitor, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out
-    )
+    facts = _end_facts(res, rs, monitor, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out)
     missed_ruled_out = _flag_ruled_out(res, flagged, healthy, ruled_out, monitor.config.unreached_error)
-    status = stop.final(
-        rs.status, dataclasses.replace(facts, ruled_out_missed=missed_ruled_out, timeout=timeout is not None)
-    )
+    facts = dataclasses.replace(facts, ruled_out_missed=missed_ruled_out, instrument_error=timeout is not None)
+    reason, outcome = stop.final(rs.reason, facts)
     _flag_missed(res, flagged, healthy, monitor.config.unreached_error)
-    ts = tuple(status.ravel())
+    tr, to = tuple(reason.ravel()), tuple(outcome.ravel())
+    summary_reason, summary_outcome = stop.summary(tr, to)
     res = dataclasses.replace(
         res,
-        status=stop.summary_status(ts),
-        trial_status=ts,
+        stop_reason=summary_reason,
+        outcome=summary_outcome,
+        trial_stop_reason=tr,
+        trial_outcome=to,
         flagged_rings=flagged,
         healthy=healthy,
         infeasible=tuple(d.as_dict() for d in infeasible),
@@ -97,23 +99,28 @@ def run_result(
     return dataclasses.replace(res, message=message)
 
 
-def _end_facts(res: ProgramResult, status, monitor, *, hardware: dict, infeasible: tuple, ruled_out) -> stop.EndFacts:
+def _end_facts(res: ProgramResult, rs: RunState, monitor, *, hardware: dict, infeasible: tuple, ruled_out):
     """Per trial: rings with hardware evidence, rings out of reach (a flagged ring the channel plan ruled out
-    counts as out of reach: it was expected not to respond), and whether a failing trial (flagged rings,
-    or none left to count) has half of its rings or more off target (a common-mode cause)."""
-    n_hw, n_inf = np.zeros(status.shape, int), np.zeros(status.shape, int)
+    counts as out of reach: it was expected not to respond), whether a failing trial (flagged rings, or none
+    left to count) has half of its rings or more off target (a common-mode cause), and whether no reading was
+    usable at the last iterate (:class:`chil.control.stop.EndFacts`)."""
+    reason = rs.reason
+    n_hw, n_inf = np.zeros(reason.shape, int), np.zeros(reason.shape, int)
     for ring in hardware:
         (n_inf if tuple(ring[-2:]) in ruled_out else n_hw)[ring[:-2]] += 1
     for d in infeasible:
         n_inf[d.index[:-2]] += 1
     n_rings = int(np.prod(res.target.shape[-2:]))
     missed = np.sum(np.abs(res.weights - res.target) > monitor.config.unreached_error, axis=(-2, -1))
-    failing = (n_hw + n_inf > 0) | (status == Status.FAULT)
+    failing = (n_hw + n_inf > 0) | (reason == StopReason.NO_READINGS)
     return stop.EndFacts(
+        bits=np.asarray(res.bits_per_trial()),
+        requested_bits=res.requested_bits,
         n_hardware=n_hw,
         n_out_of_reach=n_inf,
         chip_wide=failing & (np.asarray(missed) >= max(2, n_rings / 2)),
-        ruled_out_missed=np.zeros(status.shape, bool),
+        ruled_out_missed=np.zeros(reason.shape, bool),
+        no_light=~np.any(rs.trace.usable[-1], axis=(-2, -1)),
     )
 
 

@@ -68,7 +68,7 @@ METHODS: dict[str, MethodSpec] = {
             "ChiL with a learned crosstalk Jacobian: line-shape steps with the row's tails divided "
             "out, the crosstalk every step caused fitted over the die (near-neighbour table + far shells), a Newton "
             "step on the coupled bank, branch plan, averaged readings (default)",
-            StopRule(patience=4, max_iterations=20),
+            StopRule(patience=4, patience_at_target=1, max_iterations=20),
             source="chil (control/methods/chil_fast/)",
         ),
         MethodSpec(

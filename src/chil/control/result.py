@@ -10,25 +10,53 @@ import numpy as np
 from chil.chip import Counters
 from chil.metrics import bit_precision, bits_from_rmse
 
-__all__ = ["Status", "ProgramResult", "History"]
+__all__ = ["StopReason", "Outcome", "ProgramResult", "History", "worst"]
 
 
-class Status(enum.Enum):
-    """Why a programming run ended (``RUNNING`` while it runs). Not converging is a status, never an exception.
-
-    Whether the run reached the precision the caller asked for is ``ProgramResult.reached``:
-    a run may end by its iteration limit with 10 bits, or stall far from its targets.
-    """
+class StopReason(enum.Enum):
+    """Why a programming run's loop stopped (``RUNNING`` while it runs). Not converging is a reason, never an
+    exception; whether the run gave the caller what was asked is its :class:`Outcome`."""
 
     RUNNING = "running"
-    TARGET_REACHED = "target precision reached"
-    NO_PROGRESS = "no further improvement (no 2 % RMSE gain for `patience` iterations)"
-    MAX_ITERATIONS = "iteration limit reached before the target precision"
-    INFEASIBLE = "some rings cannot reach their targets within the heater limits"
+    TARGET_REACHED = "stopped at the target precision"
+    NO_PROGRESS = "stopped when the precision stopped improving"
+    MAX_ITERATIONS = "stopped at the iteration limit"
+    TIME_LIMIT = "stopped at the lab-time limit"
     STOPPED = "stopped by the callback"
-    TIME_LIMIT = "lab-time limit reached before the target precision"
     ONE_SHOT = "one-shot method: applied once and measured"
+    NO_READINGS = "stopped: no ring gave a usable reading"
+    INSTRUMENT_ERROR = "stopped by an instrument error"
+
+
+class Outcome(enum.Enum):
+    """What a finished run gave: the requested precision, or why not (the CLI's exit code follows it)."""
+
+    REACHED = "reached the requested precision"
+    NOT_REACHED = "did not reach the requested precision"
+    INFEASIBLE = "some rings cannot reach their targets within the heater limits"
     FAULT = "hardware fault detected"
+
+
+#: Outcomes, most severe first: a batch of trials has the outcome of its worst trial.
+OUTCOME_SEVERITY = (Outcome.FAULT, Outcome.INFEASIBLE, Outcome.NOT_REACHED, Outcome.REACHED)
+#: Stop reasons, most telling first: a batch of trials is summarised by the first of its trials' reasons.
+REASON_SEVERITY = (
+    StopReason.INSTRUMENT_ERROR,
+    StopReason.NO_READINGS,
+    StopReason.TIME_LIMIT,
+    StopReason.MAX_ITERATIONS,
+    StopReason.STOPPED,
+    StopReason.NO_PROGRESS,
+    StopReason.ONE_SHOT,
+    StopReason.TARGET_REACHED,
+    StopReason.RUNNING,
+)
+
+
+def worst(values, order: tuple):
+    """The first member of ``order`` among ``values`` (the summary of a batch of trials)."""
+    present = set(values)
+    return next(v for v in order if v in present)
 
 
 @dataclass(frozen=True)
@@ -52,6 +80,7 @@ class History:
 
     @property
     def bits(self) -> np.ndarray:
+        """Measured precision of every iterate (bit, paper eq. 3)."""
         return bits_from_rmse(self.rmse)
 
     def __len__(self) -> int:
@@ -63,6 +92,8 @@ class ProgramResult:
     """Outcome of programming a target onto a chip.
 
     Arrays have the chip's control shape (…, rows, cols); leading dimensions are trials.
+    ``outcome`` says what the run gave (reached / not reached / infeasible / fault) and ``stop_reason`` why its
+    loop stopped; ``trial_outcome`` and ``trial_stop_reason`` hold them per trial.
     ``iterations`` counts control updates after the initial measurement (per trial);
     ``counters`` holds the measurements and lab time spent by this run (calibration
     counted separately in ``calibration``).
@@ -78,7 +109,8 @@ class ProgramResult:
     """
 
     method: str
-    status: Status
+    outcome: Outcome
+    stop_reason: StopReason
     message: str
     target: np.ndarray
     p_mA2: np.ndarray
@@ -87,7 +119,8 @@ class ProgramResult:
     iterations: np.ndarray
     counters: Counters
     calibration: Counters = field(default_factory=Counters)
-    trial_status: tuple = ()
+    trial_outcome: tuple = ()
+    trial_stop_reason: tuple = ()
     flagged_rings: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
     healthy: np.ndarray | None = None
@@ -97,20 +130,14 @@ class ProgramResult:
     plan: dict | None = None
 
     def reached_per_trial(self) -> np.ndarray:
-        """Per trial: measured precision >= ``requested_bits``, and the trial ended neither FAULT nor INFEASIBLE."""
-        ok = np.asarray(self.bits_per_trial()) >= self.requested_bits
-        statuses = np.asarray(self.trial_status or (self.status,), dtype=object).reshape(np.shape(ok))
-        return ok & (statuses != Status.FAULT) & (statuses != Status.INFEASIBLE)
+        """Per trial: the outcome is REACHED (measured precision >= ``requested_bits``, no fault, all in reach)."""
+        outcomes = self.trial_outcome or (self.outcome,)
+        return np.asarray([o is Outcome.REACHED for o in outcomes]).reshape(np.shape(self.bits_per_trial()))
 
     @property
     def reached(self) -> bool:
-        """Every trial reached the requested precision (``reached_per_trial``), whatever rule ended it."""
-        return bool(np.all(self.reached_per_trial()))
-
-    @property
-    def success(self) -> bool:
-        """Same as ``reached``."""
-        return self.reached
+        """Every trial reached the requested precision, whatever rule ended it."""
+        return self.outcome is Outcome.REACHED
 
     @property
     def bits(self) -> float:
@@ -130,6 +157,7 @@ class ProgramResult:
         return float(bits_from_rmse(np.sqrt(np.mean((self.weights[ok] - np.asarray(self.target)[ok]) ** 2))))
 
     def bits_per_trial(self) -> np.ndarray:
+        """Measured precision of every trial (bit), over all its rings."""
         return bit_precision(self.weights, self.target)
 
     def iterations_to(self, bits: float) -> np.ndarray:
@@ -139,18 +167,22 @@ class ProgramResult:
         return np.where(np.any(reached, axis=0), first, -1)
 
     def summary(self) -> dict:
+        """The result as plain data: outcome, stop reason, precision, iterations, costs (programming and
+        calibration apart), flags, plan."""
         it9 = self.iterations_to(9.0)
         reached = it9[it9 >= 0] if np.ndim(it9) else ([it9] if it9 >= 0 else [])
         return {
             "method": self.method,
-            "status": self.status.name,
+            "outcome": self.outcome.name,
+            "stop_reason": self.stop_reason.name,
             "message": self.message,
             "reached": self.reached,
             "requested_bits": self.requested_bits,
             "bits": self.bits,
             "iterations": float(np.median(self.iterations)),
             "iterations_to_9bit": float(np.median(reached)) if len(reached) else None,
-            "measurements": self.counters.measurements + self.calibration.measurements,
+            "programming": self.counters.as_dict(),
+            "calibration": self.calibration.as_dict(),
             "lab_time_s": self.counters.lab_time_s + self.calibration.lab_time_s,
             "flagged_rings": {str(k): v for k, v in self.flagged_rings.items()},
             "bits_healthy": self.bits_healthy,

@@ -2,8 +2,8 @@
 
 :class:`RunState` is made of small parts: every trial's :class:`Best` iterate so far, the run's lab
 :class:`Clock`, the :class:`Trace` of every iterate, and the method's and the health monitor's own
-states. Per-trial statuses are :class:`chil.control.result.Status` values, ``RUNNING`` while the trial
-runs; only :mod:`chil.control.stop` decides them.
+states. Per-trial stop reasons are :class:`chil.control.result.StopReason` values, ``RUNNING`` while the
+trial runs; only :mod:`chil.control.stop` decides them.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from chil.control.result import History, Status
+from chil.control.result import History, StopReason
 
 __all__ = ["RunState", "Best", "Clock", "Trace", "start_state"]
 
@@ -77,13 +77,13 @@ class RunState:
     """The driver's state after ``k`` iterates.
 
     p_mA2 : the controls each trial holds now (its final controls once it stopped).
-    status : per trial, RUNNING or the Status that ended it.
+    reason : per trial, RUNNING or the StopReason that ended it.
     iterations : per trial, the control updates made before its last iterate.
     """
 
     k: int
     p_mA2: np.ndarray
-    status: np.ndarray
+    reason: np.ndarray
     iterations: np.ndarray
     best: Best
     clock: Clock
@@ -94,11 +94,11 @@ class RunState:
     @property
     def active(self) -> np.ndarray:
         """Per trial: still running."""
-        return self.status == Status.RUNNING
+        return self.reason == StopReason.RUNNING
 
-    def with_status(self, status: np.ndarray) -> RunState:
-        """This state with the per-trial statuses ``status`` (as decided by :mod:`chil.control.stop`)."""
-        return dataclasses.replace(self, status=status)
+    def with_reason(self, reason: np.ndarray) -> RunState:
+        """This state with the per-trial stop reasons ``reason`` (as decided by :mod:`chil.control.stop`)."""
+        return dataclasses.replace(self, reason=reason)
 
 
 def start_state(p0_mA2: np.ndarray, trials: tuple, *, method_state, monitor_state) -> RunState:
@@ -106,7 +106,7 @@ def start_state(p0_mA2: np.ndarray, trials: tuple, *, method_state, monitor_stat
     return RunState(
         k=0,
         p_mA2=p0_mA2,
-        status=np.full(trials, Status.RUNNING, dtype=object),
+        reason=np.full(trials, StopReason.RUNNING, dtype=object),
         iterations=np.zeros(trials, int),
         best=Best(
             rmse=np.full(trials, np.inf), since=np.zeros(trials, int), p_mA2=p0_mA2, w=np.full(p0_mA2.shape, np.nan)

@@ -123,7 +123,8 @@ def _record(method, rows, cols, res, chip, *, cpu_calibration_s: float, cpu_prog
         "cpu_time_s": float(cpu_calibration_s + cpu_programming_s),
         "cpu_calibration_s": float(cpu_calibration_s),
         "cpu_programming_s": float(cpu_programming_s),
-        "status": res.status.name,
+        "outcome": res.outcome.name,
+        "stop_reason": res.stop_reason.name,
     }
 
 

@@ -52,7 +52,8 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
                     "measurements": res.counters.measurements,
                     "calibration_measurements": res.calibration.measurements,
                     "lab_time_s": res.counters.lab_time_s + res.calibration.lab_time_s,
-                    "status": res.status.name,
+                    "outcome": res.outcome.name,
+                    "stop_reason": res.stop_reason.name,
                 }
             )
     table = Table(title=f"{'twin' if twin else 'bench'}, seed {seed}: one random target, {chip.rows * chip.cols} rings")

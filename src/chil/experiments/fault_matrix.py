@@ -142,13 +142,14 @@ def _scenario(prep, targets, name: str, cfg: FaultMatrixConfig, stream: int) -> 
     true_healthy = float(bit_precision(true_w[healthy], targets[healthy], axis=None)) if healthy.any() else None
     rings = collections.Counter(tuple(int(i) for i in k[1:]) for k in res.flagged_rings)
     reasons = collections.Counter(v.split(":")[0].split(";")[0] for v in res.flagged_rings.values())
-    statuses = collections.Counter(s.name for s in res.trial_status)
+    outcomes = collections.Counter(s.name for s in res.trial_outcome)
     meta = {
         "scenario": name,
         "injected": how,
         "fault": None if fault is None else fault.describe(),
-        "status": res.status.name,
-        "trial_status": dict(statuses),
+        "outcome": res.outcome.name,
+        "stop_reason": res.stop_reason.name,
+        "trial_outcome": dict(outcomes),
         "bits": res.bits,
         "bits_healthy": res.bits_healthy,
         "true_bits_healthy": true_healthy,
@@ -203,14 +204,14 @@ def markdown_table(rows: list, cfg: FaultMatrixConfig) -> str:
     """The fault matrix as a Markdown table (one row per scenario), headed by the command that regenerates it."""
     lines = [
         f"Regenerate: `chil faults --out DIR --seed {cfg.seed} --targets {cfg.n_targets}`\n",
-        "| scenario | injected | statuses | measured bits (all) | measured bits (healthy) | true bits (healthy) "
+        "| scenario | injected | outcomes | measured bits (all) | measured bits (healthy) | true bits (healthy) "
         "| flagged rings (trials) | reasons | common-mode trials |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         flagged = ", ".join(f"{k}: {v}" for k, v in r["flagged_rings"].items()) or "none"
         reasons = ", ".join(f"{k} ({v})" for k, v in r["flag_reasons"].items()) or "-"
-        statuses = ", ".join(f"{k} {v}" for k, v in r["trial_status"].items())
+        statuses = ", ".join(f"{k} {v}" for k, v in r["trial_outcome"].items())
         lines.append(
             f"| {r['scenario']} | {r['injected']} | {statuses} | {_fmt(r['bits'])} | {_fmt(r['bits_healthy'])} "
             f"| {_fmt(r['true_bits_healthy'])} | {flagged} | {reasons} | {r['common_mode_trials']} |"

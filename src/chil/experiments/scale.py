@@ -212,7 +212,7 @@ def scale_precision_planned(
         "plan_unreachable_reasons": reasons,
         "plan_unreachable_first": [list(r) for r in plan.unreachable_rings()[:20]],
         "init_flagged_rings": len(prep.init.flagged_rings),
-        "status": [s.name for s in res.trial_status],
+        "outcome": [s.name for s in res.trial_outcome],
         "bits_measured": res.bits,
         "true_bits_per_trial": [float(bit_precision(w, t, axis=None)) for w, t in zip(true_w, targets, strict=True)],
         "true_bits_planned_per_trial": [

@@ -150,6 +150,7 @@ class TwinChip(Chip):
         for fault in self.faults:
             y_mW = fault.reading(y_mW, x)
         self.counters.readings += 1
+        self.counters.raw_readings += n_avg
         self.counters.lab_time_s += p.integration_time_s * n_avg
         return y_mW / p.channel_power_mW
 

@@ -54,7 +54,7 @@ def test_rings_the_plan_ruled_out_do_not_hold_the_rest_of_the_bank():
     for ring in ruled_out:
         target[ring] = 0.02
     res = program(chip, target, up.model, p0_mA2=up.init.p_mA2, plan=up.plan, target_bits=9)
-    assert res.status.name == "INFEASIBLE" and "ruled out" in res.message
+    assert res.outcome.name == "INFEASIBLE" and "ruled out" in res.message
     assert res.iterations <= 4  # stopped once the other rings reached 9 bits, not after `patience`
     assert res.bits < 6 and res.bits_healthy >= 9
     missed = {ring for ring in ruled_out if abs(res.weights[ring] - res.target[ring]) > 0.02}

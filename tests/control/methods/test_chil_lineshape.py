@@ -44,7 +44,7 @@ def test_fast_beats_paper_chil_iterations(paper_prepared):
     it = res.iterations_to(9.0)
     assert np.all(it >= 0)
     assert np.median(it) <= 5 < it_ref
-    assert res.method == METHOD and res.success and res.reached
+    assert res.method == METHOD and res.reached
 
 
 def test_fast_with_averaging_reaches_10_true_bits(paper_prepared):
@@ -88,7 +88,7 @@ def test_fast_switches_a_ring_too_close_to_its_laser_to_the_right_branch(method)
     res = program(chip, target, OneRingModel.paper(), method=method, p0_mA2=np.zeros((2, 2)), target_bits=9.0)
     resonance_red_of_laser = chip.bank.resonance_nm(res.p_mA2) > chip.bank.channel_nm
     assert resonance_red_of_laser[0, 0] and not resonance_red_of_laser.ravel()[1:].any()
-    assert res.success and abs(res.weights[0, 0] - 0.9) < 0.005
+    assert res.reached and abs(res.weights[0, 0] - 0.9) < 0.005
 
 
 @BOTH
@@ -100,7 +100,7 @@ def test_fast_converges_rings_pushed_past_their_lasers_at_zero_power(method):
     assert np.all(chip.bank.resonance_nm(np.zeros((2, 2)), 2.0) > chip.bank.channel_nm)
     target = np.array([[0.9, 0.5], [0.5, 0.5]])
     res = program(chip, target, OneRingModel.paper(), method=method, p0_mA2=np.zeros((2, 2)), target_bits=9.0)
-    assert res.success and res.bits >= 9.0
+    assert res.reached and res.bits >= 9.0
     assert np.all(res.p_mA2 > 0.5)  # every ring was driven up its right branch
 
 

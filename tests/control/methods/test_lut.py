@@ -3,7 +3,7 @@
 import numpy as np
 
 import catalogue
-from chil.control import Status, program
+from chil.control import StopReason, program
 from chil.control.methods.lut import build_lut
 from chil.experiments.pipeline import run_lut_trials
 from chil.experiments.targets import random_targets
@@ -15,7 +15,7 @@ def test_lut_uses_k_times_n_readings_and_ignores_crosstalk(paper_prepared):
     assert lut.counters.readings == 50 * 16
     targets = random_targets(np.random.default_rng(5), (10, 4, 4))
     res, _ = run_lut_trials(prep, targets, seed=5, lut=lut)
-    assert res.status is Status.ONE_SHOT and res.method == "lut"
+    assert res.stop_reason is StopReason.ONE_SHOT and res.method == "lut"
     assert res.bits < 4.0  # crosstalk-blind: far worse than ChiL at 16 rings
     quiet = catalogue.prepared("paper-2x1")
     res2, _ = run_lut_trials(quiet, random_targets(np.random.default_rng(6), (10, 2, 1)), seed=6)

@@ -56,7 +56,7 @@ def test_lut_crosstalk_measures_n_squared_and_programs_once(paper_prepared):
     targets = random_targets(np.random.default_rng(12), (4, 4, 4))
     chip = trial_chip(prep, 4, seed=3)
     res = program(chip, targets, prep.model, method="lut-crosstalk", calibration_data=cal)
-    assert res.status.name == "ONE_SHOT" and res.counters.readings == cols
+    assert res.stop_reason.name == "ONE_SHOT" and res.counters.readings == cols
     assert res.calibration.measurements == cal.counters.measurements
     with pytest.raises(ValueError, match="unbatched"):
         build_crosstalk_lut(chip, prep.model)

@@ -243,7 +243,7 @@ def track(
                 n_average=config.n_average,
             )
             n = int(c.result.iterations)
-            statuses.append(c.result.status.name)
+            statuses.append(c.result.stop_reason.name)
             t_cor += chip.counters.lab_time_s - tc
         steps.append(n)
         if probe is not None:

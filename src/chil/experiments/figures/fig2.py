@@ -128,7 +128,8 @@ def _program_block(cfg: Fig2Config, bank, model, targets, stream: int) -> tuple[
             "readings_per_trial": res.counters.readings,
             "calibration_measurements": (init.counters.measurements if method != "lut" else lut.counters.measurements),
             "lab_time_s_per_trial": res.counters.lab_time_s,
-            "status": res.status.name,
+            "outcome": res.outcome.name,
+            "stop_reason": res.stop_reason.name,
             "message": res.message,
         }
     meta["init_measurements"] = init.counters.measurements

@@ -33,7 +33,7 @@ def test_three_iterations_to_9_bits_on_the_paper_chip_fewer_than_today(paper_pre
     it = {m: np.median(r.iterations_to(9.0)) for m, (r, _) in runs.items()}
     fast, chip = runs["chil-fast"]
     assert np.all(fast.iterations_to(9.0) >= 0) and it["chil-fast"] <= 3 < it["chil-lineshape"] < it["chil"]
-    assert set(fast.trial_status) == {fast.status} and fast.status.name == "TARGET_REACHED"
+    assert set(fast.trial_stop_reason) == {fast.stop_reason} and fast.stop_reason.name == "TARGET_REACHED"
     assert true_bits(chip, fast) >= 9.0
     assert fast.counters.readings < runs["chil-lineshape"][0].counters.readings
 

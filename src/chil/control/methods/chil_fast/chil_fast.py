@@ -26,8 +26,8 @@ iterate tells:
   detuning is too small to land on the left branch whatever the branch was is the first step
   aimed further blue;
 * **averaged readings**: ``floor_average`` readings per measurement once the precision passes
-  ``average_from_bits`` (default: from the first step on; the reading noise of one step is the
-  error of the next).
+  ``average_from_bits`` (default 8 bit: below it one reading's noise is far under the error, so
+  averaging would only cost lab time; docs/cli.md's stop-rule table measures the choice).
 
 A NaN weight (unusable reading) carries no information: that ring keeps its P and is left out
 of the fit.
@@ -100,7 +100,7 @@ class ChilFast(Hyperparameters):
 
     eta: float = 1.0
     floor_average: int = 16
-    average_from_bits: float = 0.0
+    average_from_bits: float = 8.0
     first_margin_nm: float = 0.01
     flip_min_nm: float = 0.005
     coupling: str = "learned"
