@@ -15,7 +15,15 @@ def test_every_registered_method_programs_through_the_same_api(paper_prepared):
         res = program(chip, target, paper_prepared.model, method=name, p0_mA2=paper_prepared.init.p_mA2)
         assert isinstance(res, ProgramResult) and res.method == name and res.options["method"] == name
         assert np.all(np.isfinite(res.weights)) and res.counters.readings > 0
-        assert set(res.summary()) >= {"method", "outcome", "stop_reason", "reached", "bits", "iterations", "programming"}
+        assert set(res.summary()) >= {
+            "method",
+            "outcome",
+            "stop_reason",
+            "reached",
+            "bits",
+            "iterations",
+            "programming",
+        }
 
 
 def test_the_default_method_is_the_best_one(paper_prepared):

@@ -23,6 +23,8 @@ from chil.cli.common import (
     load_target,
     method_option,
     preparation_args,
+    stop_options,
+    stop_rule_options,
 )
 
 
@@ -79,19 +81,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
     default=None,
     help="one-ring model JSON (default: characterise one ring first)",
 )
-@click.option(
-    "--target-bits",
-    type=float,
-    default=None,
-    help="stop when the measured precision reaches this (bit); it is also the precision required for "
-    "exit code 0 (default: run to the noise floor, require 9 bits)",
-)
-@click.option(
-    "--max-iterations",
-    type=click.IntRange(0, 10_000),
-    default=None,
-    help="control updates at most (default: the method's)",
-)
+@stop_rule_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
 @click.option(
     "--record",
@@ -129,7 +119,10 @@ def program_cmd(
     method,
     model_path,
     target_bits,
+    patience,
     max_iterations,
+    max_lab_time_s,
+    n_average,
     as_json,
     record_dir,
     plan,
@@ -138,7 +131,7 @@ def program_cmd(
     """Program one target: one-ring model (unless given), initialisation from a cold chip, then the method."""
     from chil.session import prepare
 
-    options = {k: v for k, v in (("target_bits", target_bits), ("max_iterations", max_iterations)) if v is not None}
+    options = stop_options(target_bits, patience, max_iterations, max_lab_time_s, n_average)
     with (
         open_chip(
             bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
@@ -173,8 +166,7 @@ def program_cmd(
                 "method": method,
                 "model": model_path,
                 "plan": plan,
-                "target_bits": target_bits,
-                "max_iterations": max_iterations,
+                **options,
             },
         )
     if as_json:

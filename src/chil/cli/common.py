@@ -82,6 +82,74 @@ def build_params(preset: str, rows, cols, params):
     return get_preset(preset, **overrides)
 
 
+class FiniteRange(click.FloatRange):
+    """A float within [min, max] that is a finite number (click's FloatRange lets NaN through)."""
+
+    name = "finite float range"
+
+    def convert(self, value, param, ctx):
+        """The value as a float, or a usage error naming the option and the range (NaN and inf refused)."""
+        v = super().convert(value, param, ctx)
+        if not np.isfinite(v):
+            self.fail(f"{value!r} is not a finite number; {self._describe_range()}", param, ctx)
+        return v
+
+
+def stop_rule_options(f):
+    """``--target-bits``, ``--patience``, ``--max-iterations``, ``--max-lab-time`` and ``--average`` of a
+    programming command (docs/cli.md, "The stop rule")."""
+    options = [
+        click.option(
+            "--target-bits",
+            type=FiniteRange(0.0, 50.0, min_open=True),
+            default=None,
+            help="the precision required (bit; default 9): a run stops once it measures this plus a margin "
+            "(0.5 bit) and confirms it with a verification reading; without it the run goes on while it gains",
+        ),
+        click.option(
+            "--patience",
+            type=click.IntRange(1, 1000),
+            default=None,
+            help="iterations without a 2 % RMSE gain before the run stops (default: the method's)",
+        ),
+        click.option(
+            "--max-iterations",
+            type=click.IntRange(0, 10_000),
+            default=None,
+            help="control updates at most (default: the method's)",
+        ),
+        click.option(
+            "--max-lab-time",
+            "max_lab_time_s",
+            type=FiniteRange(0.0, 1e7, min_open=True),
+            default=None,
+            help="lab-time budget of the programming (s): the run stops before it would exceed it",
+        ),
+        click.option(
+            "--average",
+            "n_average",
+            type=click.IntRange(1, 100_000),
+            default=None,
+            help="readings averaged per measurement (default: the method chooses, more near its noise floor)",
+        ),
+    ]
+    for option in reversed(options):
+        f = option(f)
+    return f
+
+
+def stop_options(target_bits, patience, max_iterations, max_lab_time_s, n_average) -> dict:
+    """``program``'s keyword arguments for the stop-rule options that were given."""
+    given = {
+        "target_bits": target_bits,
+        "patience": patience,
+        "max_iterations": max_iterations,
+        "max_lab_time_s": max_lab_time_s,
+        "n_average": n_average,
+    }
+    return {k: v for k, v in given.items() if v is not None}
+
+
 def _is_hardware_error(e: BaseException) -> bool:
     """An instrument, VISA or connection error (the bench layer's, PyVISA's or pymeasure's)."""
     if isinstance(e, BrokenPipeError):  # the reader of our output went away, not an instrument

@@ -30,9 +30,9 @@ def _reason_text(res) -> str:
     if why.name == "NO_PROGRESS" and "patience" in opts:
         return f"{why.value} (no {100 * opts.get('min_improvement', 0.02):g} % RMSE gain in the last iterates)"
     if why.name == "TARGET_REACHED" and opts.get("target_bits") is not None:
-        at = opts["target_bits"] + opts.get("margin_bits", 0.0)
-        text = f"{why.value} ({at:g} bit at the last iterate"
-        return text + (")" if res.reached else ", but not at the verification reading and no iterations left)")
+        tb, margin = opts["target_bits"], opts.get("margin_bits", 0.0)
+        text = f"{why.value}: an iterate measured {tb + margin:g} bit ({tb:g} bit asked for, {margin:g} bit margin)"
+        return text if res.reached else text + "; the verification reading fell below it with no iterations left"
     if why.name == "MAX_ITERATIONS" and "max_iterations" in opts:
         return f"{why.value} ({opts['max_iterations']} iterations)"
     return why.value

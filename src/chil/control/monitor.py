@@ -306,18 +306,26 @@ class HealthMonitor:
     # ------------------------------------------------------------------ report
     def counted(self, s: MonitorState) -> np.ndarray:
         """Rings counted in the precision: healthy and not held at a limit."""
-        return (s.fault == health.HEALTHY) & (s.counts.pinned < self.config.pin_iterations)
+        return (self.final_faults(s) == health.HEALTHY) & (s.counts.pinned < self.config.pin_iterations)
+
+    def final_faults(self, s: MonitorState) -> np.ndarray:
+        """The fault codes once the run has ended: a ring whose every reading of a short run was unusable (NaN/inf,
+        or its laser channel dark) is flagged too, though the run ended before ``invalid_iterations`` of them."""
+        n, least = s.counts, max(2, min(self.config.invalid_iterations, s.k))
+        fault = np.where((s.fault == health.HEALTHY) & (n.dark >= least), health.DARK_CHANNEL, s.fault)
+        return np.where((fault == health.HEALTHY) & (n.invalid >= least), health.BAD_READINGS, fault)
 
     def flagged(self, s: MonitorState) -> dict:
-        """Ring index (…, row, col) -> reason, for every ring with a hardware fault code."""
+        """Ring index (…, row, col) -> reason, for every ring with a hardware fault code at the end of the run."""
         out = {}
-        for idx in np.argwhere(s.fault != health.HEALTHY):
+        fault = self.final_faults(s)
+        for idx in np.argwhere(fault != health.HEALTHY):
             i = tuple(int(v) for v in idx)
             r, n = s.ranges, s.counts
-            out[i] = health.FAULT_REASONS[int(s.fault[i])].format(
+            out[i] = health.FAULT_REASONS[int(fault[i])].format(
                 w_range=r.w_hi[i] - r.w_lo[i],
                 p_range=r.p_hi[i] - r.p_lo[i],
-                n=max(int(n.invalid[i]), int(n.dark[i]), self.config.invalid_iterations),
+                n=max(int(n.invalid[i]), int(n.dark[i])),
                 w=s.last.w[i] if s.last is not None else np.nan,
                 col=i[-1],
             )
