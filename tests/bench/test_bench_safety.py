@@ -148,9 +148,9 @@ def test_a_signal_during_close_waits_until_the_heaters_are_safe():
             chip.set_controls(np.array([[49.0], [25.0]]))
             zero = chip.heaters.zero
 
-            def zero_with_signal():
+            def zero_with_signal(**kwargs):
                 os.kill(os.getpid(), signal.SIGTERM)  # arrives while the ramp runs: deferred
-                return zero()
+                return zero(**kwargs)
 
             chip.heaters.zero = zero_with_signal
     np.testing.assert_allclose(vb.heater_currents_mA(), 0.0)

@@ -8,7 +8,7 @@ import pytest
 from benchfiles import local_chip, paper_bench_dict, small_bench_dict
 
 from chil.bench import BenchChip, KeysightN77xx, parse_bench, with_wavelengths
-from chil.bench.adapters import EmulatorAdapter
+from chil.bench.link.adapters import EmulatorAdapter
 from chil.bench.virtual import VirtualBench, virtual_twin
 from chil.chip import LimitError
 

@@ -80,18 +80,19 @@ def _messages(log, name):
 
 
 # ---------------------------------------------------------------------------------- safety (1-3)
-def test_defect1_heater_found_above_the_source_range_is_ramped_down():
-    """A Qontrol Q8iv channel (24 mA full scale) left at 30 mA on a 10 mA ring: every step down is allowed
-    from the read-back, so connect ramps it to zero and succeeds. (Needs the qontrol driver and the
-    ``[virtual] faults`` field, both new.)"""
+def test_defect1_heater_found_above_its_limit_is_ramped_down():
+    """A Qontrol Q8iv channel (24 mA full scale) left at 20 mA on a 10 mA ring: every step down is allowed
+    from the read-back, so connect ramps it to zero and succeeds - and since issue 21 the largest step counts
+    every change of the current (the compliance used to be set first: 20 mA -> 15.8 mA in one message).
+    (Needs the qontrol driver and the ``[virtual] faults`` field, both new.)"""
 
     def edit(d):
         d["instruments"]["heaters"] = {"driver": "qontrol-q8iv", "channels": 8, "address": "ASRL1::INSTR"}
         d["heaters"]["channels"] = [[0], [1]]
-        d["virtual"]["faults"] = ["heater-above-limit:heaters:0=30"]
+        d["virtual"]["faults"] = ["heater-above-limit:heaters:0=20"]
 
     chip, vb, log = _chip(edit)
-    assert vb.heater_currents_mA()[0, 0] > 24.0
+    assert vb.heater_currents_mA()[0, 0] == pytest.approx(20.0)
     with chip:
         np.testing.assert_allclose(vb.heater_currents_mA(), 0.0, atol=1e-9)
         assert any("above their limits" in e["event"] for e in chip.run_record()["events"])
@@ -252,7 +253,7 @@ def test_defect8_a_query_that_broke_the_emulator_keeps_the_connection():
 
     config, vb = _bench()
     with VirtualBenchServer(vb) as server:
-        port = int(server.addresses["heaters"].split("::")[2])
+        port = int(server.socket_addresses["heaters"].split("::")[2])
         with socket.create_connection(("127.0.0.1", port), timeout=5) as s:
             f = s.makefile("rwb")
             f.write(b":MEASure:CURRent? (@1)\n*IDN?\n")

@@ -106,28 +106,56 @@ def test_over_range_markers_and_the_range_limit():
 
 
 # ------------------------------------------------------------------------------------ 816x modules
-def test_816x_slot_channel_addressing():
-    pairs = [(":TRIG:CONF DEF", None)]
+def _pairs_block(values):
+    from pyvisa.util import to_ieee_block
+
+    return to_ieee_block(values, "H", False).decode("latin-1")
+
+
+def test_816x_master_slave_rules_and_one_read_per_mainframe():
+    """Issue 21 case 5: master-only settings (averaging time, range mode, input trigger, continuous triggering,
+    logging) go to channel 1 only - the 81635A's slave head refuses them (User's Guide Table 2; Programming
+    Guide "dual sensors") - and every head is read by one ``:READ1:POW:ALL?`` (slot, channel order from
+    ``:READ1:POW:ALL:CONF?``). The code before sent every setting and a ``:READ`` to ``:CHAN2``."""
+    pairs = [
+        (":READ1:POW:ALL:CONF?", _pairs_block([1, 1, 1, 2, 2, 1])),
+        (":TRIG:CONF DEF", None),
+        (":SENS1:CHAN1:FUNC:STAT LOGG,STOP", None),
+        (":TRIG1:CHAN1:INP IGN", None),
+        (":INIT1:CHAN1:CONT 0", None),
+        (":SENS1:CHAN1:POW:RANG:AUTO 0", None),
+    ]
     for m in (1, 2):
         pairs += [
-            (f":SENS1:CHAN{m}:FUNC:STAT LOGG,STOP", None),
-            (f":TRIG1:CHAN{m}:INP IGN", None),
-            (f":INIT1:CHAN{m}:CONT 0", None),
             (f":SENS1:CHAN{m}:POW:UNIT 1", None),
-            (f":SENS1:CHAN{m}:POW:RANG:AUTO 0", None),
             (f":SENS1:CHAN{m}:POW:RANG -10DBM", None),
             (f":SENS1:CHAN{m}:POW:WAV 1.550000E-06", None),
         ]
     pairs += [
         (":SENS1:CHAN1:POW:ATIM 1.000000E-03", None),
-        (":SENS1:CHAN2:POW:ATIM 1.000000E-03", None),
-        (":READ1:CHAN1:POW?", "+1.20000000E-05"),
-        (":READ1:CHAN2:POW?", "+3.40000000E-06"),
+        (":READ1:POW:ALL?", _block([1.2e-5, 3.4e-6, 7.0e-7])),
     ]
     with expected_protocol(Keysight816x, pairs, slots={1: "81635A", 2: "81634B"}) as d:
         assert list(d.sensors) == ["1.1", "1.2", "2.1"]
         d.configure_meter(["1.1", "1.2"], range_dBm=-10, wavelength_nm=1550.0, averaging_time_s=1e-3)
-        np.testing.assert_allclose(d.read_powers_W(["1.1", "1.2"]), [1.2e-5, 3.4e-6])
+        np.testing.assert_allclose(d.read_powers_W(["1.2", "1.1"]), [3.4e-6, 1.2e-5])
+        values = {"averaging_time_s": 1e-3, "auto_range": False, "trigger_input": "SME", "continuous": False}
+        for setting, value in values.items():
+            with pytest.raises(ValueError, match="slave head"):  # refused before anything is sent
+                setattr(d.sensor("1.2"), setting, value)
+
+
+def test_816x_slave_reads_with_fetch_and_a_missing_head_is_named():
+    with expected_protocol(
+        Keysight816x,
+        [(":READ1:CHAN1:POW?", "+1.0E-05"), (":FETC1:CHAN2:POW?", "+2.0E-06")],
+        slots={1: "81635A"},
+    ) as d:
+        assert d.sensor("1.1").power_W == pytest.approx(1e-5)
+        assert d.sensor("1.2").power_W == pytest.approx(2e-6)
+    with expected_protocol(Keysight816x, [(":READ1:POW:ALL:CONF?", _pairs_block([1, 1]))], slots={1: "81635A"}) as d:
+        with pytest.raises(InstrumentError, match="no power-meter head 1.2"):
+            d.configure_meter(["1.1"], range_dBm=-10, wavelength_nm=1550.0, averaging_time_s=1e-3)
     with pytest.raises(ValueError, match="unknown power-meter module"):
         with expected_protocol(Keysight816x, [], slots={1: "81600B"}):
             pass

@@ -11,7 +11,7 @@ from pymeasure.test import expected_protocol
 from chil.bench import InstrumentError, Keithley2400Heater, Keithley2600B, KeysightB2900, QontrolQ8
 from chil.chip import LimitError
 
-K2400_INIT = [(":FORMAT:ELEMENTS VOLTAGE, CURRENT, RESISTANCE, TIME, STATUS", None)]
+K2400_PREPARE = [(":SOUR:CLE:AUTO OFF", None), (":FORM:ELEM VOLT,CURR,RES,TIME,STAT", None)]
 
 
 # ------------------------------------------------------------------------------------ Keysight B2900
@@ -19,6 +19,8 @@ def test_b2900_commands():
     with expected_protocol(
         KeysightB2900,
         [
+            (":OUTP1:ON:AUTO 0", None),
+            (":OUTP2:ON:AUTO 0", None),
             (":SOUR1:FUNC:MODE CURR", None),
             (":SOUR1:FUNC:MODE?", "CURR"),
             (":SOUR2:CURR 5.000000E-03", None),
@@ -33,6 +35,7 @@ def test_b2900_commands():
         ],
         model="B2902A",
     ) as d:
+        d.prepare()  # the automatic output-on off before any measurement (B2900 SCPI reference, OUTPut)
         d.channel(1).source_mode = "current"
         assert d.channel(1).source_mode == "current"
         d.channel(2).current_mA = 5.0
@@ -84,7 +87,7 @@ def test_b2900_models_and_bad_channel():
 
 
 def test_check_errors_drains_the_queue():
-    from chil.bench.drivers.heater import raise_errors
+    from chil.bench.drivers.source import raise_errors
 
     with expected_protocol(
         KeysightB2900,
@@ -205,18 +208,21 @@ def test_k2600_errorqueue_and_limits():
             pass
 
 
-# ------------------------------------------------------------------------------------ Keithley 2400 (pymeasure)
-def test_k2400_routes_pymeasure_source_current_through_the_limit():
+# ------------------------------------------------------------------------------------ Keithley 2400
+def test_k2400_routes_source_current_through_the_limit_and_reads_with_read():
+    """Nothing is sent at construction; ``:READ?`` (never ``:MEASure?``, which switches the output on) after
+    ``:SOUR:CLE:AUTO OFF``."""
     with expected_protocol(
         Keithley2400Heater,
-        K2400_INIT
+        K2400_PREPARE
         + [
             (":SOUR:CURR 2.000000E-03", None),
             (":SOUR:CURR?", "+2.000000E-03"),
-            (":MEAS:CURR?", "+7.6E-01,+2.0E-03,+3.8E+02,+1.0E+00,+0.0E+00"),
+            (":READ?", "+7.6E-01,+2.0E-03,+3.8E+02,+1.0E+00,+0.0E+00"),
             (":SENS:VOLT:PROT:TRIP?", "0"),
         ],
     ) as d:
+        d.prepare()
         d.output.limit.limit_mA = 10.0
         d.source_current = 2e-3  # pymeasure's own property, in A
         assert d.source_current == pytest.approx(2e-3)

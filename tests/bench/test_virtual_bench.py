@@ -14,6 +14,7 @@ import pytest
 from benchfiles import EXAMPLE_FILES, EXAMPLES, small_bench_dict
 
 from chil.bench import BenchChip, load_bench, parse_bench
+from chil.bench.errors import LinkError
 from chil.bench.server import VirtualBenchServer
 from chil.bench.virtual import VirtualBench, virtual_twin
 from chil.control import build_model, initialise, program
@@ -33,7 +34,11 @@ def test_default_method_reaches_9_bits_over_pyvisa(path, tmp_path):
     )
     vb = VirtualBench(config, virtual_twin(config))
     with VirtualBenchServer(vb) as server:
-        assert all(a.startswith("TCPIP::127.0.0.1::") and a.endswith("::SOCKET") for a in server.addresses.values())
+        for name, address in server.addresses.items():  # each instrument as its bench file names it: INSTR or SOCKET
+            kind = "::SOCKET" if config.instruments[name].address.upper().endswith("::SOCKET") else "::INSTR"
+            if config.instruments[name].address.upper().startswith("ASRL"):
+                kind = "::SOCKET"  # a serial port is served as a raw socket
+            assert address.startswith("TCPIP::127.0.0.1::") and address.endswith(kind), address
         with BenchChip(config.with_addresses(server.addresses)) as chip:
             model = build_model(chip)
             init = initialise(chip, model)
@@ -61,7 +66,7 @@ def test_server_answers_in_range_and_reports_what_is_not():
     vb = VirtualBench(config, virtual_twin(config))
     rm = pyvisa.ResourceManager("@py")
     with VirtualBenchServer(vb) as server:
-        res = rm.open_resource(server.addresses["heaters"], read_termination="\n", write_termination="\n")
+        res = rm.open_resource(server.socket_addresses["heaters"], read_termination="\n", write_termination="\n")
         try:
             res.write(":SOUR1:CURR 4")  # beyond the B2902A's 3.03 A
             assert res.query(":SYST:ERR?").startswith("-222")
@@ -87,14 +92,15 @@ def test_a_dropped_meter_connection_leaves_the_heaters_at_zero(tmp_path):
                 chip.set_controls(np.array([[49.0], [25.0]]))
                 for _ in range(100):
                     chip.measure(np.array([1.0]))
-        assert type(e.value).__module__.startswith(("pyvisa", "chil")) or isinstance(e.value, OSError)
+        assert isinstance(e.value, LinkError) and e.value.instrument == "meter", repr(e.value)
+        assert "meter" in str(e.value) and cfg.instruments["meter"].address in str(e.value)
     np.testing.assert_allclose(vb.heater_currents_mA(), 0.0)
 
 
 def test_server_binds_loopback_only_and_shuts_down():
     config = parse_bench(small_bench_dict(), source="t.toml")
     server = VirtualBenchServer(VirtualBench(config, virtual_twin(config))).start()
-    port = _tcp(server.addresses["meter"])
+    port = _tcp(server.socket_addresses["meter"])
     server.stop()
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
@@ -120,8 +126,8 @@ def test_real_instrument_answers_idn_and_has_no_errors():
     class Any(SCPIMixin, Instrument):
         pass
 
-    from chil.bench.adapters import open_visa_adapter
-    from chil.bench.drivers.heater import raise_errors
+    from chil.bench.drivers.source import raise_errors
+    from chil.bench.link.adapters import open_visa_adapter
 
     d = Any(open_visa_adapter(os.environ["CHIL_DEVICE_ADDRESS"], visa_library=""), "device")
     try:

@@ -17,9 +17,13 @@ Controllers program a real chip exactly as they program the twin. What the bench
   tuning_range_nm``) before anything is tuned, each laser tuned and settled, VOAs recalibrated;
 * safety: a context manager owns connect/close (nothing in ``__init__`` talks to hardware,
   nothing relies on ``__del__``). On any exception, Ctrl-C, SIGTERM or SIGHUP inside the
-  ``with`` block the heaters go to the configured safe state (``zero``: read back, ramp down
-  from there, confirm; ``hold``: leave them), then close applies ``on_close`` (and
-  ``[safety] outputs_off`` / ``lasers_off``) and writes the run record atomically.
+  ``with`` block every link is marked out of step (its next message resynchronises, so no late
+  reply of an interrupted query is ever parsed), the heaters go to the configured safe state
+  source by source (``zero``: read back, ramp down from there, confirm; a source that fails is
+  skipped and named, every other one still reaches zero; ``hold``: leave them), then close applies
+  ``on_close``, shuts the VOAs, switches the heater outputs and the lasers off (the defaults unless
+  the bench file says ``hold``) and writes the run record atomically to a file no earlier run wrote
+  (``bench-run.json``, else ``bench-run-2.json``, …).
 
 Instruments: opened from the bench file's addresses with PyVISA, given already open
 (``instruments={name: pymeasure instrument}``: a lab's own objects; chil builds its driver on
@@ -29,22 +33,23 @@ Lab time (``counters.lab_time_s``) is the wall-clock time spent inside interface
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
 
-from chil.bench.adapters import EmulatorAdapter, message_stats, open_visa_adapter
-from chil.bench.closing import close_actions, run_record
+from chil.bench.closing import bench_message_stats, close_bench, free_record_path, run_record
 from chil.bench.config import BenchConfig
 from chil.bench.detectors import Detectors
-from chil.bench.errors import BenchInterrupted
+from chil.bench.errors import BenchInterrupted, LinkError
 from chil.bench.heaters import HeaterBank
 from chil.bench.inputs import Inputs
+from chil.bench.link.adapters import EmulatorAdapter
+from chil.bench.link.visa import describe_open_failure, open_visa_adapter
 from chil.bench.parse import load_bench
 from chil.bench.signals import RECORD_SCHEMA, TerminationSignals, now_utc
 from chil.bench.sweep import check_grid, laser_sweep, stepped_sweep
 from chil.chip import Chip, ChipLimits, Counters, check_controls, check_wavelengths
-from chil.files import atomic_write_json
 
 __all__ = ["BenchChip", "RECORD_SCHEMA"]
 
@@ -97,6 +102,8 @@ class BenchChip(Chip):
         self._sweep_cache: tuple | None = None
         self._refused = 0
         self._started: str | None = None
+        self.unreachable: set[str] = set()
+        self.record_written: str | None = None
         ref_mW = 10 ** (config.reference_power_dBm / 10)
         self._full_row_mW = ref_mW * 10 ** (-config.insertion_loss_dB / 10)  # (rows,)
         self.heaters: HeaterBank | None = None
@@ -126,24 +133,43 @@ class BenchChip(Chip):
         return chip
 
     # ------------------------------------------------------------------------------ connection
+    def _where(self, name: str) -> str:
+        return f"[instruments.{name}] in {self.config.source}"
+
+    def _open(self, name, spec):
+        if self._open_adapter is not None:
+            return self._open_adapter(spec)
+        try:
+            return open_visa_adapter(
+                spec.address, timeout_s=spec.timeout_s, serial=getattr(spec.info.cls, "serial_settings", None)
+            )
+        except Exception as e:  # every way an open fails, named: instrument, address, bench-file table
+            raise LinkError(
+                f"{name} ({spec.address}; {self._where(name)}): cannot open the connection: "
+                + describe_open_failure(e, spec.address, spec.timeout_s),
+                instrument=name,
+                address=spec.address,
+                field=self._where(name),
+            ) from e
+
     def _build(self, name, spec):
         if name in self._given:
             inst = self._given[name]
-            return inst if isinstance(inst, spec.info.cls) else spec.build(inst.adapter)
-        if self._open_adapter is not None:
-            adapter = self._open_adapter(spec)
+            inst = inst if isinstance(inst, spec.info.cls) else spec.build(inst.adapter)
         else:
-            adapter = open_visa_adapter(
-                spec.address, timeout_s=spec.timeout_s, serial=getattr(spec.info.cls, "serial_settings", None)
-            )
-        self._owned.append(adapter)
-        return spec.build(adapter)
+            adapter = self._open(name, spec)
+            self._owned.append(adapter)
+            inst = spec.build(adapter)
+        inst.link_address, inst.link_field = spec.address, self._where(name)
+        return inst
 
     def connect(self) -> BenchChip:
-        """Open and configure every instrument; arm the heaters (ramping down any found above its limit)."""
+        """Open and configure every instrument; arm the heaters (measured, made safe without a step)."""
         if self._connected:
             return self
         self._started = now_utc()
+        if self.record_path:
+            self.record_path = str(free_record_path(self.record_path))
         try:
             for name, spec in self.config.instruments.items():
                 self.instruments[name] = self._build(name, spec)
@@ -155,12 +181,15 @@ class BenchChip(Chip):
             heaters = self.heaters = HeaterBank(self.config, self.instruments, sleep=self.sleep, events=self.events)
             inputs = self.inputs = Inputs(self.config, self.instruments, events=self.events)
             detectors = self.detectors = Detectors(self.config, self.instruments)
+            heaters.prepare()
             heaters.arm()
             detectors.configure()
             inputs.configure()
         except BaseException as e:
             self._connected = True
+            self._mark_out_of_step()
             self.close(status="connect failed", error=f"{type(e).__name__}: {e}")
+            self._note_record(e)
             raise
         return self
 
@@ -181,12 +210,31 @@ class BenchChip(Chip):
             raise RuntimeError("the bench is not connected: use `with BenchChip.from_file(...) as chip:`")
         return self.heaters, self.inputs, self.detectors
 
-    def _timed(self, t0: float) -> None:
-        self.counters.lab_time_s += time.perf_counter() - t0
-
     def _changed(self) -> None:
         self._version += 1
         self._sweep_cache = None
+
+    def _mark_out_of_step(self) -> None:
+        """An exchange may have been cut short: every link resynchronises before its next message."""
+        for inst in self.instruments.values():
+            mark = getattr(inst, "mark_out_of_step", None)
+            if mark is not None:
+                mark()
+
+    @contextlib.contextmanager
+    def _io(self, *, changes: bool = False):
+        """Lab time of the block; an exception leaves every link to resynchronise; ``changes``: the bench state
+        changed (cached sweeps are stale)."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        except BaseException:
+            self._mark_out_of_step()
+            raise
+        finally:
+            if changes:
+                self._changed()
+            self.counters.lab_time_s += time.perf_counter() - t0
 
     # ------------------------------------------------------------------------------ Chip interface
     def set_controls(self, p_mA2) -> None:
@@ -196,16 +244,12 @@ class BenchChip(Chip):
             self._refused += 1
             raise
         heaters, _, _ = self._require()
-        t0 = time.perf_counter()
-        try:
+        with self._io(changes=True):
             heaters.ramp(np.sqrt(p))
             if self.config.settle_time_s > 0:
                 self.sleep(self.config.settle_time_s)
             heaters.check()
             heaters.check_errors()
-        finally:
-            self._changed()
-            self._timed(t0)
         self.counters.control_updates += 1
 
     def controls(self) -> np.ndarray:
@@ -233,13 +277,10 @@ class BenchChip(Chip):
         if n_avg < 1:
             raise ValueError(f"n_average must be >= 1, got {n_average}")
         _, inputs, detectors = self._require()
-        t0 = time.perf_counter()
-        try:
+        with self._io():
             inputs.set_x(x)
             detectors.set_averaging(self.config.averaging_time_s * n_avg)
             p_W = detectors.read_W(state=(self._version, tuple(x.tolist()), n_avg))
-        finally:
-            self._timed(t0)
         self.counters.readings += 1
         return p_W * 1e3 / self._full_row_mW
 
@@ -260,12 +301,9 @@ class BenchChip(Chip):
         self._require()
         key = (self._version, float(wl[0]), float(wl[-1]), len(wl))
         if self._sweep_cache is None or self._sweep_cache[0] != key:
-            t0 = time.perf_counter()
-            try:
+            with self._io():
                 sweep = laser_sweep if self.config.spectrum_method == "laser-sweep" else stepped_sweep
                 p_W = sweep(self, wl)
-            finally:
-                self._timed(t0)
             self._sweep_cache = (key, p_W * 1e3 / self._full_row_mW[:, None])
             self.counters.spectra += 1
         return self._sweep_cache[1]
@@ -273,13 +311,11 @@ class BenchChip(Chip):
     def set_channel_wavelengths(self, wavelengths_nm) -> None:
         wl = check_wavelengths(wavelengths_nm, cols=self.cols, tuning=self.laser_tuning)
         _, inputs, _ = self._require()
-        t0 = time.perf_counter()
         try:
-            inputs.tune(wl)
+            with self._io(changes=True):
+                inputs.tune(wl)
         finally:
             self.channel_wavelengths_nm = inputs.wavelengths_nm.copy()
-            self._changed()
-            self._timed(t0)
         self.events.append({"event": "lasers tuned", "time": now_utc(), "wavelengths_nm": wl.tolist()})
 
     def wait(self, seconds: float) -> None:
@@ -291,44 +327,23 @@ class BenchChip(Chip):
 
     # ------------------------------------------------------------------------------ safety
     def safe_state(self) -> None:
-        """Configured safe state: 'zero' reads back, ramps every heater to 0 mA and confirms; 'hold' leaves them."""
+        """Configured safe state: 'zero' reads back, ramps every heater to 0 mA and confirms, source by source
+        (a source that fails is named; the others still reach zero); 'hold' leaves them."""
         heaters, _, _ = self._require()
         if self.config.on_error == "zero":
-            t0 = time.perf_counter()
-            try:
-                heaters.zero()
-            finally:
-                self._changed()
-                self._timed(t0)
+            with self._io(changes=True):
+                try:
+                    heaters.zero(skip=self.unreachable)
+                except Exception as e:
+                    for name, err in getattr(e, "failed", {}).items():
+                        if isinstance(err, LinkError):
+                            self.unreachable.add(name)
+                    raise
         self.events.append({"event": f"safe state ({self.config.on_error})", "time": now_utc()})
-
-    def _discard_late_replies(self) -> None:
-        """An interrupted or timed-out query may leave its reply in a heater source's input buffer: drop it
-        (pymeasure ``flush_read_buffer``) so that the safe state reads its own replies."""
-        for name in self.config.heater_sources:
-            inst = self.instruments.get(name)
-            if inst is None:
-                continue
-            try:
-                inst.adapter.flush_read_buffer()
-            except Exception as e:  # an adapter that cannot flush: the safe state still reads back
-                self.events.append({"event": f"flushing {name} failed", "error": repr(e)})
 
     def message_stats(self) -> dict:
         """Messages per instrument: writes and queries (round-trips), with totals (instruments chil opened)."""
-        out = {}
-        for name, d in self.instruments.items():
-            s = message_stats(d)
-            if s is not None:
-                out[name] = {"writes": s.writes, "queries": s.queries}
-        out["total"] = {
-            "writes": sum(v["writes"] for v in out.values()),
-            "queries": sum(v["queries"] for v in out.values()),
-        }
-        return out
-
-    def _close_actions(self, status: str) -> str:
-        return close_actions(self, status)
+        return bench_message_stats(self.instruments)
 
     def close(self, *, status: str = "ok", error: str | None = None) -> None:
         """Apply the close actions, release the instruments chil opened, write the run record."""
@@ -336,27 +351,19 @@ class BenchChip(Chip):
             return
         self._signals.deferred = True
         try:
-            status = self._close_actions(status)
+            close_bench(self, status, error)
         finally:
-            stats = self.message_stats()
-            for adapter in self._owned:
-                try:
-                    adapter.close()
-                except Exception as e:
-                    self.events.append({"event": "closing an adapter failed", "error": repr(e)})
-            self._owned = []
             self._connected = False
             self._signals.restore()
             self._signals.deferred = False
-            self._write_record(status, error, stats)
 
     def run_record(self, status: str = "running", error: str | None = None, stats: dict | None = None) -> dict:
         """The bench's run record (schema ``RECORD_SCHEMA``): what ran, counters, messages, events, final currents."""
         return run_record(self, status, error, stats)
 
-    def _write_record(self, status, error, stats):
-        if self.record_path:
-            atomic_write_json(self.record_path, self.run_record(status, error, stats))
+    def _note_record(self, exc: BaseException) -> None:
+        if self.record_written and hasattr(exc, "add_note"):
+            exc.add_note(f"run record: {self.record_written}")
 
     def __enter__(self):
         self._signals.install()
@@ -378,11 +385,12 @@ class BenchChip(Chip):
             status = "interrupted" if issubclass(exc_type, KeyboardInterrupt) else "error"
         try:
             if self._connected:
-                self._discard_late_replies()
+                self._mark_out_of_step()
                 self.safe_state()
         except BaseException as e:  # never mask the original exception
             self.events.append({"event": "safe state failed", "error": repr(e)})
             status += "; safe state failed"
         finally:
             self.close(status=status, error=f"{exc_type.__name__}: {exc}")
+            self._note_record(exc)
         return False

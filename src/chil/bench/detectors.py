@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from chil.bench.adapters import ensure_timeout
-from chil.bench.drivers.heater import raise_errors
 from chil.bench.drivers.meter import check_power
+from chil.bench.drivers.source import raise_errors
 from chil.bench.errors import InstrumentError
+from chil.bench.link.adapters import ensure_timeout
 
 __all__ = ["Detectors"]
 

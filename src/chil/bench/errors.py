@@ -2,6 +2,9 @@
 
 * :class:`InstrumentError` - an instrument reported an error (its error queue, a refused
   command, an unusable reply);
+* :class:`LinkError` - the link to an instrument failed: refused, closed, no reply within the
+  bench file's ``timeout_s``, a serial port that does not exist; names the instrument, its
+  address and the bench-file table to check;
 * :class:`HeaterFault` - a heater's measured current differs from its setpoint or its source
   is in compliance (open or shorted heater, loose wire); names the ring;
 * :class:`OverRangeError` - a power reading is an over-range marker or above the fixed range;
@@ -14,11 +17,19 @@ anything is written.
 
 from __future__ import annotations
 
-__all__ = ["InstrumentError", "HeaterFault", "OverRangeError", "BenchInterrupted"]
+__all__ = ["InstrumentError", "LinkError", "HeaterFault", "OverRangeError", "BenchInterrupted"]
 
 
 class InstrumentError(RuntimeError):
     """An instrument reported an error (error queue, refused command) or replied something unusable."""
+
+
+class LinkError(InstrumentError):
+    """The link to ``instrument`` (at ``address``) failed; ``field`` is the bench-file table to check."""
+
+    def __init__(self, message: str, *, instrument: str, address: str | None = None, field: str | None = None):
+        super().__init__(message)
+        self.instrument, self.address, self.field = instrument, address, field
 
 
 class HeaterFault(InstrumentError):

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from chil.bench.drivers.heater import raise_errors
+from chil.bench.drivers.source import raise_errors
 
 __all__ = ["Inputs"]
 
@@ -101,11 +101,15 @@ class Inputs:
         """Laser j back at its channel wavelength after a sweep, settled."""
         self.laser(j).set_wavelength_settled(float(self.wavelengths_nm[j]))
 
-    def shut_all(self) -> None:
-        for j in range(self.config.cols):
-            self.voa(j).shutter_open = False
-            self._state[j] = (False, self._state.get(j, (False, None))[1])
+    def shut_all(self, *, voa: str | None = None) -> None:
+        """Every VOA channel of an input shut (of the VOA ``voa`` when given)."""
+        for j, inp in enumerate(self.config.inputs):
+            if voa is None or inp.voa == voa:
+                self.voa(j).shutter_open = False
+                self._state[j] = (False, self._state.get(j, (False, None))[1])
 
-    def lasers_off(self) -> None:
-        for j in range(self.config.cols):
-            self.laser(j).output_enabled = False
+    def lasers_off(self, *, laser: str | None = None) -> None:
+        """Every input's laser off (only ``laser`` when given)."""
+        for j, inp in enumerate(self.config.inputs):
+            if laser is None or inp.laser == laser:
+                self.laser(j).output_enabled = False

@@ -14,14 +14,14 @@ import numpy as np
 from chil.bench.config import BenchConfig, ChannelRef, InputSpec, InstrumentSpec
 from chil.bench.drivers import DRIVERS
 from chil.bench.drivers.meter import RANGES_DBM
+from chil.bench.faults import FAULT_KINDS, check_fault
 from chil.bench.fields import Where
+from chil.bench.link.visa import check_address
 
-__all__ = ["parse", "load_bench", "parse_bench", "FAULT_KINDS"]
+__all__ = ["parse", "load_bench", "parse_bench", "check_fault", "FAULT_KINDS"]
 
 _TABLES = {"name", "instruments", "heaters", "detector", "inputs", "spectrum", "safety", "virtual"}
 _INSTRUMENT_FIELDS = {"driver", "address", "timeout_s"}
-#: fault modes of the virtual bench (``[virtual] faults``); see chil.bench.virtual.
-FAULT_KINDS = ("heater-above-limit", "open-heater", "stale-reading", "drop-connection", "swap", "laser-locked")
 
 
 def _option(w: Where, t: dict, key: str, spec: tuple, where: str):
@@ -70,6 +70,10 @@ def _instruments(w: Where, data: dict) -> dict:
         info = DRIVERS[driver]
         w.no_unknown(t, _INSTRUMENT_FIELDS | set(info.options), where)
         address = w.string(t, "address", where)
+        try:
+            check_address(address)
+        except ValueError as e:
+            raise w.error(f"{where} address", str(e)) from None
         options = {k: _option(w, t, k, spec, where) for k, spec in info.options.items()}
         timeout = float(w.number(t, "timeout_s", where, low=0.01, high=600.0, default=5.0))
         out[name] = InstrumentSpec(name, driver, address, options, timeout)
@@ -143,12 +147,13 @@ def _heaters(w: Where, data: dict, instruments: dict) -> dict:
     shape = (len(refs), len(refs[0]))
     limits = {n: instruments[n].info.source_limits(instruments[n].options) for n in sources}
     range_mA = np.array([[limits[r.instrument][0] for r in row] for row in refs])
-    i_max = w.per(h.get("i_max_mA"), shape, "[heaters] i_max_mA", low=0.0, high=float(range_mA.max()))
+    i_max = w.per(h.get("i_max_mA"), shape, "[heaters] i_max_mA", low=0.0, high=np.inf)
     if np.any(i_max > range_mA):
         k = tuple(int(v) for v in np.argwhere(i_max > range_mA)[0])
         raise w.error(
             "[heaters] i_max_mA",
-            f"ring {k}: {i_max[k]} mA exceeds the range of {refs[k[0]][k[1]]} ({range_mA[k]:g} mA)",
+            f"ring {k}: {i_max[k]} mA exceeds the range of {refs[k[0]][k[1]]} "
+            f"({instruments[refs[k[0]][k[1]].instrument].driver}: {range_mA[k]:g} mA)",
         )
     r_ohm = w.per(h.get("resistance_ohm"), shape, "[heaters] resistance_ohm", low=1e-3, high=1e7)
     v_max = min(limits[n][1] for n in sources)
@@ -285,7 +290,7 @@ def _safety(w: Where, data: dict) -> dict:
     if record is not None and not isinstance(record, str):
         raise w.error("[safety] record", f"must be a file path string, got {record!r}")
     on_close = w.string(sf, "on_close", "[safety]", choices=("zero", "hold"), default="zero")
-    outputs_off = w.boolean(sf, "outputs_off", "[safety]", default=False)
+    outputs_off = w.boolean(sf, "outputs_off", "[safety]", default=on_close == "zero")
     if outputs_off and on_close != "zero":
         raise w.error(
             "[safety] outputs_off",
@@ -295,12 +300,12 @@ def _safety(w: Where, data: dict) -> dict:
         on_error=w.string(sf, "on_error", "[safety]", choices=("zero", "hold"), default="zero"),
         on_close=on_close,
         outputs_off=outputs_off,
-        lasers_off=w.boolean(sf, "lasers_off", "[safety]", default=False),
+        lasers_off=w.boolean(sf, "lasers_off", "[safety]", default=on_close == "zero"),
         record=record,
     )
 
 
-def _virtual(w: Where, data: dict) -> dict:
+def _virtual(w: Where, data: dict, instruments: dict) -> dict:
     v = w.table(data, "virtual", {"preset", "seed", "params", "current_limit_mA", "faults"}, required=False)
     if "preset" in v:
         w.string(v, "preset", "[virtual]")
@@ -311,8 +316,10 @@ def _virtual(w: Where, data: dict) -> dict:
     if not (isinstance(v.get("params", []), list) and all(isinstance(p, str) for p in v.get("params", []))):
         raise w.error("[virtual] params", 'must be a list of "NAME=VALUE" strings, e.g. ["crosstalk_scale=1.5"]')
     for f in w.strings(v, "faults", "[virtual]"):
-        if f.split(":", 1)[0] not in FAULT_KINDS:
-            raise w.error("[virtual] faults", f"unknown fault {f!r}; kinds: {', '.join(FAULT_KINDS)}")
+        try:
+            check_fault(f, instruments)
+        except ValueError as e:
+            raise w.error("[virtual] faults", str(e)) from None
     return dict(v)
 
 
@@ -331,7 +338,7 @@ def parse(data: dict, *, source: str = "<bench>") -> BenchConfig:
         name=str(data.get("name", Path(source).stem)),
         instruments=instruments,
         inputs=inputs,
-        virtual=_virtual(w, data),
+        virtual=_virtual(w, data, instruments),
         **heaters,
         **detector,
         **spectrum,

@@ -25,8 +25,8 @@ import time
 
 import numpy as np
 
-from chil.bench.adapters import ensure_timeout
 from chil.bench.errors import InstrumentError
+from chil.bench.link.adapters import ensure_timeout
 
 __all__ = ["sweep_speed", "laser_sweep", "stepped_sweep"]
 

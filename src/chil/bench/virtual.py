@@ -8,17 +8,22 @@ Physics comes only from the twin's chip interface (``set_controls``, ``measure``
 
 The bench watches what chil does: every change of a heater current is checked against its
 ring's limit from the bench file (``violations``: a current that rises above the limit, or the
-heaters together rising above the chip's power budget) and the largest step a setpoint write made is
-kept (``max_step_mA``);
-``max_current_mA`` and ``max_total_power_mW`` record the largest values ever applied.
+heaters together rising above the chip's power budget) and the largest step of the current that
+flows in any heater is kept (``max_step_mA``: every change counts - a setpoint, a compliance, a mode,
+an output switched); ``max_current_mA`` and ``max_total_power_mW`` record the largest values ever
+applied.
 
 Fault modes (``[virtual] faults``, or ``VirtualBench(..., faults=[...])``), for tests and
 rehearsals:
 
-* ``heater-above-limit:<source>:<channel>=<mA>`` - the channel is on at that current at power-up;
+* ``heater-above-limit:<source>:<channel>=<mA>`` - the channel is on at that current at power-up
+  (current mode, compliance at the source's maximum);
+* ``voltage-mode:<source>:<channel>=<V>`` - the channel is on in voltage mode at that voltage;
 * ``open-heater:<source>:<channel>`` - its heater is open (no current; compliance trips);
 * ``stale-reading:<meter>`` - the meter's readings are never refreshed;
 * ``drop-connection:<instrument>[:<n>]`` - the server drops the link after n messages (default 50);
+* ``hang:<instrument>[:<n>]`` - after n messages (default 50) the instrument stops answering and keeps the
+  link open;
 * ``swap:<instrument>:<a>,<instrument>:<b>`` - channels a and b are physically swapped (miswiring);
 * ``laser-locked:<laser>`` - the laser starts locked.
 
@@ -34,6 +39,7 @@ import numpy as np
 
 from chil.bench.config import BenchConfig, ChannelRef
 from chil.bench.emulators import EMULATORS
+from chil.bench.faults import check_fault
 
 __all__ = ["VirtualBench", "virtual_twin"]
 
@@ -81,6 +87,8 @@ class VirtualBench:
             )
         self.config, self.twin = config, twin
         self.faults = list(config.virtual.get("faults", [])) if faults is None else list(faults)
+        for f in self.faults:
+            check_fault(f, config.instruments)
         self.lock = threading.RLock()
         self.violations: list[str] = []
         self.max_current_mA = self.max_total_power_mW = self.max_step_mA = 0.0
@@ -112,11 +120,12 @@ class VirtualBench:
         self.ring_of = {swap.get(r, r): (i, j) for i, row in enumerate(c.heater_refs) for j, r in enumerate(row)}
         self.row_of = {swap.get(r, r): i for i, r in enumerate(c.row_refs)}
         self.open_heaters = {_ref(f.split(":", 1)[1]) for f in self.faults if f.startswith("open-heater:")}
-        self.drops = {}
+        self.drops: dict[str, int] = {}
+        self.hangs: dict[str, int] = {}
         for f in self.faults:
-            if f.startswith("drop-connection:"):
+            if f.startswith(("drop-connection:", "hang:")):
                 parts = f.split(":")
-                self.drops[parts[1]] = int(parts[2]) if len(parts) > 2 else 50
+                (self.drops if f.startswith("drop") else self.hangs)[parts[1]] = int(parts[2]) if len(parts) > 2 else 50
 
     def _apply_faults(self) -> None:
         for f in self.faults:
@@ -124,7 +133,13 @@ class VirtualBench:
             if kind == "heater-above-limit":
                 target, _, mA = arg.partition("=")
                 o = self._output(_ref(target))
+                if float(mA) * 1e-3 > o.range_A * (1 + 1e-9):
+                    raise ValueError(f"fault {f!r}: {target} cannot carry {mA} mA (range {o.range_A * 1e3:g} mA)")
                 o.mode, o.on, o.comp_V, o.set_A = "CURR", True, o.max_V, float(mA) * 1e-3
+            elif kind == "voltage-mode":
+                target, _, volts = arg.partition("=")
+                o = self._output(_ref(target))
+                o.mode, o.on, o.set_V, o.comp_A = "VOLT", True, float(volts), o.range_A
             elif kind == "stale-reading":
                 self.instruments[arg].stale = True
             elif kind == "laser-locked":
@@ -156,7 +171,7 @@ class VirtualBench:
             return self.instruments[name].handle(message)
 
     def responder(self, name: str) -> _Responder:
-        """Object with ``handle(message)`` for :class:`chil.bench.adapters.EmulatorAdapter`."""
+        """Object with ``handle(message)`` for :class:`chil.bench.link.adapters.EmulatorAdapter`."""
         if name not in self.instruments:
             raise ValueError(f"no instrument {name!r} on this bench")
         return _Responder(self, name)
@@ -173,8 +188,8 @@ class VirtualBench:
         return i
 
     def output_changed(self, output, old_A: float, old_on: bool, *, setpoint: bool = False) -> None:
-        """A source output changed: check its ring's limit (and, for a new setpoint, the step size), then the
-        bank's totals."""
+        """A source output changed: check its ring's limit and the step of the current that flows (whatever
+        changed: setpoint, compliance, mode or output), then the bank's totals."""
         if not getattr(self, "_ready", False):
             return
         new_mA, old_mA = output.actual_A() * 1e3, old_A * 1e3
@@ -185,8 +200,7 @@ class VirtualBench:
                 self.violation(
                     f"{output.name}:{output.id} (ring {ring}): {new_mA:.4g} mA, above its limit {limit:.4g} mA"
                 )
-            if setpoint:
-                self.max_step_mA = max(self.max_step_mA, abs(new_mA - old_mA))
+            self.max_step_mA = max(self.max_step_mA, abs(new_mA - old_mA))
         self._heaters_dirty = True
         self.heaters_changed()
 

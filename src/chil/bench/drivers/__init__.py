@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from chil.bench.drivers.heater import HeaterLimit, HeaterSource, heater_current
+from chil.bench.drivers.heater import HeaterLimit, heater_current
 from chil.bench.drivers.keithley_2400 import Keithley2400Heater
 from chil.bench.drivers.keithley_2600 import K2600B_MODELS, Keithley2600B
 from chil.bench.drivers.keysight_816x import PM_MODULES, Keysight816x
@@ -20,6 +20,7 @@ from chil.bench.drivers.keysight_n776x import N776X_CHANNELS, KeysightN776x
 from chil.bench.drivers.keysight_n7776c import N7776C
 from chil.bench.drivers.meter import check_power
 from chil.bench.drivers.qontrol import QONTROL_MODELS, QontrolQ8
+from chil.bench.drivers.source import HeaterSource
 from chil.bench.drivers.thorlabs_pm100 import ThorlabsPM100
 
 __all__ = [

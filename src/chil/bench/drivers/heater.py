@@ -13,22 +13,40 @@ is written:
   ring, or above the source's range, can always be ramped down;
 * anything else raises :class:`chil.chip.LimitError` naming the channel, its ring and the limit.
 
-:class:`HeaterSource` is the mixin of the source drivers: channel lookup by id and the
-per-bank operations (read setpoints, measure currents, compliance state) that a driver may
-answer in one round-trip for many channels.
+A channel found sourcing *voltage* can only be brought down: its ``source_voltage_V`` is
+validated by :class:`VoltageDown` (a step toward 0 V from the voltage read back; never up, never
+the other sign). Nothing else a heater driver exposes can raise a current: the source drivers
+refuse every command that is not on their list (:mod:`chil.bench.drivers.source`).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
-import numpy as np
 from pymeasure.instruments import Instrument
 
-from chil.bench.errors import InstrumentError
 from chil.chip import LimitError
 
-__all__ = ["HeaterLimit", "heater_current", "heater_current_control", "HeaterOutput", "HeaterSource", "raise_errors"]
+__all__ = [
+    "HeaterLimit",
+    "VoltageDown",
+    "FoundState",
+    "heater_current",
+    "voltage_down",
+    "heater_current_control",
+    "voltage_down_control",
+]
+
+
+def _number(value, where: str, unit: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise LimitError(f"{where}: {unit} must be a number, got {value!r}; nothing was written") from None
+    if not math.isfinite(v):
+        raise LimitError(f"{where}: {v} {unit} is not finite; nothing was written")
+    return v
 
 
 class HeaterLimit:
@@ -51,18 +69,15 @@ class HeaterLimit:
         """The largest |I| allowed away from zero (mA)."""
         return self.range_mA if self.limit_mA is None else min(self.range_mA, self.limit_mA)
 
+    def allowed(self, v_mA: float) -> bool:
+        """True if a setpoint ``v_mA`` (finite) is within the ceiling or a step toward zero."""
+        toward_zero = v_mA * self.present_mA >= 0 and abs(v_mA) <= abs(self.present_mA) * (1 + 1e-12)
+        return abs(v_mA) <= self.ceiling_mA * (1 + 1e-9) or toward_zero
+
     def check(self, value_mA) -> float:
         """``value_mA`` if allowed (and remembered as the present current); LimitError otherwise."""
-        try:
-            v = float(value_mA)
-        except (TypeError, ValueError):
-            raise LimitError(
-                f"{self.where}: current must be a number in mA, got {value_mA!r}; nothing was written"
-            ) from None
-        if not math.isfinite(v):
-            raise LimitError(f"{self.where}: current {v} mA is not finite; nothing was written")
-        toward_zero = v * self.present_mA >= 0 and abs(v) <= abs(self.present_mA) * (1 + 1e-12)
-        if abs(v) > self.ceiling_mA * (1 + 1e-9) and not toward_zero:
+        v = _number(value_mA, self.where, "mA")
+        if not self.allowed(v):
             ring = f" (ring {self.ring})" if self.ring is not None else ""
             what = "its ring's limit" if self.limit_mA is not None and self.limit_mA < self.range_mA else "its range"
             raise LimitError(
@@ -73,10 +88,72 @@ class HeaterLimit:
         self.present_mA = v
         return v
 
+    def check_sent(self, value_mA) -> float:
+        """A setpoint as it goes on the wire: the value just validated (within its formatting, 1e-6 relative)
+        passes as it is; anything else is checked like a new setpoint."""
+        v = _number(value_mA, self.where, "mA")
+        if abs(v - self.present_mA) <= 1e-6 * abs(self.present_mA):
+            return v
+        return self.check(v)
+
     def observe(self, value_mA: float) -> float:
         """Remember a read-back current (mA) and return it."""
         self.present_mA = float(value_mA)
         return value_mA
+
+
+class VoltageDown:
+    """The source voltage of a channel found in voltage mode (V): it may only be stepped toward 0 V."""
+
+    def __init__(self, *, where: str):
+        self.where = where
+        self.present_V = 0.0
+
+    def check(self, value_V) -> float:
+        """``value_V`` if it is a step toward 0 V from the present voltage; LimitError otherwise."""
+        v = _number(value_V, self.where, "V")
+        if not (v * self.present_V >= 0 and abs(v) <= abs(self.present_V) * (1 + 1e-12)):
+            raise LimitError(
+                f"{self.where}: a source voltage of {v:.6g} V is not a step toward 0 V from the present "
+                f"{self.present_V:.6g} V; chil sources heaters in current mode and only brings a voltage down; "
+                "nothing was written"
+            )
+        self.present_V = v
+        return v
+
+    def check_sent(self, value_V) -> float:
+        """A voltage as it goes on the wire: the value just validated (1e-6 relative) or a new check."""
+        v = _number(value_V, self.where, "V")
+        if abs(v - self.present_V) <= 1e-6 * abs(self.present_V):
+            return v
+        return self.check(v)
+
+    def observe(self, value_V: float) -> float:
+        """Remember a read-back voltage (V) and return it."""
+        self.present_V = float(value_V)
+        return value_V
+
+
+@dataclass(frozen=True)
+class FoundState:
+    """What a heater channel was doing before chil touched it: output on, mode ('current' or 'voltage'),
+    measured current (mA, 0 with the output off), its voltage (V) and its current setpoint (mA)."""
+
+    on: bool
+    mode: str
+    measured_mA: float
+    voltage_V: float
+    setpoint_mA: float
+
+    def as_dict(self) -> dict:
+        """The state as plain values (run record)."""
+        return {
+            "on": self.on,
+            "mode": self.mode,
+            "measured_mA": self.measured_mA,
+            "voltage_V": self.voltage_V,
+            "setpoint_mA": self.setpoint_mA,
+        }
 
 
 def heater_current(value, limit: HeaterLimit):
@@ -84,6 +161,13 @@ def heater_current(value, limit: HeaterLimit):
     if not isinstance(limit, HeaterLimit):
         raise LimitError("this channel has no HeaterLimit; construct it through its driver; nothing was written")
     return limit.check(value)
+
+
+def voltage_down(value, guard: VoltageDown):
+    """pymeasure validator: ``guard.check(value)`` (value in V)."""
+    if not isinstance(guard, VoltageDown):
+        raise LimitError("this channel has no VoltageDown guard; construct it through its driver; nothing was written")
+    return guard.check(value)
 
 
 def heater_current_control(
@@ -106,84 +190,8 @@ def heater_current_control(
     )
 
 
-class HeaterOutput:
-    """Mixin of a driver channel that drives one heater: call ``_init_heater`` after pymeasure's __init__."""
-
-    limit: HeaterLimit
-    output_enabled: bool
-    source_mode: str
-    compliance_V: float
-    current_mA: float
-
-    def _init_heater(self, *, range_mA: float, where: str, wire_per_mA: float = 1e-3) -> None:
-        self.limit = HeaterLimit(range_mA=range_mA, where=where)
-        self.current_mA_values = self.limit  # dynamic property parameter: this channel's own limit
-        self.current_mA_get_process = lambda v: self.limit.observe(v / wire_per_mA)
-
-    def arm(self, *, compliance_V: float) -> None:
-        """Current mode, compliance ``compliance_V``, output on; a channel already on keeps its current.
-
-        Raises InstrumentError (nothing changed) if the channel is on in voltage mode.
-        """
-        if self.output_enabled:
-            if self.source_mode != "current":
-                raise InstrumentError(
-                    f"{self.limit.where} is on in voltage mode; switch it off by hand before connecting"
-                )
-            self.compliance_V = compliance_V
-            return
-        self.current_mA = 0.0
-        self.source_mode = "current"
-        self.compliance_V = compliance_V
-        self.output_enabled = True
-
-
-class HeaterSource:
-    """Mixin of a heater source driver: ``heater(id)`` and bank-wide reads.
-
-    Subclasses fill ``self.heaters`` (id -> channel with :class:`HeaterOutput`) and may override the
-    bulk reads to answer many channels in one round-trip.
-    """
-
-    heaters: dict
-    name: str
-
-    def heater(self, id):
-        key = str(id)
-        if key not in self.heaters:
-            raise ValueError(f"{self.name}: no heater channel {id!r}; channels are {', '.join(self.heaters)}")
-        return self.heaters[key]
-
-    def channel(self, id):
-        """Alias of :meth:`heater` (the channel that drives heater ``id``)."""
-        return self.heater(id)
-
-    def read_setpoints_mA(self, ids) -> np.ndarray:
-        """Setpoint currents read back from the instrument (mA)."""
-        return np.array([self.heater(i).current_mA for i in ids], dtype=float)
-
-    def measure_currents_mA(self, ids) -> np.ndarray:
-        """Measured output currents (mA)."""
-        return np.array([self.heater(i).measured_current_mA for i in ids], dtype=float)
-
-    def compliance_tripped(self, ids) -> np.ndarray:
-        """True where a channel is limited by its compliance voltage."""
-        return np.array([bool(self.heater(i).compliance_tripped) for i in ids])
-
-    def arm_heaters(self, ids, *, compliance_V: float) -> None:
-        for i in ids:
-            self.heater(i).arm(compliance_V=compliance_V)
-
-    def outputs_off(self, ids) -> None:
-        for i in ids:
-            self.heater(i).output_enabled = False
-
-
-def raise_errors(instrument) -> None:
-    """pymeasure ``check_errors()`` (drains the queue), raising InstrumentError if it held any error."""
-    errors = instrument.check_errors()
-    if errors:
-        raise InstrumentError(
-            f"{instrument.name} reported: "
-            + "; ".join(", ".join(str(x) for x in e) if isinstance(e, (list, tuple)) else str(e) for e in errors)
-        )
+def voltage_down_control(get_command: str, set_command: str, docs: str, **kwargs):
+    """An ``Instrument.control`` for a source voltage in V that only steps toward 0 V (:class:`VoltageDown`)."""
+    return Instrument.control(
+        get_command, set_command, docs, validator=voltage_down, values=None, dynamic=True, **kwargs
+    )

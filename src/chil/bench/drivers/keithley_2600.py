@@ -13,17 +13,24 @@ pymeasure's :class:`pymeasure.instruments.keithley.Keithley2600` covers one unit
 (non-pymeasure) channels and truncating validators; this driver adds TSP-Link nodes, strict
 validators and the heater limit, and could replace it upstream.
 
-Channel ids: ``"<node><smu>"``, e.g. ``"1a"``, ``"1b"``, ``"2a"``.
+Channel ids: ``"<node><smu>"``, e.g. ``"1a"``, ``"1b"``, ``"2a"``. The guard lets through only the
+assignments above (``source.func`` only to ``OUTPUT_DCAMPS``, ``source.levelv`` only toward 0 V) and
+``print`` of the readable attributes; the resynchronisation after an interrupted exchange is
+``print("chil-sync-<n>")``, whose echo cannot be mistaken for any reading.
 """
 
 from __future__ import annotations
+
+import re
 
 import numpy as np
 from pymeasure.instruments import Channel, Instrument
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from chil.bench.drivers.heater import HeaterOutput, HeaterSource, heater_current_control
+from chil.bench.drivers.heater import FoundState, heater_current_control, voltage_down_control
+from chil.bench.drivers.source import HeaterOutput, HeaterSource, rules
 from chil.bench.errors import InstrumentError
+from chil.chip import LimitError
 
 __all__ = ["Keithley2600B", "Keithley2600BChannel", "K2600B_MODELS"]
 
@@ -39,6 +46,13 @@ K2600B_MODELS = {
     "2635B": ("a", 1500.0, 200.0),
     "2636B": ("ab", 1500.0, 200.0),
 }
+
+
+_SMU = r"(?P<ch>(?:node\[\d+\]\.)?smu[ab])"
+_READABLE = re.compile(
+    r"^(?:node\[\d+\]\.)?smu[ab]\.(source\.(leveli|levelv|limitv|func|output|compliance)|measure\.[iv]\(\))$"
+    r"|^errorqueue\.(next\(\)|count)$"
+)
 
 
 def _tsp_bool(v) -> bool:
@@ -69,6 +83,10 @@ class Keithley2600BChannel(HeaterOutput, Channel):
         "print({ch}.source.leveli)",
         "{ch}.source.leveli = %.6e",
         """Control the current setpoint in mA (sent in A), within the channel's HeaterLimit.""",
+    )
+
+    source_voltage_V = voltage_down_control(
+        "print({ch}.source.levelv)", "{ch}.source.levelv = %.6e", """Control the source voltage, V: only toward 0 V."""
     )
 
     measured_current_mA = Channel.measurement(
@@ -105,6 +123,15 @@ class Keithley2600BChannel(HeaterOutput, Channel):
 class Keithley2600B(HeaterSource, Instrument):
     """2600B SourceMeter(s): ``nodes`` lists the TSP-Link nodes of the bank (1 = the unit addressed)."""
 
+    RULES = rules(
+        (rf"{_SMU}\.source\.func = 0", "mode_current"),
+        (rf"{_SMU}\.source\.leveli = {{v}}", "current_A"),
+        (rf"{_SMU}\.source\.levelv = {{v}}", "volts_down"),
+        (rf"{_SMU}\.source\.limitv = {{v}}", None),
+        (rf"{_SMU}\.source\.output = {{v}}", "output"),
+        (r"errorqueue\.clear\(\)|\*IDN\?", None),
+    )
+
     def __init__(self, adapter, name: str = "Keithley 2600B", *, model: str = "2602B", nodes=(1,), **kwargs):
         if model not in K2600B_MODELS:
             raise ValueError(f"unknown 2600B model {model!r}; choose one of {', '.join(K2600B_MODELS)}")
@@ -123,6 +150,48 @@ class Keithley2600B(HeaterSource, Instrument):
                 ch._init_heater(range_mA=range_mA, where=f"{name} {tsp}")
                 ch.compliance_V_values = (0.0, v_max)
                 self.heaters[f"{node}{smu}"] = ch
+
+    def wire_channel(self, text: str):
+        """The channel whose TSP name is ``text`` (``smua``, ``node[2].smub``)."""
+        for ch in self.heaters.values():
+            if ch.tsp_name == text:
+                return ch
+        raise LimitError(f"{self.name}: {text} is not one of this bank's SMUs; nothing was written")
+
+    def guard(self, command: str) -> None:
+        """``print`` of readable attributes only, and the assignments of ``RULES`` (LimitError otherwise)."""
+        text = command.strip()
+        m = re.fullmatch(r"print\((.*)\)", text, re.S)
+        if m is None:
+            return super().guard(text)
+        bad = [e for e in (x.strip() for x in m.group(1).split(",")) if not _READABLE.match(e)]
+        if bad:
+            raise LimitError(f"{self.name}: {text!r} prints {bad[0]!r}, which chil does not read; nothing was written")
+
+    def sync_message(self) -> tuple[str, object]:
+        """``print("chil-sync-<n>")``: its reply is the marker itself."""
+        marker = f"chil-sync-{self._sync_count + 1}"
+        return f'print("{marker}")', lambda line: line == marker
+
+    def found_states(self, ids) -> list[FoundState]:
+        """Output, function, setpoints in one ``print``; the measured current of the SMUs that are on in another."""
+        names = [self.heater(i).tsp_name for i in ids]
+        exprs = [f"{n}.source.{a}" for n in names for a in ("output", "func", "leveli", "levelv")]
+        flat = self.values("print(" + ", ".join(exprs) + ")", separator="\t")
+        if len(flat) != 4 * len(ids):
+            raise InstrumentError(f"{self.name}: print of {len(exprs)} values returned {len(flat)}")
+        rows = [flat[4 * k : 4 * k + 4] for k in range(len(ids))]
+        on_ids = [i for i, r in zip(ids, rows, strict=True) if round(float(r[0])) == 1]
+        measured = dict(zip(on_ids, self.measure_currents_mA(on_ids), strict=True)) if on_ids else {}
+        out = []
+        for i, (on, func, li, lv) in zip(ids, rows, strict=True):
+            ch, mode = self.heater(i), "current" if round(float(func)) == 0 else "voltage"
+            state = FoundState(round(float(on)) == 1, mode, float(measured.get(i, 0.0)), float(lv), float(li) * 1e3)
+            ch.limit.observe(state.measured_mA if state.on else state.setpoint_mA)
+            ch.volts.observe(state.voltage_V)
+            ch.current_mode_known = mode == "current"
+            out.append(state)
+        return out
 
     def _print_all(self, ids, expression: str, *, cast=float) -> list:
         names = [self.heater(i).tsp_name for i in ids]

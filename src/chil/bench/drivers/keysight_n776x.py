@@ -13,6 +13,7 @@ from pymeasure.instruments import Channel, Instrument, SCPIMixin
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
 from chil.bench.errors import InstrumentError
+from chil.bench.link.session import LinkMixin
 
 __all__ = ["KeysightN776x", "N776xChannel", "N776X_CHANNELS"]
 
@@ -51,7 +52,7 @@ class N776xChannel(Channel):
     )
 
 
-class KeysightN776x(SCPIMixin, Instrument):
+class KeysightN776x(LinkMixin, SCPIMixin, Instrument):
     """N7761A/N7762A/N7764A; ``model`` sets the channel count. Channel ids "1".."4"."""
 
     #: Attenuation range used for validation, dB (a conservative bound of the data sheet's range).

@@ -33,8 +33,9 @@ from pymeasure.instruments import Instrument
 from pymeasure.instruments.keysight import KeysightN7776C
 from pymeasure.instruments.validators import strict_range
 
-from chil.bench.adapters import query_block
 from chil.bench.errors import InstrumentError
+from chil.bench.link.adapters import query_block
+from chil.bench.link.session import LinkMixin
 
 __all__ = ["N7776C", "SWEEP_SPEEDS_NM_S"]
 
@@ -42,7 +43,7 @@ __all__ = ["N7776C", "SWEEP_SPEEDS_NM_S"]
 SWEEP_SPEEDS_NM_S = (0.5, 1.0, 50.0, 80.0, 200.0)
 
 
-class N7776C(KeysightN7776C):
+class N7776C(LinkMixin, KeysightN7776C):
     """Keysight N7776C with ``settle``, ``sweep_cycles``, ``lambda_log_nm`` and chil's tuning limits."""
 
     #: Wavelength range of the wavelength validators, nm.

@@ -29,9 +29,10 @@ import numpy as np
 from pymeasure.instruments import Channel, Instrument, SCPIMixin
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
-from chil.bench.adapters import query_block
 from chil.bench.drivers.meter import RANGES_DBM
 from chil.bench.errors import InstrumentError
+from chil.bench.link.adapters import query_block
+from chil.bench.link.session import LinkMixin
 
 __all__ = ["KeysightN77xx", "N77xxPort", "N77XX_PORTS"]
 
@@ -131,7 +132,7 @@ class N77xxPort(Channel):
         return query_block(self, ":SENS{ch}:FUNC:RES?", "f")
 
 
-class KeysightN77xx(SCPIMixin, Instrument):
+class KeysightN77xx(LinkMixin, SCPIMixin, Instrument):
     """N7744A/N7745A/N7744C/N7745C; ``model`` sets the port count. Channel ids "1".."8"."""
 
     can_log = True

@@ -19,13 +19,15 @@ from pymeasure.instruments import Instrument
 from pymeasure.instruments.thorlabs import ThorlabsPM100USB
 from pymeasure.instruments.validators import strict_discrete_set, strict_range
 
+from chil.bench.link.session import LinkMixin
+
 __all__ = ["ThorlabsPM100", "PM100_SAMPLE_S"]
 
 #: Duration of one averaged sample, s (operation manual: "1 sample takes approx. 3 ms").
 PM100_SAMPLE_S = 3e-3
 
 
-class ThorlabsPM100(ThorlabsPM100USB):
+class ThorlabsPM100(LinkMixin, ThorlabsPM100USB):
     """One PM100 head; ``read_powers_W(["1"])`` is one ``MEAS:POW?``."""
 
     can_log = False

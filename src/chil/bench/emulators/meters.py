@@ -12,6 +12,14 @@ makes a careless driver fail:
 * N77xx logging parameters are shared by all ports: setting them while any port is logging is a
   settings conflict (``-221``); a port logs one sample per input trigger (``SME``), and a trigger
   that arrives while a sample is still being averaged is lost;
+* 816x dual sensors (81635A, 81619A): channel 1 is the master and channel 2 the slave; the
+  master-only settings (averaging time, range mode, input and output trigger, continuous
+  triggering, logging parameters and state: Programming Guide, "dual sensors: can only be sent to
+  master channel") and ``:READ`` are refused on the slave with ``-221`` and, set on the master, apply
+  to both heads; the slave reads with ``:FETCh`` after its master's trigger; ``:READ[n]:POWer:ALL?``
+  reads every head of the mainframe (float32 W in slot, channel order) and
+  ``:READ[n]:POWer:ALL:CONFig?`` lists them (uint16 slot, channel pairs);
+* ``:TRIGger[n]:OUTPut DISabled|AVGover|MEASure`` (the output trigger), accepted and reported;
 * fault modes (virtual bench): ``stale`` - readings are never refreshed.
 """
 
@@ -31,6 +39,7 @@ class MeterChannel:
     def __init__(self):
         self.wl_m, self.atime, self.unit, self.range_dBm, self.auto = 1550e-9, 1e-4, 0, 10.0, True
         self.trig, self.cont, self.func, self.results, self.last_W = "IGN", True, "NONE", [], 0.0
+        self.trig_out = "DIS"
         self.log_points, self.log_atime, self.busy_until = 100, 1e-4, -np.inf
 
 
@@ -57,6 +66,8 @@ class _MeterBase(ScpiEmulator):
             (f"SENSe{p}:POWer:RANGe:AUTO?", "_get_auto"),
             (f"TRIGger{p}:INPut", "_set_trig"),
             (f"TRIGger{p}:INPut?", "_get_trig"),
+            (f"TRIGger{p}:OUTPut", "_set_trig_out"),
+            (f"TRIGger{p}:OUTPut?", "_get_trig_out"),
             (f"INITiate{p}:CONTinuous", "_set_cont"),
             (f"INITiate{p}:CONTinuous?", "_get_cont"),
             (f"INITiate{p}[:IMMediate]", "_init"),
@@ -140,6 +151,17 @@ class _MeterBase(ScpiEmulator):
 
     def _get_trig(self, sfx, a):
         return self._c(sfx).trig
+
+    def _set_trig_out(self, sfx, a):
+        t = a.strip().upper()
+        for token in ("DIS", "AVG", "MEAS"):
+            if t.startswith(token):
+                self._c(sfx).trig_out = token
+                return
+        raise ScpiError(-224, "Illegal parameter value")
+
+    def _get_trig_out(self, sfx, a):
+        return self._c(sfx).trig_out
 
     def _set_cont(self, sfx, a):
         self._c(sfx).cont = boolean(a)
@@ -284,15 +306,76 @@ class Mainframe816xEmulator(_MeterBase):
         ("TRIGger:CONFiguration", "_set_conf"),
         ("TRIGger:CONFiguration?", "_get_conf"),
         ("SLOT#:IDN?", "_slot_idn"),
+        ("READ#[:CHANnel#][:SCALar]:POWer[:DC]:ALL:CONFig?", "_read_conf"),
+        ("READ#[:CHANnel#][:SCALar]:POWer[:DC]:ALL?", "_read_all"),
+        ("FETCh#[:CHANnel#][:SCALar]:POWer[:DC]:ALL?", "_fetch_all"),
+    )
+    #: Handlers a slave head refuses ("dual sensors: can only be sent to master channel"); set on the master,
+    #: the settings apply to the slave too.
+    MASTER_ONLY = (
+        "_set_atime",
+        "_get_atime",
+        "_set_auto",
+        "_get_auto",
+        "_set_trig",
+        "_get_trig",
+        "_set_trig_out",
+        "_get_trig_out",
+        "_set_cont",
+        "_get_cont",
+        "_set_logg",
+        "_get_logg",
+        "_set_func",
+        "_read",
+        "_init",
     )
 
     def __init__(self, bench, spec):
         self.trigger_conf = "DEF"
         self.slots = dict(spec.options.get("slots", {1: "81635A"}))
         super().__init__(bench, spec, spec.channel_ids)
+        self._table = [
+            (rx, self._master_only(m) if getattr(m, "__name__", "") in self.MASTER_ONLY else m) for rx, m in self._table
+        ]
 
     def _id(self, sfx) -> str:
         return f"{sfx[0]}.{sfx[1] if len(sfx) > 1 else 1}"
+
+    def _dual(self, slot: int) -> bool:
+        from chil.bench.drivers.keysight_816x import PM_MODULES
+
+        return PM_MODULES.get(self.slots.get(slot, ""), 1) > 1
+
+    def _master_only(self, method):
+        def handler(sfx, a):
+            slot, head = sfx[0], sfx[1] if len(sfx) > 1 else 1
+            self._c(sfx)  # -114 for a head that is not there
+            if head != 1 and self._dual(slot):
+                raise ScpiError(-221, "Settings conflict; dual sensors: can only be sent to the master channel")
+            out = method(sfx, a)
+            if method.__name__.startswith("_set") and self._dual(slot):
+                method((slot, 2), a)  # the slave channel is also affected
+            return out
+
+        return handler
+
+    def _trigger(self, keys) -> None:
+        heads = set(keys)
+        for k in keys:  # a master's trigger measures its slave too (they share the trigger system)
+            if k.endswith(".1") and self._dual(int(k.split(".")[0])):
+                heads.add(k[:-1] + "2")
+        super()._trigger(sorted(h for h in heads if h in self.ch))
+
+    def _read_all(self, sfx, a):
+        self._trigger(list(self.ch))
+        return self._fetch_all(sfx, a)
+
+    def _fetch_all(self, sfx, a):
+        return to_ieee_block([float(self._logged(self.ch[k], self.ch[k].last_W)) for k in self.ch], "f", False)
+
+    def _read_conf(self, sfx, a):
+        pairs = [int(v) for k in self.ch for v in k.split(".")]
+        return to_ieee_block(pairs, "H", False)
 
     def _set_conf(self, sfx, a):
         t = a.strip().upper()[:3]

@@ -12,8 +12,11 @@ Laser (slot 0 command set, the forms pymeasure's driver sends, e.g. ``sour0:wav 
   ``:WAV:SWE:STEP:NEXT`` moves it one step), ``:READ:DATA? LLOG`` (float64 block, m);
 * a wavelength change of a laser that feeds an input is reported to the bench (the twin sees it).
 
-VOA: ``:INPut[n]:ATTenuation`` (dB), ``:INPut[n]:WAVelength`` (m), ``:OUTPut[n][:STATe]``.
-``*RST`` turns lasers off and shuts every VOA.
+Every setting is read back with its query (``sour0:wav:swe:star?``, ``stop?``, ``step?``, ``rep?``,
+``TRIG0:INP?``, …), as the programming guide lists them.
+
+VOA: ``:INPut[n]:ATTenuation`` (dB, ``MIN``/``MAX``; ``:INPut[n]:ATTenuation? MIN|MAX`` the range),
+``:INPut[n]:WAVelength`` (m), ``:OUTPut[n][:STATe]``. ``*RST`` turns lasers off and shuts every VOA.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from pyvisa.util import to_ieee_block
 
-from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number
+from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number, number_or_limit
 
 __all__ = ["N7776CEmulator", "N776xEmulator"]
 
@@ -47,15 +50,19 @@ class N7776CEmulator(ScpiEmulator):
         (f"{p}:MODE", "_set_mode"),
         (f"{p}:MODE?", "_get_mode"),
         (f"{p}:STARt", "_set_start"),
+        (f"{p}:STARt?", "_get_start"),
         (f"{p}:STOP", "_set_stop"),
+        (f"{p}:STOP?", "_get_stop"),
         (f"{p}:STEP[:WIDTh]", "_set_step"),
+        (f"{p}:STEP[:WIDTh]?", "_get_step"),
         (f"{p}:SPEed", "_set_speed"),
         (f"{p}:SPEed?", "_get_speed"),
         (f"{p}:CYCLes", "_set_cycles"),
         (f"{p}:CYCLes?", "_get_cycles"),
         (f"{p}:LLOGging", "_set_llog"),
         (f"{p}:LLOGging?", "_get_llog"),
-        (f"{p}:REPeat", "_noop"),
+        (f"{p}:REPeat", "_set_repeat"),
+        (f"{p}:REPeat?", "_get_repeat"),
         (f"{p}:CHECkparams?", "_check"),
         (f"{p}:EXPectedtriggers?", "_expected"),
         (f"{p}[:STATe]", "_set_sweep"),
@@ -64,7 +71,8 @@ class N7776CEmulator(ScpiEmulator):
         (f"{p}:STEP:PREVious", "_step_prev"),
         ("TRIGger#:OUTPut", "_set_trig"),
         ("TRIGger#:OUTPut?", "_get_trig"),
-        ("TRIGger#:INPut", "_noop"),
+        ("TRIGger#:INPut", "_set_trig_in"),
+        ("TRIGger#:INPut?", "_get_trig_in"),
         ("SOURce#:READout:DATA?", "_read_data"),
         ("SOURce#:READout:POINts?", "_read_points"),
     )
@@ -76,7 +84,7 @@ class N7776CEmulator(ScpiEmulator):
     def reset(self) -> None:
         self.wl_m, self.power_dBm, self.on, self.unit = 1550e-9, 0.0, False, 0
         self.mode, self.start_m, self.stop_m, self.step_m, self.speed = "CONT", 1540e-9, 1560e-9, 1e-12, 50e-9
-        self.cycles, self.llog, self.trig_out = 1, False, "DIS"
+        self.cycles, self.llog, self.trig_out, self.trig_in, self.repeat = 1, False, "DIS", "IGN", "ONEW"
         self.llog_data: np.ndarray = np.zeros(0)
         self.manual = False
         self.bench.laser_changed(self.spec.name)
@@ -148,11 +156,38 @@ class N7776CEmulator(ScpiEmulator):
     def _set_start(self, sfx, a):
         self.start_m = number(a)
 
+    def _get_start(self, sfx, a):
+        return f"{self.start_m:+.10E}"
+
     def _set_stop(self, sfx, a):
         self.stop_m = number(a)
 
+    def _get_stop(self, sfx, a):
+        return f"{self.stop_m:+.10E}"
+
     def _set_step(self, sfx, a):
         self.step_m = number(a)
+
+    def _get_step(self, sfx, a):
+        return f"{self.step_m:+.10E}"
+
+    def _set_repeat(self, sfx, a):
+        t = a.strip().upper()
+        if t not in ("ONEW", "TWOW"):
+            raise ScpiError(-224, "Illegal parameter value")
+        self.repeat = t
+
+    def _get_repeat(self, sfx, a):
+        return self.repeat
+
+    def _set_trig_in(self, sfx, a):
+        t = a.strip().upper()
+        if not t.startswith(("IGN", "NEXT", "SWS")):
+            raise ScpiError(-224, "Illegal parameter value")
+        self.trig_in = t[:4] if t.startswith("NEXT") else t[:3]
+
+    def _get_trig_in(self, sfx, a):
+        return self.trig_in
 
     def _set_speed(self, sfx, a):
         v = number(a) * 1e9  # nm/s
@@ -274,13 +309,11 @@ class N776xEmulator(ScpiEmulator):
         return n
 
     def _set_att(self, sfx, a):
-        v = number(a)
-        if not 0 <= v <= self.MAX_DB:
-            raise ScpiError(-222, "Data out of range")
-        self.att_dB[self._ch(sfx[0])] = v
+        self.att_dB[self._ch(sfx[0])] = number_or_limit(a, 0.0, self.MAX_DB, default=0.0, default_unit="DB")
 
     def _get_att(self, sfx, a):
-        return f"{self.att_dB[self._ch(sfx[0])]:+.6E}"
+        limit = {"MIN": 0.0, "MAX": self.MAX_DB}.get(a.strip().upper()[:3])
+        return f"{self.att_dB[self._ch(sfx[0])] if limit is None else limit:+.6E}"
 
     def _set_wl(self, sfx, a):
         self.wl_m[self._ch(sfx[0])] = number(a)

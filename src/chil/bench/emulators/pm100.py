@@ -3,9 +3,11 @@
 ``SYSTem:SENSor:IDN?`` (``name,serial,date,type,subtype,flags`` - flags 289: power sensor,
 wavelength settable, temperature sensor, as pymeasure decodes them), ``SENSe:CORRection:
 WAVelength`` (nm; ``? MIN`` / ``? MAX`` give the sensor's range), ``MEASure[:SCALar]:POWer?``
-(W, a fresh reading), ``SENSe:POWer:UNIT W|DBM``, ``SENSe:POWer:RANGe[:UPPer]`` (W),
-``...:RANGe:AUTO``, ``SENSe:AVERage[:COUNt]`` (samples of about 3 ms). Fault mode ``stale``:
-readings are never refreshed.
+(W, a fresh reading; also ``READ?``, ``INITiate`` + ``FETCh?``), ``[SENSe:]POWer[:DC]:UNIT W|DBM``,
+``[SENSe:]POWer[:DC]:RANGe[:UPPer]`` (W), ``...:RANGe:AUTO``, ``SENSe:AVERage[:COUNt]`` (samples of about
+3 ms), ``CONFigure[:SCALar]:POWer``, ``SENSe:CORRection:BEAMdiameter``, ``SYSTem:LFRequency`` (the forms of
+the PM100D/PM100USB SCPI command reference and of pymeasure's ``ThorlabsPM100USB``). Fault mode
+``stale``: readings are never refreshed.
 """
 
 from __future__ import annotations
@@ -24,17 +26,31 @@ class PM100Emulator(ScpiEmulator):
         ("SYSTem:SENSor:IDN?", "_sensor"),
         ("SENSe:CORRection:WAVelength", "_set_wl"),
         ("SENSe:CORRection:WAVelength?", "_get_wl"),
-        ("MEASure[:SCALar]:POWer?", "_meas"),
+        ("MEASure[:SCALar][:POWer]?", "_meas"),
         ("READ?", "_meas"),
+        ("INITiate[:IMMediate]", "_init"),
+        ("FETCh?", "_fetch"),
         ("CONFigure[:SCALar]:POWer", "_noop"),
-        ("SENSe:POWer:UNIT", "_set_unit"),
-        ("SENSe:POWer:UNIT?", "_get_unit"),
-        ("SENSe:POWer:RANGe[:UPPer]", "_set_range"),
-        ("SENSe:POWer:RANGe[:UPPer]?", "_get_range"),
-        ("SENSe:POWer:RANGe:AUTO", "_set_auto"),
-        ("SENSe:POWer:RANGe:AUTO?", "_get_auto"),
+        ("CONFigure[:SCALar]:POWer?", "_get_conf"),
+        ("SENSe:POWer[:DC]:UNIT", "_set_unit"),
+        ("SENSe:POWer[:DC]:UNIT?", "_get_unit"),
+        ("POWer[:DC]:UNIT", "_set_unit"),
+        ("POWer[:DC]:UNIT?", "_get_unit"),
+        ("SENSe:POWer[:DC]:RANGe[:UPPer]", "_set_range"),
+        ("SENSe:POWer[:DC]:RANGe[:UPPer]?", "_get_range"),
+        ("POWer[:DC]:RANGe[:UPPer]", "_set_range"),
+        ("POWer[:DC]:RANGe[:UPPer]?", "_get_range"),
+        ("SENSe:POWer[:DC]:RANGe:AUTO", "_set_auto"),
+        ("SENSe:POWer[:DC]:RANGe:AUTO?", "_get_auto"),
+        ("POWer[:DC]:RANGe:AUTO", "_set_auto"),
+        ("POWer[:DC]:RANGe:AUTO?", "_get_auto"),
         ("SENSe:AVERage[:COUNt]", "_set_avg"),
         ("SENSe:AVERage[:COUNt]?", "_get_avg"),
+    )
+    SETTINGS = (
+        ("SENSe:CORRection:BEAMdiameter", ("num", 0.0, 1e6), 5.0),
+        ("SYSTem:LFRequency", ("num", 50, 60), 50),
+        ("SENSe:CORRection:POWer[:PDIode]:RESPonse", ("num", 0.0, 1e3), 1.0),
     )
 
     def __init__(self, bench, spec):
@@ -58,13 +74,25 @@ class PM100Emulator(ScpiEmulator):
         value = {"MIN": SENSOR_NM[0], "MAX": SENSOR_NM[1]}.get(arg, self.wl_nm)
         return f"{value:.6E}"
 
+    def _init(self, sfx, a):
+        self._meas(sfx, a)
+
+    def _fetch(self, sfx, a):
+        return self._value()
+
+    def _get_conf(self, sfx, a):
+        return "POW"
+
+    def _value(self) -> str:
+        if not self.auto and self.last_W > self.range_W * 1.1:
+            return "9.91E+37"
+        return f"{self.last_W:.6E}"
+
     def _meas(self, sfx, a):
         if not self.stale:
             n = self.bench.n_average(self.count * 3e-3)
             self.last_W = float(self.bench.meter_powers_W(self.spec.name, n).get("1", 0.0))
-        if not self.auto and self.last_W > self.range_W * 1.1:
-            return "9.91E+37"
-        return f"{self.last_W:.6E}"
+        return self._value()
 
     def _set_unit(self, sfx, a):
         t = a.strip().upper()

@@ -15,15 +15,19 @@ not relying on shortcuts a real instrument would refuse:
   ``-113``, a bad argument ``-104``/``-222``/``-224``, a conflict ``-221``;
 * any exception inside an emulator becomes ``-300,"Device-specific error; ..."`` - the
   connection never dies and the query simply gets no reply, as on an instrument;
+* numbers are decimal (``NaN`` and ``INF`` are refused, ``-104``); ``MINimum``/``MAXimum``/``DEFault``
+  where the command allows them (:func:`number_or_limit`);
+* ``SETTINGS``: settings an instrument accepts and reports back that no physics depends on
+  (NPLC, ranges, display, …), each with its type and range, so that clients that set them work;
 * ``*IDN?``, ``*CLS``, ``*RST`` (resets the instrument state), ``*OPC?``, ``*OPC``, ``*WAI``,
-  ``*ESR?``, ``*STB?``.
+  ``*ESR?``, ``*ESE``, ``*STB?``.
 """
 
 from __future__ import annotations
 
 import re
 
-__all__ = ["ScpiError", "ScpiEmulator", "number", "boolean", "header_regex", "split_message"]
+__all__ = ["ScpiError", "ScpiEmulator", "number", "number_or_limit", "boolean", "header_regex", "split_message"]
 
 _NUM = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z/]*)\s*$")
 _UNIT = {
@@ -67,6 +71,18 @@ def number(arg: str, *, default_unit: str = "") -> float:
     if not m or unit not in _UNIT:
         raise ScpiError(-104, f"Data type error; {arg.strip()!r}")
     return float(m.group(1)) * _UNIT[unit]
+
+
+def number_or_limit(arg: str, low: float, high: float, *, default=None, default_unit: str = "") -> float:
+    """A number (SI units) or MINimum / MAXimum / DEFault; -222 outside [low, high]."""
+    word = arg.strip().upper()
+    named = {"MIN": low, "MINIMUM": low, "MAX": high, "MAXIMUM": high, "DEF": default, "DEFAULT": default}
+    v = named.get(word) if word in named else number(arg, default_unit=default_unit)
+    if v is None:
+        raise ScpiError(-224, f"Illegal parameter value; {arg.strip()!r}")
+    if not low <= v <= high:
+        raise ScpiError(-222, f"Data out of range; {v:g} outside [{low:g}, {high:g}]")
+    return v
 
 
 def boolean(arg: str) -> bool:
@@ -126,6 +142,8 @@ class ScpiEmulator:
     """
 
     COMMANDS: tuple = ()
+    #: (header pattern without '?', kind, default): kind ("num", low, high), ("bool",) or ("choice", (words...))
+    SETTINGS: tuple = ()
     IDN = "chil,virtual-instrument,0,1.0"
     #: Error queue length (SCPI-99 requires at least 2; instruments keep 10-100).
     ERROR_QUEUE = 30
@@ -141,11 +159,18 @@ class ScpiEmulator:
             ("*OPC", "_noop"),
             ("*WAI", "_noop"),
             ("*ESR?", "_esr"),
+            ("*ESE", "_set_ese"),
+            ("*ESE?", "_get_ese"),
             ("*STB?", "_stb"),
             ("SYSTem:ERRor[:NEXT]?", "_syst_err"),
             ("SYSTem:ERRor:COUNt?", "_err_count"),
         )
         self._table = [(header_regex(p), getattr(self, m)) for p, m in common + tuple(self.COMMANDS)]
+        for k, (pattern, kind, default) in enumerate(self.SETTINGS):
+            self._table.append((header_regex(pattern), self._setting_setter(k, kind)))
+            self._table.append((header_regex(pattern + "?"), self._setting_getter(k, kind, default)))
+        self.settings: dict = {}
+        self.ese = 0
         self.reset()
 
     # ------------------------------------------------------------------ subclass hooks
@@ -193,6 +218,35 @@ class ScpiEmulator:
                 return method(tuple(int(g) if g else 1 for g in m.groups()), args)
         raise ScpiError(-113, "Undefined header")
 
+    # ------------------------------------------------------------------ inert settings
+    def _setting_setter(self, k: int, kind: tuple):
+        def set_(sfx, args):
+            if kind[0] == "num":
+                value = number_or_limit(args, kind[1], kind[2], default=kind[1])
+            elif kind[0] == "bool":
+                value = boolean(args)
+            else:
+                word = args.strip().strip("'\"").upper()
+                match = [c for c in kind[1] if word and c.upper().startswith(word[:4])]
+                if not match:
+                    raise ScpiError(-224, f"Illegal parameter value; {args.strip()!r}")
+                value = match[0]
+            self.settings[(k, sfx)] = value
+
+        return set_
+
+    def _setting_getter(self, k: int, kind: tuple, default):
+        def get(sfx, args):
+            value = self.settings.get((k, sfx), default)
+            if kind[0] == "num":
+                limit = {"MIN": kind[1], "MAX": kind[2]}.get(args.strip().upper()[:3])
+                return f"{limit if limit is not None else value:+.6E}"
+            if kind[0] == "bool":
+                return "1" if value else "0"
+            return str(value)
+
+        return get
+
     # ------------------------------------------------------------------ common commands
     def _idn(self, sfx, args):
         return self.IDN
@@ -201,6 +255,7 @@ class ScpiEmulator:
         self.errors.clear()
 
     def _rst(self, sfx, args):
+        self.settings.clear()
         self.reset()
 
     def _opc_q(self, sfx, args):
@@ -211,6 +266,12 @@ class ScpiEmulator:
 
     def _esr(self, sfx, args):
         return "0"
+
+    def _set_ese(self, sfx, args):
+        self.ese = int(number_or_limit(args, 0, 255))
+
+    def _get_ese(self, sfx, args):
+        return str(self.ese)
 
     def _stb(self, sfx, args):
         return "4" if self.errors else "0"

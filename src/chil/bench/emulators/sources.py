@@ -3,10 +3,16 @@
 :class:`EmulatedOutput` is a current source into its heater load (from the virtual bench's
 wiring): the current that flows is the setpoint, limited by the compliance voltage into the
 load (an open heater carries none and trips the compliance); in voltage mode it is V / R;
-zero while the output is off. Every setpoint or output change is reported to the bench, which keeps the
-record of limit violations and ramp steps. The instrument refuses (``-222``) a setpoint beyond
-its own range, as the real one does; it accepts anything within its range - limits below that
-are chil's job.
+zero while the output is off. Every change is reported to the bench, which keeps the record of
+limit violations and of the largest current step (every change of the current that flows, whatever
+caused it: a setpoint, a compliance, a mode or an output). The instrument refuses (``-222``) a
+setpoint beyond its own range and a number that is not one (``NaN``, ``-104``), as the real one
+does; it accepts anything within its range - limits below that are chil's job.
+
+The front ends follow the manuals both ways (see ``chil.bench.drivers``): the B2900's
+``:OUTP:ON:AUTO`` (on by default: a ``:MEAS``/``:READ``/``:INIT`` switches the output on), the 2400's
+``:MEASure?`` switching its output on while ``:READ?`` needs it on, the 2400's ``:FORMat:ELEMents``,
+and the ordinary settings of pymeasure's drivers (ranges, NPLC, sense functions, …) accepted.
 """
 
 from __future__ import annotations
@@ -29,7 +35,9 @@ class EmulatedOutput:
         self.reset()
 
     def reset(self) -> None:
+        """Power-on / ``*RST`` state: output off, voltage mode, 0 V, 0 A."""
         self.set_A, self.set_V, self.comp_V, self.on, self.mode = 0.0, 0.0, min(2.0, self.max_V), False, "VOLT"
+        self.comp_A = min(0.1, self.range_A)
         self.bench.output_changed(self, 0.0, False)
 
     @property
@@ -37,12 +45,22 @@ class EmulatedOutput:
         return self.bench.load_ohm(self.name, self.id)
 
     def actual_A(self) -> float:
+        """The current that flows into the heater now, A."""
         r = self.load_ohm
         if not self.on or not np.isfinite(r):
             return 0.0
         if self.mode == "VOLT":
-            return float(np.clip(self.set_V / r, -self.range_A, self.range_A))
+            return float(np.clip(self.set_V / r, -min(self.range_A, self.comp_A), min(self.range_A, self.comp_A)))
         return float(np.sign(self.set_A) * min(abs(self.set_A), self.comp_V / r))
+
+    def volts(self) -> float:
+        """The voltage across the output, V."""
+        r = self.load_ohm
+        if not self.on:
+            return 0.0
+        if not np.isfinite(r):
+            return self.set_V if self.mode == "VOLT" else (self.comp_V if self.set_A else 0.0)
+        return self.actual_A() * r
 
     def tripped(self) -> bool:
         if not self.on or self.mode != "CURR" or self.set_A == 0:
@@ -50,36 +68,36 @@ class EmulatedOutput:
         r = self.load_ohm
         return (not np.isfinite(r)) or abs(self.set_A) * r > self.comp_V * (1 + 1e-9)
 
-    def write_current(self, amps: float) -> None:
-        if abs(amps) > self.range_A * (1 + 1e-9):
-            raise ScpiError(-222, f"Data out of range; {amps:g} A beyond the {self.range_A:g} A range")
+    def _change(self, attr: str, value, *, setpoint: bool = False) -> None:
         old_A, old_on = self.actual_A(), self.on
-        self.set_A = float(amps)
-        self.bench.output_changed(self, old_A, old_on, setpoint=True)
+        setattr(self, attr, value)
+        self.bench.output_changed(self, old_A, old_on, setpoint=setpoint)
+
+    def write_current(self, amps: float) -> None:
+        if not np.isfinite(amps) or abs(amps) > self.range_A * (1 + 1e-9):
+            raise ScpiError(-222, f"Data out of range; {amps:g} A beyond the {self.range_A:g} A range")
+        self._change("set_A", float(amps), setpoint=True)
 
     def write_voltage(self, volts: float) -> None:
-        if abs(volts) > self.max_V:
+        if not np.isfinite(volts) or abs(volts) > self.max_V:
             raise ScpiError(-222, "Data out of range")
-        old_A, old_on = self.actual_A(), self.on
-        self.set_V = float(volts)
-        self.bench.output_changed(self, old_A, old_on)
+        self._change("set_V", float(volts))
 
     def write_output(self, on: bool) -> None:
-        old_A, old_on = self.actual_A(), self.on
-        self.on = bool(on)
-        self.bench.output_changed(self, old_A, old_on)
+        self._change("on", bool(on))
 
     def write_mode(self, mode: str) -> None:
-        old_A, old_on = self.actual_A(), self.on
-        self.mode = mode
-        self.bench.output_changed(self, old_A, old_on)
+        self._change("mode", mode)
 
     def write_compliance(self, volts: float) -> None:
-        if not 0 <= volts <= self.max_V:
+        if not np.isfinite(volts) or not 0 <= volts <= self.max_V:
             raise ScpiError(-222, "Data out of range")
-        old_A, old_on = self.actual_A(), self.on
-        self.comp_V = float(volts)
-        self.bench.output_changed(self, old_A, old_on)
+        self._change("comp_V", float(volts))
+
+    def write_compliance_current(self, amps: float) -> None:
+        if not np.isfinite(amps) or not 0 <= abs(amps) <= self.range_A:
+            raise ScpiError(-222, "Data out of range")
+        self._change("comp_A", abs(float(amps)))
 
 
 def _mode(arg: str) -> str:
@@ -99,13 +117,37 @@ class B2900Emulator(ScpiEmulator):
         ("SOURce#:FUNCtion[:MODE]?", "_get_mode"),
         ("SOURce#:CURRent[:LEVel][:IMMediate][:AMPLitude]", "_set_curr"),
         ("SOURce#:CURRent[:LEVel][:IMMediate][:AMPLitude]?", "_get_curr"),
+        ("SOURce#:VOLTage[:LEVel][:IMMediate][:AMPLitude]", "_set_volt"),
+        ("SOURce#:VOLTage[:LEVel][:IMMediate][:AMPLitude]?", "_get_volt"),
         ("SENSe#:VOLTage[:DC]:PROTection[:LEVel]", "_set_comp"),
         ("SENSe#:VOLTage[:DC]:PROTection[:LEVel]?", "_get_comp"),
+        ("SENSe#:CURRent[:DC]:PROTection[:LEVel]", "_set_comp_i"),
+        ("SENSe#:CURRent[:DC]:PROTection[:LEVel]?", "_get_comp_i"),
         ("SENSe#:VOLTage[:DC]:PROTection:TRIPped?", "_get_trip"),
+        ("SENSe#:FUNCtion[:ON]", "_noop"),
+        ("SENSe#:FUNCtion[:ON]?", "_get_sense"),
         ("OUTPut#[:STATe]", "_set_out"),
         ("OUTPut#[:STATe]?", "_get_out"),
-        ("MEASure:CURRent[:DC]?", "_meas_curr"),
-        ("MEASure:VOLTage[:DC]?", "_meas_volt"),
+        ("OUTPut#:ON:AUTO", "_set_auto"),
+        ("OUTPut#:ON:AUTO?", "_get_auto"),
+        ("MEASure[:SCALar]:CURRent[:DC]?", "_meas_curr"),
+        ("MEASure[:SCALar]:VOLTage[:DC]?", "_meas_volt"),
+        ("MEASure?", "_meas_all"),
+        ("INITiate[:IMMediate][:ALL]", "_init"),
+    )
+    SETTINGS = (
+        ("SOURce#:CURRent:RANGe[:UPPer]", ("num", 0.0, 3.03), 0.1),
+        ("SOURce#:CURRent:RANGe:AUTO", ("bool",), True),
+        ("SOURce#:VOLTage:RANGe[:UPPer]", ("num", 0.0, 210.0), 2.0),
+        ("SOURce#:VOLTage:RANGe:AUTO", ("bool",), True),
+        ("SENSe#:CURRent[:DC]:NPLCycles", ("num", 4e-4, 100.0), 0.1),
+        ("SENSe#:VOLTage[:DC]:NPLCycles", ("num", 4e-4, 100.0), 0.1),
+        ("SENSe#:CURRent[:DC]:RANGe[:UPPer]", ("num", 0.0, 3.03), 0.1),
+        ("SENSe#:CURRent[:DC]:RANGe:AUTO", ("bool",), True),
+        ("SENSe#:VOLTage[:DC]:RANGe[:UPPer]", ("num", 0.0, 210.0), 2.0),
+        ("SENSe#:VOLTage[:DC]:RANGe:AUTO", ("bool",), True),
+        ("SENSe#:REMote", ("bool",), False),
+        ("FORMat[:DATA]", ("choice", ("ASCii", "REAL")), "ASC"),
     )
 
     def __init__(self, bench, spec):
@@ -117,11 +159,13 @@ class B2900Emulator(ScpiEmulator):
             str(c): EmulatedOutput(bench, spec.name, str(c), range_A=range_mA * 1e-3, max_V=max_V)
             for c in range(1, n + 1)
         }
+        self.auto_on = dict.fromkeys(self.outputs, True)
         super().__init__(bench, spec)
 
     def reset(self) -> None:
         for o in self.outputs.values():
             o.reset()
+        self.auto_on = dict.fromkeys(self.outputs, True)
 
     def _out(self, c: int) -> EmulatedOutput:
         if str(c) not in self.outputs:
@@ -136,6 +180,13 @@ class B2900Emulator(ScpiEmulator):
             raise ScpiError(-104, "Data type error; channel list (@1,2) expected")
         return [self._out(int(c)) for c in m.group(1).replace(" ", "").split(",")]
 
+    def _measuring(self, outs) -> list[EmulatedOutput]:
+        """A measurement runs an :INITiate: an output that is off turns on where ``:OUTP:ON:AUTO`` is on."""
+        for o in outs:
+            if not o.on and self.auto_on[o.id]:
+                o.write_output(True)
+        return outs
+
     def _set_mode(self, sfx, a):
         self._out(sfx[0]).write_mode(_mode(a))
 
@@ -148,14 +199,29 @@ class B2900Emulator(ScpiEmulator):
     def _get_curr(self, sfx, a):
         return f"{self._out(sfx[0]).set_A:+.8E}"
 
+    def _set_volt(self, sfx, a):
+        self._out(sfx[0]).write_voltage(number(a))
+
+    def _get_volt(self, sfx, a):
+        return f"{self._out(sfx[0]).set_V:+.8E}"
+
     def _set_comp(self, sfx, a):
         self._out(sfx[0]).write_compliance(number(a))
 
     def _get_comp(self, sfx, a):
         return f"{self._out(sfx[0]).comp_V:+.8E}"
 
+    def _set_comp_i(self, sfx, a):
+        self._out(sfx[0]).write_compliance_current(number(a))
+
+    def _get_comp_i(self, sfx, a):
+        return f"{self._out(sfx[0]).comp_A:+.8E}"
+
     def _get_trip(self, sfx, a):
         return "1" if self._out(sfx[0]).tripped() else "0"
+
+    def _get_sense(self, sfx, a):
+        return '"VOLT","CURR"'
 
     def _set_out(self, sfx, a):
         self._out(sfx[0]).write_output(boolean(a))
@@ -163,16 +229,33 @@ class B2900Emulator(ScpiEmulator):
     def _get_out(self, sfx, a):
         return "1" if self._out(sfx[0]).on else "0"
 
+    def _set_auto(self, sfx, a):
+        self._out(sfx[0])
+        self.auto_on[str(sfx[0])] = boolean(a)
+
+    def _get_auto(self, sfx, a):
+        return "1" if self.auto_on[str(self._out(sfx[0]).id)] else "0"
+
+    def _init(self, sfx, a):
+        self._measuring(self._channels(a))
+
     def _meas_curr(self, sfx, a):
-        return ",".join(f"{o.actual_A():+.8E}" for o in self._channels(a))
+        return ",".join(f"{o.actual_A():+.8E}" for o in self._measuring(self._channels(a)))
 
     def _meas_volt(self, sfx, a):
-        outs = self._channels(a)
-        return ",".join(f"{o.actual_A() * (o.load_ohm if np.isfinite(o.load_ohm) else 0.0):+.8E}" for o in outs)
+        return ",".join(f"{o.volts():+.8E}" for o in self._measuring(self._channels(a)))
+
+    def _meas_all(self, sfx, a):
+        out = []
+        for o in self._measuring(self._channels(a)):
+            i, v = o.actual_A(), o.volts()
+            r = v / i if i else 9.91e37
+            out += [f"{v:+.8E}", f"{i:+.8E}", f"{r:+.8E}", f"{0.0:+.8E}", f"{0:+.8E}", f"{o.set_V:+.8E}"]
+        return ",".join(out)
 
 
 class Keithley2400Emulator(ScpiEmulator):
-    """Keithley 2400 SourceMeter (one output, +/-1.05 A, 210 V); ``:MEAS:CURR?`` returns the five elements."""
+    """Keithley 2400 SourceMeter (one output, +/-1.05 A, 210 V); readings of the ``:FORMat:ELEMents`` chosen."""
 
     IDN = "KEITHLEY INSTRUMENTS INC.,MODEL 2400,VIRTUAL,chil"
     COMMANDS = (
@@ -180,14 +263,57 @@ class Keithley2400Emulator(ScpiEmulator):
         ("SOURce:FUNCtion[:MODE]?", "_get_mode"),
         ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]", "_set_curr"),
         ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]?", "_get_curr"),
+        ("SOURce:VOLTage[:LEVel][:IMMediate][:AMPLitude]", "_set_volt"),
+        ("SOURce:VOLTage[:LEVel][:IMMediate][:AMPLitude]?", "_get_volt"),
+        ("SOURce:CLEar:AUTO", "_set_clear_auto"),
+        ("SOURce:CLEar:AUTO?", "_get_clear_auto"),
+        ("SOURce:CLEar[:IMMediate]", "_clear"),
         ("SENSe:VOLTage[:DC]:PROTection[:LEVel]", "_set_comp"),
         ("SENSe:VOLTage[:DC]:PROTection[:LEVel]?", "_get_comp"),
+        ("SENSe:CURRent[:DC]:PROTection[:LEVel]", "_set_comp_i"),
+        ("SENSe:CURRent[:DC]:PROTection[:LEVel]?", "_get_comp_i"),
         ("SENSe:VOLTage[:DC]:PROTection:TRIPped?", "_get_trip"),
+        ("SENSe:FUNCtion[:ON]", "_noop"),
+        ("SENSe:FUNCtion[:ON]:ALL", "_noop"),
         ("OUTPut[:STATe]", "_set_out"),
         ("OUTPut[:STATe]?", "_get_out"),
-        ("MEASure:CURRent[:DC]?", "_meas"),
-        ("FORMat:ELEMents", "_noop"),
+        ("FORMat:ELEMents[:SENSe]", "_set_elements"),
+        ("FORMat:ELEMents[:SENSe]?", "_get_elements"),
+        ("READ?", "_read"),
+        ("MEASure[:CURRent[:DC]]?", "_measure"),
+        ("MEASure:VOLTage[:DC]?", "_measure"),
+        ("MEASure:RESistance?", "_measure"),
+        ("INITiate", "_init"),
+        ("FETCh?", "_fetch"),
+        ("ABORt", "_noop"),
+        ("SYSTem:BEEPer[:IMMediate]", "_noop"),
     )
+    SETTINGS = (
+        ("SOURce:CURRent:RANGe", ("num", -1.05, 1.05), 1e-4),
+        ("SOURce:CURRent:RANGe:AUTO", ("bool",), True),
+        ("SOURce:VOLTage:RANGe", ("num", -210.0, 210.0), 21.0),
+        ("SOURce:VOLTage:RANGe:AUTO", ("bool",), True),
+        ("SOURce:CURRent:MODE", ("choice", ("FIXed", "LIST", "SWEep")), "FIX"),
+        ("SOURce:VOLTage:MODE", ("choice", ("FIXed", "LIST", "SWEep")), "FIX"),
+        ("SOURce:DELay", ("num", 0.0, 999.9999), 0.0),
+        ("SOURce:DELay:AUTO", ("bool",), True),
+        ("SENSe:CURRent[:DC]:NPLCycles", ("num", 0.01, 10.0), 1.0),
+        ("SENSe:VOLTage[:DC]:NPLCycles", ("num", 0.01, 10.0), 1.0),
+        ("SENSe:RESistance:NPLCycles", ("num", 0.01, 10.0), 1.0),
+        ("SENSe:CURRent[:DC]:RANGe[:UPPer]", ("num", -1.05, 1.05), 1.05e-4),
+        ("SENSe:CURRent[:DC]:RANGe:AUTO", ("bool",), True),
+        ("SENSe:VOLTage[:DC]:RANGe[:UPPer]", ("num", -210.0, 210.0), 21.0),
+        ("SENSe:VOLTage[:DC]:RANGe:AUTO", ("bool",), True),
+        ("SENSe:RESistance:RANGe[:UPPer]", ("num", 0.0, 2.1e8), 2.1e5),
+        ("SENSe:RESistance:RANGe:AUTO", ("bool",), True),
+        ("SENSe:RESistance:MODE", ("choice", ("MANual", "AUTO")), "MAN"),
+        ("SYSTem:RSENse", ("bool",), False),
+        ("SYSTem:AZERo[:STATe]", ("choice", ("ON", "OFF", "ONCE", "1", "0")), "ON"),
+        ("DISPlay:ENABle", ("bool",), True),
+        ("TRIGger:COUNt", ("num", 1, 2500), 1),
+        ("ARM:COUNt", ("num", 1, 2500), 1),
+    )
+    _ELEMENTS = ("VOLT", "CURR", "RES", "TIME", "STAT")
 
     def __init__(self, bench, spec):
         self.output = EmulatedOutput(bench, spec.name, "1", range_A=1.05, max_V=210.0)
@@ -195,6 +321,7 @@ class Keithley2400Emulator(ScpiEmulator):
 
     def reset(self) -> None:
         self.output.reset()
+        self.elements, self.clear_auto = list(self._ELEMENTS), False
 
     def _set_mode(self, sfx, a):
         self.output.write_mode(_mode(a))
@@ -208,11 +335,32 @@ class Keithley2400Emulator(ScpiEmulator):
     def _get_curr(self, sfx, a):
         return f"{self.output.set_A:+.6E}"
 
+    def _set_volt(self, sfx, a):
+        self.output.write_voltage(number(a))
+
+    def _get_volt(self, sfx, a):
+        return f"{self.output.set_V:+.6E}"
+
+    def _set_clear_auto(self, sfx, a):
+        self.clear_auto = boolean(a)
+
+    def _get_clear_auto(self, sfx, a):
+        return "1" if self.clear_auto else "0"
+
+    def _clear(self, sfx, a):
+        self.output.write_output(False)
+
     def _set_comp(self, sfx, a):
         self.output.write_compliance(number(a))
 
     def _get_comp(self, sfx, a):
         return f"{self.output.comp_V:+.6E}"
+
+    def _set_comp_i(self, sfx, a):
+        self.output.write_compliance_current(number(a))
+
+    def _get_comp_i(self, sfx, a):
+        return f"{self.output.comp_A:+.6E}"
 
     def _get_trip(self, sfx, a):
         return "1" if self.output.tripped() else "0"
@@ -223,9 +371,34 @@ class Keithley2400Emulator(ScpiEmulator):
     def _get_out(self, sfx, a):
         return "1" if self.output.on else "0"
 
-    def _meas(self, sfx, a):
-        i = self.output.actual_A()
-        r = self.output.load_ohm if np.isfinite(self.output.load_ohm) else 9.9e37
-        v = i * r if np.isfinite(self.output.load_ohm) else 0.0
-        status = 8 if self.output.tripped() else 0
-        return f"{v:+.6E},{i:+.6E},{r:+.6E},{0.0:+.6E},{status:+.6E}"
+    def _set_elements(self, sfx, a):
+        words = [w.strip().upper() for w in a.split(",") if w.strip()]
+        chosen = [e for e in self._ELEMENTS if any(w.startswith(e[:3]) for w in words)]
+        if not words or len(chosen) != len(words):
+            raise ScpiError(-224, "Illegal parameter value")
+        self.elements = chosen
+
+    def _get_elements(self, sfx, a):
+        return ",".join(self.elements)
+
+    def _reading(self) -> str:
+        o = self.output
+        i, v = o.actual_A(), o.volts()
+        values = {"VOLT": v, "CURR": i, "RES": v / i if i else 9.91e37, "TIME": 0.0, "STAT": 8 if o.tripped() else 0}
+        return ",".join(f"{values[e]:+.6E}" for e in self.elements)
+
+    def _init(self, sfx, a):
+        if not self.output.on and not self.clear_auto:
+            raise ScpiError(-221, "Settings conflict; the output must be on before :INITiate (auto output-off off)")
+
+    def _read(self, sfx, a):
+        self._init(sfx, a)
+        return self._reading()
+
+    def _fetch(self, sfx, a):
+        return self._reading()
+
+    def _measure(self, sfx, a):
+        if not self.output.on:  # ":MEASure? ... the source turns on" (2400 manual, section 17)
+            self.output.write_output(True)
+        return self._reading()

@@ -1,15 +1,17 @@
 """Emulated Keithley 2600B SourceMeters on TSP-Link: the TSP statements ``chil.bench.drivers.keithley_2600`` sends.
 
 One statement per message: ``print(e1, e2, ...)`` (values tab-separated, numbers as ``%.5e``,
-booleans ``true``/``false``), an assignment ``<smu>.source.<attr> = <value>``, or a call
-(``reset()``, ``<smu>.reset()``, ``errorqueue.clear()``). ``<smu>`` is ``smua``/``smub`` of the unit
-addressed or ``node[N].smua`` on TSP-Link. Readable: ``source.leveli``, ``source.levelv``,
-``source.limitv``, ``source.func``, ``source.output``, ``source.compliance``, ``measure.i()``,
-``measure.v()``, ``errorqueue.next()``, ``errorqueue.count`` and the constants
-``OUTPUT_DCAMPS`` (0), ``OUTPUT_DCVOLTS`` (1), ``OUTPUT_OFF`` (0), ``OUTPUT_ON`` (1). IEEE 488.2
-``*IDN?``, ``*CLS``, ``*RST``, ``*OPC?`` are accepted too. Anything else queues a TSP syntax
-error (-285); a value out of range -222; an internal exception -286 (runtime error) - never a
-dead link.
+booleans ``true``/``false``), an assignment ``<smu>.<attr> = <value>`` (spaces optional), a call
+(``reset()``, ``<smu>.reset()``, ``errorqueue.clear()``, a bare ``<smu>.measure.i()``). ``<smu>`` is
+``smua``/``smub`` of the unit addressed or ``node[N].smua`` on TSP-Link. Attributes: ``source.leveli``,
+``levelv``, ``limiti``, ``limitv``, ``rangei``, ``rangev``, ``autorangei``, ``autorangev``, ``func``,
+``output``, ``compliance`` (read only); ``measure.nplc``, ``rangei``, ``rangev``, ``autorangei``,
+``autorangev``; ``sense``; readings ``measure.i()``, ``measure.v()``, ``measure.r()``; ``errorqueue.next()``,
+``errorqueue.count`` and the constants ``OUTPUT_DCAMPS`` (0), ``OUTPUT_DCVOLTS`` (1), ``OUTPUT_OFF`` (0),
+``OUTPUT_ON`` (1) - everything pymeasure's ``Keithley2600`` sends. A string literal prints as itself
+(``print("x")``). IEEE 488.2 ``*IDN?``, ``*CLS``, ``*RST``, ``*OPC?`` are accepted too. Anything else
+queues a TSP syntax error (-285); ``nan``/``inf`` (nil in Lua) -285; a value out of range -222; an internal
+exception -286 (runtime error) - never a dead link.
 """
 
 from __future__ import annotations
@@ -21,11 +23,27 @@ from chil.bench.emulators.sources import EmulatedOutput
 __all__ = ["Keithley2600Emulator"]
 
 _SMU = r"(?:node\[(\d+)\]\.)?smu([ab])"
+_INERT = (
+    "source.limiti",
+    "source.rangei",
+    "source.rangev",
+    "source.autorangei",
+    "source.autorangev",
+    "measure.nplc",
+    "measure.rangei",
+    "measure.rangev",
+    "measure.autorangei",
+    "measure.autorangev",
+    "sense",
+)
+_SETTABLE = ("source.leveli", "source.levelv", "source.limitv", "source.func", "source.output") + _INERT
 _ATTR = re.compile(
-    rf"^{_SMU}\.(source\.(?:leveli|levelv|limitv|func|output|compliance)|measure\.[iv]\(\)|"
+    rf"^{_SMU}\.(source\.(?:leveli|levelv|limiti|limitv|rangei|rangev|autorangei|autorangev|func|output|compliance)|"
+    r"measure\.(?:nplc|rangei|rangev|autorangei|autorangev|[ivr]\(\))|sense|"
     r"OUTPUT_DCAMPS|OUTPUT_DCVOLTS|OUTPUT_OFF|OUTPUT_ON)$"
 )
-_ASSIGN = re.compile(rf"^{_SMU}\.source\.(leveli|levelv|limitv|func|output)\s*=\s*(.+)$")
+_ASSIGN = re.compile(rf"^{_SMU}\.({'|'.join(re.escape(a) for a in _SETTABLE)})\s*=\s*(.+)$")
+_CALL = re.compile(rf"^{_SMU}\.measure\.[ivr]\(\)$")
 _CONST = {"OUTPUT_DCAMPS": 0, "OUTPUT_DCVOLTS": 1, "OUTPUT_OFF": 0, "OUTPUT_ON": 1}
 
 
@@ -61,10 +79,12 @@ class Keithley2600Emulator:
             for s in smus
         }
         self.errors: list[tuple] = []
+        self.inert: dict = {}
 
     def reset(self) -> None:
         for o in self.outputs.values():
             o.reset()
+        self.inert = {}
 
     def handle(self, message: str) -> bytes | None:
         text = message.strip()
@@ -104,6 +124,8 @@ class Keithley2600Emulator:
         if m:
             self._smu(*m.groups()).reset()
             return None
+        if _CALL.match(text):  # a reading called as a statement: measured, nothing printed
+            return None
         m = re.match(r"^print\((.*)\)$", text, re.S)
         if m:
             return "\t".join(_fmt(v) for e in _split(m.group(1)) for v in self._value(e))
@@ -118,27 +140,37 @@ class Keithley2600Emulator:
         if m and m.group(3) in _CONST:
             return float(_CONST[m.group(3)])
         try:
-            return float(text)
+            v = float(text)
         except ValueError:
             raise _TspError(-285, f"TSP Syntax error: bad value '{text[:30]}'") from None
+        if text.strip().lower().lstrip("+-") in ("nan", "inf", "infinity"):  # nil in Lua
+            raise _TspError(-285, f"TSP Syntax error: attempt to use a nil value ('{text[:30]}')")
+        return v
 
     def _assign(self, o: EmulatedOutput, attr: str, value: str) -> None:
         v = self._number(value)
         try:
-            if attr == "leveli":
+            if attr == "source.leveli":
                 o.write_current(v)
-            elif attr == "levelv":
+            elif attr == "source.levelv":
                 o.write_voltage(v)
-            elif attr == "limitv":
+            elif attr == "source.limitv":
                 o.write_compliance(v)
-            elif attr == "func":
+            elif attr == "source.func" or attr == "func":
                 o.write_mode("CURR" if v == 0 else "VOLT")
-            else:
+            elif attr in ("source.output", "output"):
                 o.write_output(v != 0)
+            elif attr == "source.limiti":
+                o.write_compliance_current(v)
+                self.inert[(o.id, attr)] = v
+            else:
+                self.inert[(o.id, attr)] = v
         except Exception as e:
             raise _TspError(-222, f"Parameter data out of range: {e}") from None
 
     def _value(self, expr: str) -> tuple:
+        if len(expr) >= 2 and expr[0] == expr[-1] and expr[0] in "\"'":
+            return (expr[1:-1],)
         if expr == "errorqueue.next()":
             code, msg = self.errors.pop(0) if self.errors else (0, "Queue Is Empty")
             return (code, msg, 0, 0)
@@ -148,7 +180,6 @@ class Keithley2600Emulator:
         if m is None:
             return (self._number(expr),)
         o, attr = self._smu(m.group(1), m.group(2)), m.group(3)
-        r = o.load_ohm
         values = {
             "source.leveli": o.set_A,
             "source.levelv": o.set_V,
@@ -156,10 +187,17 @@ class Keithley2600Emulator:
             "source.func": 0 if o.mode == "CURR" else 1,
             "source.output": 1 if o.on else 0,
             "source.compliance": o.tripped(),
+            "source.limiti": o.comp_A,
             "measure.i()": o.actual_A(),
-            "measure.v()": o.actual_A() * r if r < float("inf") else (o.comp_V if o.tripped() else 0.0),
+            "measure.v()": o.volts(),
+            "measure.r()": o.volts() / o.actual_A() if o.actual_A() else 9.91e37,
         }
-        return (values[attr] if attr in values else _CONST[attr],)
+        if attr in values:
+            return (values[attr],)
+        if attr in _CONST:
+            return (_CONST[attr],)
+        defaults = {"measure.nplc": 1.0, "sense": 0.0, "source.autorangei": 1.0, "source.autorangev": 1.0}
+        return (self.inert.get((o.id, attr), defaults.get(attr, 0.0)),)
 
 
 def _split(args: str) -> list[str]:

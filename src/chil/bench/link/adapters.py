@@ -1,11 +1,9 @@
-"""How drivers reach an instrument: pymeasure adapters, plus the two things pymeasure lacks here.
+"""How drivers reach an instrument: pymeasure adapters, message counts and block replies.
 
 Drivers are pymeasure instruments and talk through a :class:`pymeasure.adapters.Adapter`:
 
-* :func:`open_visa_adapter` - a PyVISA resource ('@py' backend by default) with '\\n'
-  terminations, the driver's serial settings and, on raw sockets, TCP_NODELAY (pyvisa-py 0.8
-  does not apply ``VI_ATTR_TCPIP_NODELAY``; without it every write followed by a query waits
-  for a delayed ACK, ~40 ms on Linux);
+* :class:`chil.bench.link.visa.LinkVISAAdapter` - a PyVISA resource with every I/O bounded in
+  time (:func:`chil.bench.link.visa.open_visa_adapter`);
 * :class:`EmulatorAdapter` - an in-process emulator (the virtual bench) with an optional
   print of every message (``name> message``): the dry run;
 * :func:`query_block` - an IEEE 488.2 definite-length block reply, parsed by PyVISA
@@ -22,18 +20,17 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
-from pymeasure.adapters import Adapter, VISAAdapter
+from pymeasure.adapters import Adapter
 from pyvisa.util import from_ieee_block
 
 __all__ = [
     "MessageStats",
     "EmulatorAdapter",
-    "CountingVISAAdapter",
-    "open_visa_adapter",
     "query_block",
     "ensure_timeout",
     "root_instrument",
     "message_stats",
+    "visa_resource",
 ]
 
 
@@ -51,6 +48,7 @@ class MessageStats:
 
     @property
     def queries(self) -> int:
+        """Replies read (round trips)."""
         return self.replies
 
 
@@ -102,63 +100,23 @@ class EmulatorAdapter(Adapter):
             self.stats.replies += 1
         return self._take(count)
 
+    def read_line_bytes(self, timeout_s: float) -> bytes | None:
+        """One raw reply line (with its terminator), or None when nothing is pending (never blocks)."""
+        if not self._pending:
+            return None
+        end = self._pending.find(b"\n")
+        return self._take(end + 1 if end >= 0 else -1)
+
     def flush_read_buffer(self) -> None:
+        """Drop every pending reply."""
         self._pending.clear()
 
     def close(self) -> None:
+        """Drop pending replies (there is no connection to close)."""
         self._pending.clear()
 
     def __repr__(self) -> str:
         return f"<EmulatorAdapter({self.name})>"
-
-
-class CountingVISAAdapter(VISAAdapter):
-    """pymeasure's VISA adapter, counting messages sent and replies read."""
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.stats = MessageStats()
-
-    def _write(self, command: str, **kwargs) -> None:
-        self.stats.sent += 1
-        super()._write(command, **kwargs)
-
-    def _read(self, **kwargs) -> str:
-        self.stats.replies += 1
-        return super()._read(**kwargs)
-
-
-def open_visa_adapter(
-    address: str, *, timeout_s: float = 5.0, visa_library: str = "@py", serial: dict | None = None
-) -> CountingVISAAdapter:
-    """Open ``address`` with PyVISA: '\\n' terminations, ``timeout_s``, ``serial`` settings for ASRL resources."""
-    adapter = CountingVISAAdapter(
-        address,
-        visa_library=visa_library,
-        read_termination="\n",
-        write_termination="\n",
-        timeout=int(timeout_s * 1000),
-        asrl=dict(serial or {}),
-    )
-    if address.upper().endswith("::SOCKET"):
-        _set_nodelay(adapter.connection)
-    return adapter
-
-
-def _set_nodelay(res) -> None:
-    import socket
-
-    from pyvisa import constants
-
-    try:
-        res.set_visa_attribute(constants.ResourceAttribute.tcpip_nodelay, constants.VI_TRUE)
-        return
-    except Exception:  # pyvisa-py 0.8 refuses the attribute: set it on its session's socket
-        pass
-    session = getattr(getattr(res, "visalib", None), "sessions", {}).get(getattr(res, "session", None))
-    sock = getattr(session, "interface", None)
-    if isinstance(sock, socket.socket):
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
 
 def root_instrument(obj):
@@ -168,7 +126,8 @@ def root_instrument(obj):
     return obj
 
 
-def _visa_resource(adapter):
+def visa_resource(adapter):
+    """The PyVISA message-based resource behind ``adapter``, or None (emulator, replay)."""
     import pyvisa
 
     conn = getattr(adapter, "connection", None)
@@ -178,23 +137,33 @@ def _visa_resource(adapter):
 def query_block(obj, command: str, datatype: str = "f") -> np.ndarray:
     """Send ``command`` through ``obj`` (instrument or channel) and parse its IEEE 488.2 block reply.
 
-    datatype : 'f' little-endian float32, 'd' float64 (``struct`` codes, as PyVISA).
+    datatype : 'f' little-endian float32, 'd' float64, 'H' uint16 (``struct`` codes, as PyVISA). A failure
+    while the reply is read marks the instrument's link out of step (its next message resynchronises).
     """
-    adapter = root_instrument(obj).adapter
+    inst = root_instrument(obj)
+    adapter = inst.adapter
     obj.write(command)
-    res = _visa_resource(adapter)
-    if res is not None:
-        values = res.read_binary_values(datatype=datatype, is_big_endian=False, container=np.array)
-        if isinstance(adapter, CountingVISAAdapter):
-            adapter.stats.replies += 1
-        return np.asarray(values, dtype=float)
-    return np.asarray(from_ieee_block(adapter.read_bytes(-1), datatype, False), dtype=float)  # type: ignore[arg-type]
+    try:
+        res = visa_resource(adapter)
+        if res is not None:
+            values = res.read_binary_values(datatype=datatype, is_big_endian=False, container=np.array)
+            stats = getattr(adapter, "stats", None)
+            if stats is not None:
+                stats.replies += 1
+            return np.asarray(values, dtype=float)
+        return np.asarray(from_ieee_block(adapter.read_bytes(-1), datatype, False), dtype=float)  # type: ignore[arg-type]
+    except BaseException as e:
+        failed = getattr(inst, "link_failed", None)
+        err = e if failed is None else failed(e, f"reading the reply to {command!r}")
+        if err is e:
+            raise
+        raise err from e
 
 
 def ensure_timeout(obj, seconds: float) -> None:
     """Raise the I/O timeout of ``obj``'s connection to at least ``seconds`` (long averaging, sweeps)."""
     adapter = root_instrument(obj).adapter
-    res = _visa_resource(adapter)
+    res = visa_resource(adapter)
     if res is not None:
         res.timeout = max(float(res.timeout or 0), seconds * 1000.0)
     elif hasattr(adapter, "timeout_s"):
