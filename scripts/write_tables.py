@@ -10,7 +10,8 @@ The record's schema picks the renderer (``chil.study/1``: the study's own column
 command that wrote the record). A ``.md`` path is a table a command wrote as Markdown (e.g.
 ``chil faults``' ``fault_matrix.md``), copied in as it is. ``registry:methods`` names no file:
 the table of programming methods is written from ``chil.control.registry.METHODS``, and
-``command:params`` is what ``chil params --markdown`` prints, and ``demo:RECORD`` the README's caption
+``command:params`` is what ``chil params --markdown`` prints, ``chil.bench-interop/1`` the bench's real-client
+interop table (tests/bench/test_interop.py's record), and ``demo:RECORD`` the README's caption
 of the demo figure, ``tracking:RECORD`` the per-seed table of ``chil track``, ``recovery:RECORD`` Fig. 3c-d's recovery table. Pages: README.md and docs/*.md. Nothing
 between markers is ever edited by hand.
 
@@ -95,6 +96,27 @@ def recovery_table(record: dict) -> str:
             f"{r['median_lab_time_to_9bit_s']:.2f} s | {med_chil} | <= 5 |"
         )
     return "\n".join(rows) + "\n"
+
+
+def interop_table(record: dict) -> str:
+    """Independently written clients on the emulators, from tests/bench/test_interop.py's record (``chil.bench-interop/1``)."""
+    rows = [
+        f"`{record['command']}`",
+        "",
+        "| client | calls tried | calls that work | the calls |",
+        "|---|---|---|---|",
+    ]
+    for client, calls in record["clients"].items():
+        ok = sum(c["ok"] for c in calls)
+        listed = "; ".join(f"`{c['call']}`" + ("" if c["ok"] else f" (**fails**: {c['error']})") for c in calls)
+        rows.append(f"| {client} | {len(calls)} | {ok} | {listed} |")
+    total = sum(len(c) for c in record["clients"].values())
+    working = sum(c["ok"] for calls in record["clients"].values() for c in calls)
+    rows.append(f"| **all clients** | **{total}** | **{working}** | |")
+    return "\n".join(rows) + "\n"
+
+
+RENDERERS["chil.bench-interop/1"] = interop_table
 
 
 def render(path: str) -> str:

@@ -67,6 +67,29 @@ def small_bench_dict(**safety) -> dict:
     return d
 
 
+#: The heater-source drivers and the channels of a two-ring bank on them (rows 0 and 1 of one column).
+SOURCE_BENCHES = {
+    "keysight-b2900": ({"heaters": {"driver": "keysight-b2900", "model": "B2902A"}}, [[1], [2]]),
+    "qontrol-q8iv": ({"heaters": {"driver": "qontrol-q8iv", "channels": 8}}, [[0], [1]]),
+    "keithley-2600b": ({"heaters": {"driver": "keithley-2600b", "model": "2602B", "nodes": [1]}}, [["1a"], ["1b"]]),
+    "keithley-2400": (
+        {"heaters": {"driver": "keithley-2400"}, "k2": {"driver": "keithley-2400"}},
+        [["heaters:1"], ["k2:1"]],
+    ),
+}
+
+
+def source_bench_dict(driver: str, **safety) -> dict:
+    """The small bench with its two rings on heater source(s) of ``driver`` (names "heaters", and "k2")."""
+    d = small_bench_dict(**safety)
+    sources, channels = SOURCE_BENCHES[driver]
+    for k, (name, spec) in enumerate(sources.items()):
+        d["instruments"][name] = {**spec, "address": f"TCPIP::192.0.2.{10 + k}::INSTR"}
+    d["heaters"]["source"] = list(sources) if len(sources) > 1 else "heaters"
+    d["heaters"]["channels"] = channels
+    return d
+
+
 def local_chip(data: dict, *, record=None, faults=None, stream=None, echo=False):
     """(BenchChip, VirtualBench) talking in-process; ``stream`` (with ``echo``) logs every message."""
     data = copy.deepcopy(data)

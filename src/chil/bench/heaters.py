@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from chil.bench.drivers.source import raise_errors
-from chil.bench.errors import HeaterFault, InstrumentError
+from chil.bench.errors import HeaterFault, InstrumentError, LinkError
 
 __all__ = ["HeaterBank"]
 
@@ -204,6 +204,8 @@ class HeaterBank:
     def _zero_source(self, name: str) -> None:
         try:
             start = self.read_back_mA([name])
+        except LinkError:  # no link: nothing to ramp through
+            raise
         except InstrumentError as e:  # a refused read: the source may still accept writes
             self.events.append({"event": f"read-back of {name} failed before the safe-state ramp", "error": repr(e)})
             start = self.i_mA.copy()

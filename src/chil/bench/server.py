@@ -8,7 +8,9 @@ Every instrument gets two ports on 127.0.0.1 (nothing else is ever bound), from 
   terminations.
 
 ``addresses`` picks, per instrument, the kind its bench-file address names (``::SOCKET`` stays a
-socket; ``::INSTR`` - TCPIP, USB, GPIB - becomes HiSLIP; a serial port becomes a socket). A message
+socket; ``::INSTR`` - TCPIP, USB, GPIB - becomes HiSLIP; a serial port becomes a socket, or with
+``serial="pty"`` (POSIX) a pseudo-terminal, ``ASRL/dev/pts/N::INSTR``, that a serial client such as
+Qontrol's own ``qontrol`` package opens as it would the backplane's USB port). A message
 that makes an emulator fail is answered as the instrument would (an error in its queue, no reply)
 and the connection stays up; the ``drop-connection`` fault closes it on purpose and the ``hang``
 fault leaves it open and silent. Use it as a context manager so it always shuts down.
@@ -22,16 +24,83 @@ import time
 
 from chil.bench.link.hislip import HislipServer
 
-__all__ = ["VirtualBenchServer"]
+__all__ = ["VirtualBenchServer", "PtyServer"]
+
+
+class PtyServer:
+    """Serve ``handle(message) -> bytes | None`` on a pseudo-terminal (POSIX): ``port_name`` is its device.
+
+    The device side is put in raw mode (no echo, no line editing), as a USB serial port is; lines end
+    with ``\n`` (a trailing ``\r`` is dropped).
+    """
+
+    def __init__(self, handle, *, name: str = "instrument"):
+        import os
+        import tty
+
+        self.handle, self.name = handle, name
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.port_name = os.ttyname(self.slave)
+        self._stop = threading.Event()
+        self.errors: list[str] = []
+        self.thread = threading.Thread(target=self._serve, daemon=True, name=f"pty-{name}")
+
+    @property
+    def address(self) -> str:
+        """The VISA resource string of the device."""
+        return f"ASRL{self.port_name}::INSTR"
+
+    def start(self) -> PtyServer:
+        self.thread.start()
+        return self
+
+    def _serve(self) -> None:
+        import os
+        import select
+
+        buf = b""
+        while not self._stop.is_set():
+            r, _, _ = select.select([self.master], [], [], 0.1)
+            if not r:
+                continue
+            try:
+                buf += os.read(self.master, 4096)
+            except OSError:
+                return
+            while b"\n" in buf:
+                line, buf = buf.split(b"\n", 1)
+                try:
+                    reply = self.handle(line.decode(errors="replace").strip())
+                except Exception as e:  # an emulator must never take the link down
+                    self.errors.append(f"{self.name}: {type(e).__name__}: {e}")
+                    reply = None
+                if reply is not None:
+                    os.write(self.master, reply + b"\n")
+
+    def stop(self) -> None:
+        import os
+
+        self._stop.set()
+        self.thread.join(timeout=2.0)
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
 
 class VirtualBenchServer:
     """``ports`` maps instrument name -> raw-socket port (0 or missing: an ephemeral port); ``addresses`` the
     VISA resource strings once started."""
 
-    def __init__(self, bench, *, ports: dict | None = None):
+    def __init__(self, bench, *, ports: dict | None = None, serial: str = "socket"):
+        if serial not in ("socket", "pty"):
+            raise ValueError(f"serial must be 'socket' or 'pty', got {serial!r}")
         self.bench = bench
         self.ports = dict(ports or {})
+        self.serial = serial
+        self._ptys: dict[str, PtyServer] = {}
         self._listeners: dict[str, socket.socket] = {}
         self._threads: list[threading.Thread] = []
         self._conns: list[socket.socket] = []
@@ -41,11 +110,18 @@ class VirtualBenchServer:
         self.instr_addresses: dict[str, str] = {}
         self.addresses: dict[str, str] = {}
         self._errors: list[str] = []
+        self._silent: set[str] = set()
+
+    @property
+    def hung(self) -> set[str]:
+        """Instruments whose ``hang`` fault has started (they read on and answer nothing)."""
+        return self._silent | {n for n, h in self._hislip.items() if h.hung}
 
     @property
     def errors(self) -> list[str]:
         """What went wrong inside an emulator (the links stayed up)."""
-        return self._errors + [e for h in self._hislip.values() for e in h.errors]
+        servers: list = [*self._hislip.values(), *self._ptys.values()]
+        return self._errors + [e for h in servers for e in h.errors]
 
     def _limit(self, name: str) -> tuple | None:
         if name in self.bench.drops:
@@ -71,6 +147,10 @@ class VirtualBenchServer:
                 self._hislip[name] = hs
                 self.instr_addresses[name] = hs.address
                 address = self.bench.config.instruments[name].address.upper()
+                if address.startswith("ASRL") and self.serial == "pty":
+                    pty = self._ptys[name] = PtyServer(lambda m, n=name: self._handle(n, m), name=name).start()
+                    self.addresses[name] = pty.address
+                    continue
                 kind = "socket" if address.endswith("::SOCKET") or address.startswith("ASRL") else "instr"
                 self.addresses[name] = (self.socket_addresses if kind == "socket" else self.instr_addresses)[name]
         except BaseException:
@@ -121,6 +201,7 @@ class VirtualBenchServer:
                     if limit is not None and served > limit[0]:
                         if limit[1] == "drop":
                             return  # the drop-connection fault: the link goes away mid-run
+                        self._silent.add(name)
                         continue  # the hang fault: the instrument reads on and never answers
                     reply = self._reply(name, line)
                     if reply is not None:
@@ -129,8 +210,15 @@ class VirtualBenchServer:
                         except OSError:
                             return
 
+    @property
+    def ptys(self) -> dict:
+        """Instrument name -> :class:`PtyServer` (``serial="pty"``)."""
+        return dict(self._ptys)
+
     def stop(self) -> None:
         self._stop.set()
+        for p in self._ptys.values():
+            p.stop()
         for h in self._hislip.values():
             h.stop()
         for s in list(self._listeners.values()) + list(self._conns):

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, handle_errors
+from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, _notes, handle_errors
 
 
 def register(cli):
@@ -40,11 +40,11 @@ def hardware_errors():
     try:
         yield
     except (InstrumentError, TimeoutError, ConnectionError) as e:
-        click.echo(f"error: hardware: {e} (heaters set to their safe state; see the run record)", err=True)
+        click.echo(f"error: hardware: {e} (heaters set to their safe state; see the run record){_notes(e)}", err=True)
         sys.exit(EXIT_HARDWARE)
     except Exception as e:
         if type(e).__module__.startswith(("pyvisa", "pymeasure")):
-            click.echo(f"error: VISA: {e} (heaters set to their safe state; see the run record)", err=True)
+            click.echo(f"error: VISA: {e} (heaters set to their safe state; see the run record){_notes(e)}", err=True)
             sys.exit(EXIT_HARDWARE)
         raise
 
@@ -101,14 +101,16 @@ def _ports(config) -> dict:
 def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
     """Serve the bench file's instruments on 127.0.0.1, emulated on the digital twin, to rehearse a run.
 
-    Every instrument gets its own raw-socket port (VISA TCPIP::127.0.0.1::PORT::SOCKET; ports
-    given that way in the bench file are kept, others are chosen free). Point any chil command
-    at the written bench file: `chil program --bench virtual-bench.toml`.
+    Every instrument gets a raw-socket port (VISA TCPIP::127.0.0.1::PORT::SOCKET; ports given
+    that way in the bench file are kept, others are chosen free) and a HiSLIP port
+    (TCPIP::127.0.0.1::hislip0,PORT::INSTR); the written bench file names each instrument the way
+    the original does (::INSTR stays INSTR). Point any chil command at it:
+    `chil program --bench virtual-bench.toml`.
     """
     import signal
 
     from chil.bench import load_bench
-    from chil.bench.parse import FAULT_KINDS
+    from chil.bench.faults import check_fault
     from chil.bench.server import VirtualBenchServer
     from chil.bench.virtual import VirtualBench, virtual_twin
     from chil.files import atomic_write_text
@@ -119,8 +121,10 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
             signal.signal(getattr(signal, name), signal.default_int_handler)
     config = load_bench(config_path)
     for f in faults:
-        if f.split(":", 1)[0] not in FAULT_KINDS:
-            raise ValueError(f"--fault {f!r}: unknown kind; kinds: {', '.join(FAULT_KINDS)}")
+        try:
+            check_fault(f, config.instruments)
+        except ValueError as e:
+            raise ValueError(f"--fault: {e}") from None
     vb = VirtualBench(
         config, virtual_twin(config, seed=seed), faults=list(config.virtual.get("faults", [])) + list(faults)
     )
@@ -133,7 +137,8 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
     try:
         atomic_write_text(write_bench, rewrite_addresses(Path(config_path).read_text(), server.addresses))
         for name, addr in server.addresses.items():
-            click.echo(f"{name:12s} {config.instruments[name].driver:22s} {addr}")
+            other = server.instr_addresses[name] if addr.endswith("::SOCKET") else server.socket_addresses[name]
+            click.echo(f"{name:12s} {config.instruments[name].driver:22s} {addr}   (also {other})")
         click.echo(f"bench file for the virtual instruments: {write_bench}  (Ctrl-C stops the server)")
         t0 = time.monotonic()
         while duration is None or time.monotonic() - t0 < duration:

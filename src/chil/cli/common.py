@@ -92,6 +92,11 @@ def _is_hardware_error(e: BaseException) -> bool:
     return bench or (type(e).__module__ or "").startswith(("pyvisa", "pymeasure"))  # HeaterFault, OverRangeError too
 
 
+def _notes(e: BaseException) -> str:
+    """Notes the bench added to an exception (e.g. ``run record: PATH``), one per line."""
+    return "".join(f"\n{n}" for n in getattr(e, "__notes__", ()))
+
+
 def handle_errors(f):
     """Exit codes for every command: hardware errors 4, bad input 2, Ctrl-C / SIGTERM / SIGHUP 130."""
 
@@ -103,18 +108,20 @@ def handle_errors(f):
             with interrupt_signals():
                 return f(*args, **kwargs)
         except LimitError as e:
-            click.echo(f"error: hardware limit: {e}", err=True)
+            click.echo(f"error: hardware limit: {e}{_notes(e)}", err=True)
             sys.exit(EXIT_HARDWARE)
         except (ValueError, FileNotFoundError) as e:
             click.echo(f"error: {e}", err=True)
             sys.exit(EXIT_BAD_INPUT)
-        except KeyboardInterrupt:
-            click.echo("interrupted: heaters set to their safe state", err=True)
+        except KeyboardInterrupt as e:
+            click.echo(f"interrupted: heaters set to their safe state{_notes(e)}", err=True)
             sys.exit(EXIT_INTERRUPTED)
         except Exception as e:
             if not _is_hardware_error(e):
                 raise
-            click.echo(f"error: hardware: {e} (heaters set to their safe state; see the run record)", err=True)
+            click.echo(
+                f"error: hardware: {e} (heaters set to their safe state; see the run record){_notes(e)}", err=True
+            )
             sys.exit(EXIT_HARDWARE)
 
     return wrapper

@@ -66,9 +66,11 @@ class EmulatorAdapter(Adapter):
         self.stats = MessageStats()
         self.timeout_s = 5.0
         self._pending = bytearray()
+        self._awaiting = False  # one round trip per reply, however many lines it has
 
     def _write(self, command: str, **kwargs) -> None:
         self.stats.sent += 1
+        self._awaiting = True
         if self.echo:
             print(f"{self.name}> {command}", file=self.stream if self.stream is not None else sys.stdout)
         reply = self.responder.handle(command)
@@ -92,12 +94,17 @@ class EmulatorAdapter(Adapter):
     def _read(self, **kwargs) -> str:
         end = self._pending.find(b"\n")
         line = self._take(end + 1 if end >= 0 else -1)
-        self.stats.replies += 1
+        self._count_reply()
         return line.decode(errors="replace").rstrip("\r\n")
+
+    def _count_reply(self) -> None:
+        if self._awaiting:
+            self.stats.replies += 1
+            self._awaiting = False
 
     def _read_bytes(self, count: int, break_on_termchar: bool = False, **kwargs) -> bytes:
         if count < 0:
-            self.stats.replies += 1
+            self._count_reply()
         return self._take(count)
 
     def read_line_bytes(self, timeout_s: float) -> bytes | None:
@@ -147,9 +154,9 @@ def query_block(obj, command: str, datatype: str = "f") -> np.ndarray:
         res = visa_resource(adapter)
         if res is not None:
             values = res.read_binary_values(datatype=datatype, is_big_endian=False, container=np.array)
-            stats = getattr(adapter, "stats", None)
-            if stats is not None:
-                stats.replies += 1
+            if getattr(adapter, "_awaiting", False):
+                adapter.stats.replies += 1
+                adapter._awaiting = False
             return np.asarray(values, dtype=float)
         return np.asarray(from_ieee_block(adapter.read_bytes(-1), datatype, False), dtype=float)  # type: ignore[arg-type]
     except BaseException as e:

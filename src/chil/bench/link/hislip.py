@@ -72,6 +72,7 @@ class HislipServer:
         self.threads: list[threading.Thread] = []
         self.errors: list[str] = []
         self.served = 0
+        self.hung = False
 
     @property
     def address(self) -> str:
@@ -137,6 +138,7 @@ class HislipServer:
                 continue
             self.served += 1
             if self.limit is not None and self.served > self.limit[0]:
+                self.hung = self.limit[1] == "hang"
                 return self.limit[1] != "drop"  # hang: read on, never answer
             try:
                 reply = self.handle(line.strip())

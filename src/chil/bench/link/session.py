@@ -10,7 +10,8 @@ through their instrument, so it sees every message):
   is sent and raw reply lines are read and dropped until its reply arrives, within
   ``min(timeout_s, SYNC_TIMEOUT_S)`` - so a late reply of the interrupted query is never parsed as
   the answer to anything that follows (``BenchChip`` also marks every link out of step when an
-  exception unwinds through it);
+  exception unwinds through it); a link whose resynchronisation gets no answer is *unreachable*:
+  every later message fails at once with the same error (no second wait) until ``reset_link()``;
 * every failure becomes a :class:`~chil.bench.errors.LinkError` naming the instrument, its address
   and the bench-file table (``link_where`` is set by ``BenchChip``), or stays what it was
   (``KeyboardInterrupt``, ``InstrumentError``, ``LimitError``);
@@ -27,7 +28,7 @@ from chil.bench.errors import InstrumentError, LinkError
 __all__ = ["LinkMixin", "SYNC_TIMEOUT_S"]
 
 #: Longest wait for the reply to a resynchronisation query, s (heater sources answer in milliseconds).
-SYNC_TIMEOUT_S = 2.0
+SYNC_TIMEOUT_S = 1.0
 
 
 class LinkMixin:
@@ -39,6 +40,7 @@ class LinkMixin:
     link_field: str | None = None
     _link_dirty = False
     _link_syncing = False
+    _link_dead: BaseException | None = None
     _sync_count = 0
 
     # ------------------------------------------------------------------ what the driver says
@@ -97,6 +99,26 @@ class LinkMixin:
         except BaseException as e:
             self._raise(e, f"sending {command!r}")
 
+    def write_bytes(self, content: bytes, **kwargs) -> None:
+        """Raw bytes, through the same guard (decoded) and resynchronisation as ``write``."""
+        self.guard(bytes(content).decode(errors="replace"))
+        if self._link_dirty and not self._link_syncing:
+            self.resync()
+        try:
+            super().write_bytes(content, **kwargs)  # type: ignore[misc]
+        except BaseException as e:
+            self._raise(e, "sending bytes")
+
+    def write_binary_values(self, command: str, values, *args, **kwargs) -> None:
+        """A command with a binary block: the command passes the guard first (a block is never a setpoint)."""
+        self.guard(command)
+        if self._link_dirty and not self._link_syncing:
+            self.resync()
+        try:
+            super().write_binary_values(command, values, *args, **kwargs)  # type: ignore[misc]
+        except BaseException as e:
+            self._raise(e, f"sending {command!r}")
+
     def read(self, **kwargs) -> str:
         """One reply; a failure marks the link out of step."""
         try:
@@ -110,6 +132,11 @@ class LinkMixin:
             return super().read_bytes(count, **kwargs)  # type: ignore[misc]
         except BaseException as e:
             self._raise(e, "reading a reply")
+
+    def reset_link(self) -> None:
+        """Forget that the link was unreachable (the next message resynchronises and tries again)."""
+        self._link_dead = None
+        self._link_dirty = True
 
     def mark_out_of_step(self) -> None:
         """A reply may be pending (an exchange was cut short): resynchronise before the next message."""
@@ -127,6 +154,8 @@ class LinkMixin:
 
     def resync(self) -> None:
         """Send the sync query and drop every reply line before its answer (bounded in time)."""
+        if self._link_dead is not None:
+            raise self._link_dead
         message, matches = self.sync_message()
         self._link_syncing = True
         try:
@@ -149,11 +178,17 @@ class LinkMixin:
                 dropped += 1
         except BaseException as e:
             self._link_syncing = False
-            self._raise(e, "resynchronising")
+            err = self.link_failed(e, "resynchronising")
+            if isinstance(err, LinkError):
+                self._link_dead = err
+            if err is e:
+                raise
+            raise err from e
         self._link_syncing = False
         self._link_dirty = False
         self._sync_count += 1
         stats = getattr(self.adapter, "stats", None)
-        if stats is not None and getattr(self.adapter, "read_line_bytes", None) is not None:
+        if stats is not None and getattr(self.adapter, "_awaiting", False):
             stats.replies += 1
+            self.adapter._awaiting = False  # type: ignore[attr-defined]
         self.last_sync_dropped = dropped

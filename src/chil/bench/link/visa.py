@@ -80,6 +80,7 @@ class LinkVISAAdapter(VISAAdapter):
     def __init__(self, address: str, *, timeout_s: float, **kwargs):
         super().__init__(address, **kwargs)
         self.stats = MessageStats()
+        self._awaiting = False  # a message was sent and its reply not yet counted (one round trip per reply)
         self.timeout_s = float(timeout_s)
         self.closed_reason: str | None = None
         self._sock = _socket_of(self.connection)
@@ -119,6 +120,7 @@ class LinkVISAAdapter(VISAAdapter):
             if not w:
                 raise TimeoutError(f"the link did not accept a message within {self.timeout_s:g} s")
         self.stats.sent += 1
+        self._awaiting = True
         try:
             super()._write(command, **kwargs)
         except Exception as e:
@@ -139,13 +141,16 @@ class LinkVISAAdapter(VISAAdapter):
             out = super()._read(**kwargs)
         except Exception as e:
             raise self._failed(e, "reading") from e
-        self.stats.replies += 1
+        if self._awaiting:
+            self.stats.replies += 1
+            self._awaiting = False
         return out
 
     def _read_bytes(self, count: int, break_on_termchar: bool = False, **kwargs) -> bytes:
         self._check_open()
-        if count < 0:
+        if count < 0 and self._awaiting:
             self.stats.replies += 1
+            self._awaiting = False
         try:
             return super()._read_bytes(count, break_on_termchar, **kwargs)
         except Exception as e:

@@ -102,6 +102,7 @@ def tuning_curve(
         )
     p_max = float(chip.limits.p_max_mA2[ring])
     read, readings = _reader(chip, ring, n_average)
+    interrupted = False
     try:
         base = read(0.0)
         value, w = p_first_mA2, base
@@ -149,6 +150,10 @@ def tuning_curve(
             read(fit["p_res_mA2"])  # the bottom of the dip: the model's depth
             p, ws = _sorted(readings)
             fit = fit_lorentzian_in_p(p, ws, guess=fit)
+    except KeyboardInterrupt:  # Ctrl-C / SIGTERM: nothing is sent while it unwinds (the bench's safe state zeroes)
+        interrupted = True
+        raise
     finally:
-        chip.set_controls(np.zeros(chip.control_shape))
+        if not interrupted:
+            chip.set_controls(np.zeros(chip.control_shape))
     return {**fit, "gamma_nm_per_mA2": detuning0_nm / fit["p_res_mA2"], "tuning_p_mA2": p, "tuning_w": ws}
