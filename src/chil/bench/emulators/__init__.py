@@ -5,12 +5,13 @@
 
 from __future__ import annotations
 
+from chil.bench.emulators.k2400 import Keithley2400Emulator
 from chil.bench.emulators.meters import Mainframe816xEmulator, N77xxEmulator
 from chil.bench.emulators.optics import N776xEmulator, N7776CEmulator
 from chil.bench.emulators.pm100 import PM100Emulator
 from chil.bench.emulators.qontrol import QontrolEmulator
 from chil.bench.emulators.scpi import ScpiEmulator, ScpiError
-from chil.bench.emulators.sources import B2900Emulator, EmulatedOutput, Keithley2400Emulator
+from chil.bench.emulators.sources import B2900Emulator, EmulatedOutput
 from chil.bench.emulators.tsp import Keithley2600Emulator
 
 __all__ = ["EMULATORS", "ScpiEmulator", "ScpiError", "EmulatedOutput"]

@@ -9,10 +9,10 @@ caused it: a setpoint, a compliance, a mode or an output). The instrument refuse
 setpoint beyond its own range and a number that is not one (``NaN``, ``-104``), as the real one
 does; it accepts anything within its range - limits below that are chil's job.
 
-The front ends follow the manuals both ways (see ``chil.bench.drivers``): the B2900's
-``:OUTP:ON:AUTO`` (on by default: a ``:MEAS``/``:READ``/``:INIT`` switches the output on), the 2400's
-``:MEASure?`` switching its output on while ``:READ?`` needs it on, the 2400's ``:FORMat:ELEMents``,
-and the ordinary settings of pymeasure's drivers (ranges, NPLC, sense functions, …) accepted.
+The B2900 front end follows its manual both ways (see ``chil.bench.drivers.keysight_b2900``):
+``:OUTP:ON:AUTO`` (on by default: a ``:MEAS``/``:READ``/``:INIT`` switches the output on) and the
+ordinary settings of pymeasure's and the guide's clients (ranges, NPLC, sense functions, …) accepted.
+The 2400's is :mod:`chil.bench.emulators.k2400`.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from chil.bench.emulators.scpi import ScpiEmulator, ScpiError, boolean, number
 
-__all__ = ["EmulatedOutput", "B2900Emulator", "Keithley2400Emulator"]
+__all__ = ["EmulatedOutput", "B2900Emulator", "source_mode"]
 
 
 class EmulatedOutput:
@@ -100,7 +100,8 @@ class EmulatedOutput:
         self._change("comp_A", abs(float(amps)))
 
 
-def _mode(arg: str) -> str:
+def source_mode(arg: str) -> str:
+    """'CURR' or 'VOLT' from a SCPI source-function argument (-224 otherwise)."""
     t = arg.strip().upper()
     if t.startswith("CURR"):
         return "CURR"
@@ -188,7 +189,7 @@ class B2900Emulator(ScpiEmulator):
         return outs
 
     def _set_mode(self, sfx, a):
-        self._out(sfx[0]).write_mode(_mode(a))
+        self._out(sfx[0]).write_mode(source_mode(a))
 
     def _get_mode(self, sfx, a):
         return self._out(sfx[0]).mode
@@ -252,153 +253,3 @@ class B2900Emulator(ScpiEmulator):
             r = v / i if i else 9.91e37
             out += [f"{v:+.8E}", f"{i:+.8E}", f"{r:+.8E}", f"{0.0:+.8E}", f"{0:+.8E}", f"{o.set_V:+.8E}"]
         return ",".join(out)
-
-
-class Keithley2400Emulator(ScpiEmulator):
-    """Keithley 2400 SourceMeter (one output, +/-1.05 A, 210 V); readings of the ``:FORMat:ELEMents`` chosen."""
-
-    IDN = "KEITHLEY INSTRUMENTS INC.,MODEL 2400,VIRTUAL,chil"
-    COMMANDS = (
-        ("SOURce:FUNCtion[:MODE]", "_set_mode"),
-        ("SOURce:FUNCtion[:MODE]?", "_get_mode"),
-        ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]", "_set_curr"),
-        ("SOURce:CURRent[:LEVel][:IMMediate][:AMPLitude]?", "_get_curr"),
-        ("SOURce:VOLTage[:LEVel][:IMMediate][:AMPLitude]", "_set_volt"),
-        ("SOURce:VOLTage[:LEVel][:IMMediate][:AMPLitude]?", "_get_volt"),
-        ("SOURce:CLEar:AUTO", "_set_clear_auto"),
-        ("SOURce:CLEar:AUTO?", "_get_clear_auto"),
-        ("SOURce:CLEar[:IMMediate]", "_clear"),
-        ("SENSe:VOLTage[:DC]:PROTection[:LEVel]", "_set_comp"),
-        ("SENSe:VOLTage[:DC]:PROTection[:LEVel]?", "_get_comp"),
-        ("SENSe:CURRent[:DC]:PROTection[:LEVel]", "_set_comp_i"),
-        ("SENSe:CURRent[:DC]:PROTection[:LEVel]?", "_get_comp_i"),
-        ("SENSe:VOLTage[:DC]:PROTection:TRIPped?", "_get_trip"),
-        ("SENSe:FUNCtion[:ON]", "_noop"),
-        ("SENSe:FUNCtion[:ON]:ALL", "_noop"),
-        ("OUTPut[:STATe]", "_set_out"),
-        ("OUTPut[:STATe]?", "_get_out"),
-        ("FORMat:ELEMents[:SENSe]", "_set_elements"),
-        ("FORMat:ELEMents[:SENSe]?", "_get_elements"),
-        ("READ?", "_read"),
-        ("MEASure[:CURRent[:DC]]?", "_measure"),
-        ("MEASure:VOLTage[:DC]?", "_measure"),
-        ("MEASure:RESistance?", "_measure"),
-        ("INITiate", "_init"),
-        ("FETCh?", "_fetch"),
-        ("ABORt", "_noop"),
-        ("SYSTem:BEEPer[:IMMediate]", "_noop"),
-    )
-    SETTINGS = (
-        ("SOURce:CURRent:RANGe", ("num", -1.05, 1.05), 1e-4),
-        ("SOURce:CURRent:RANGe:AUTO", ("bool",), True),
-        ("SOURce:VOLTage:RANGe", ("num", -210.0, 210.0), 21.0),
-        ("SOURce:VOLTage:RANGe:AUTO", ("bool",), True),
-        ("SOURce:CURRent:MODE", ("choice", ("FIXed", "LIST", "SWEep")), "FIX"),
-        ("SOURce:VOLTage:MODE", ("choice", ("FIXed", "LIST", "SWEep")), "FIX"),
-        ("SOURce:DELay", ("num", 0.0, 999.9999), 0.0),
-        ("SOURce:DELay:AUTO", ("bool",), True),
-        ("SENSe:CURRent[:DC]:NPLCycles", ("num", 0.01, 10.0), 1.0),
-        ("SENSe:VOLTage[:DC]:NPLCycles", ("num", 0.01, 10.0), 1.0),
-        ("SENSe:RESistance:NPLCycles", ("num", 0.01, 10.0), 1.0),
-        ("SENSe:CURRent[:DC]:RANGe[:UPPer]", ("num", -1.05, 1.05), 1.05e-4),
-        ("SENSe:CURRent[:DC]:RANGe:AUTO", ("bool",), True),
-        ("SENSe:VOLTage[:DC]:RANGe[:UPPer]", ("num", -210.0, 210.0), 21.0),
-        ("SENSe:VOLTage[:DC]:RANGe:AUTO", ("bool",), True),
-        ("SENSe:RESistance:RANGe[:UPPer]", ("num", 0.0, 2.1e8), 2.1e5),
-        ("SENSe:RESistance:RANGe:AUTO", ("bool",), True),
-        ("SENSe:RESistance:MODE", ("choice", ("MANual", "AUTO")), "MAN"),
-        ("SYSTem:RSENse", ("bool",), False),
-        ("SYSTem:AZERo[:STATe]", ("choice", ("ON", "OFF", "ONCE", "1", "0")), "ON"),
-        ("DISPlay:ENABle", ("bool",), True),
-        ("TRIGger:COUNt", ("num", 1, 2500), 1),
-        ("ARM:COUNt", ("num", 1, 2500), 1),
-    )
-    _ELEMENTS = ("VOLT", "CURR", "RES", "TIME", "STAT")
-
-    def __init__(self, bench, spec):
-        self.output = EmulatedOutput(bench, spec.name, "1", range_A=1.05, max_V=210.0)
-        super().__init__(bench, spec)
-
-    def reset(self) -> None:
-        self.output.reset()
-        self.elements, self.clear_auto = list(self._ELEMENTS), False
-
-    def _set_mode(self, sfx, a):
-        self.output.write_mode(_mode(a))
-
-    def _get_mode(self, sfx, a):
-        return self.output.mode
-
-    def _set_curr(self, sfx, a):
-        self.output.write_current(number(a))
-
-    def _get_curr(self, sfx, a):
-        return f"{self.output.set_A:+.6E}"
-
-    def _set_volt(self, sfx, a):
-        self.output.write_voltage(number(a))
-
-    def _get_volt(self, sfx, a):
-        return f"{self.output.set_V:+.6E}"
-
-    def _set_clear_auto(self, sfx, a):
-        self.clear_auto = boolean(a)
-
-    def _get_clear_auto(self, sfx, a):
-        return "1" if self.clear_auto else "0"
-
-    def _clear(self, sfx, a):
-        self.output.write_output(False)
-
-    def _set_comp(self, sfx, a):
-        self.output.write_compliance(number(a))
-
-    def _get_comp(self, sfx, a):
-        return f"{self.output.comp_V:+.6E}"
-
-    def _set_comp_i(self, sfx, a):
-        self.output.write_compliance_current(number(a))
-
-    def _get_comp_i(self, sfx, a):
-        return f"{self.output.comp_A:+.6E}"
-
-    def _get_trip(self, sfx, a):
-        return "1" if self.output.tripped() else "0"
-
-    def _set_out(self, sfx, a):
-        self.output.write_output(boolean(a))
-
-    def _get_out(self, sfx, a):
-        return "1" if self.output.on else "0"
-
-    def _set_elements(self, sfx, a):
-        words = [w.strip().upper() for w in a.split(",") if w.strip()]
-        chosen = [e for e in self._ELEMENTS if any(w.startswith(e[:3]) for w in words)]
-        if not words or len(chosen) != len(words):
-            raise ScpiError(-224, "Illegal parameter value")
-        self.elements = chosen
-
-    def _get_elements(self, sfx, a):
-        return ",".join(self.elements)
-
-    def _reading(self) -> str:
-        o = self.output
-        i, v = o.actual_A(), o.volts()
-        values = {"VOLT": v, "CURR": i, "RES": v / i if i else 9.91e37, "TIME": 0.0, "STAT": 8 if o.tripped() else 0}
-        return ",".join(f"{values[e]:+.6E}" for e in self.elements)
-
-    def _init(self, sfx, a):
-        if not self.output.on and not self.clear_auto:
-            raise ScpiError(-221, "Settings conflict; the output must be on before :INITiate (auto output-off off)")
-
-    def _read(self, sfx, a):
-        self._init(sfx, a)
-        return self._reading()
-
-    def _fetch(self, sfx, a):
-        return self._reading()
-
-    def _measure(self, sfx, a):
-        if not self.output.on:  # ":MEASure? ... the source turns on" (2400 manual, section 17)
-            self.output.write_output(True)
-        return self._reading()

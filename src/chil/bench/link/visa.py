@@ -223,8 +223,10 @@ def describe_open_failure(error: BaseException, address: str, timeout_s: float) 
     low = text.lower()
     if isinstance(error, ConnectionRefusedError) or "refused" in low:
         return f"connection refused: nothing listens there (is the instrument on, is the port right?) [{text}]"
-    if isinstance(error, TimeoutError) or "timed out" in low or "tmo" in low:
+    if isinstance(error, TimeoutError) or "timed out" in low or "tmo" in low or "-1073807339" in low:
         return f"no answer within timeout_s = {timeout_s:g} s (is it on, and on this network?) [{text}]"
+    if "rsrc_nfound" in low or "-1073807343" in low:
+        return f"nothing answered within timeout_s = {timeout_s:g} s (is it on, is the address right?) [{text}]"
     if address.upper().startswith("ASRL"):
         return f"the serial port cannot be opened (does it exist, is it in use?) [{text}]"
     if isinstance(error, socket.gaierror):
