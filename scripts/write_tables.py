@@ -119,6 +119,34 @@ def interop_table(record: dict) -> str:
 RENDERERS["chil.bench-interop/1"] = interop_table
 
 
+def stop_rule_table(record: dict) -> str:
+    """Per variant of the stop rule: medians over the seeds of ``benchmarks/stop_rule.py``'s record."""
+    import statistics as st
+
+    rows = [
+        f"`{record['command']}`",
+        "",
+        "| variant | seeds | reached (>= 9 bit measured) | median measured bits | median true bits | median iterations "
+        "| median programming lab time | median raw readings |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    by: dict = {}
+    for r in record["rows"]:
+        by.setdefault(r["variant"], []).append(r)
+    for name, rs in by.items():
+        reached = sum(r["outcome"] == "REACHED" for r in rs)
+        rows.append(
+            f"| {name} | {len(rs)} | {reached} / {len(rs)} | {st.median(r['bits'] for r in rs):.2f} | "
+            f"{st.median(r['true_bits'] for r in rs):.2f} | {st.median(r['iterations'] for r in rs):g} | "
+            f"{st.median(r['programming_lab_time_s'] for r in rs):.2f} s | "
+            f"{st.median(r['programming_raw_readings'] for r in rs):g} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+RENDERERS["chil.stop-rule/1"] = stop_rule_table
+
+
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()

@@ -153,7 +153,7 @@ def test_case2_sigterm_inside_a_blocked_read_is_honoured_at_once(tmp_path):
     finally:
         server.stop()
     assert proc.returncode == 130, err.decode()[-2000:]
-    assert elapsed < 3.0, elapsed  # 1 s for smu2's resynchronisation, the rest of the safe state, close
+    assert elapsed < 15.0, elapsed  # not after smu2's 25 s hang and 30 s timeout (~3 s on a loaded machine)
     assert "run record:" in err.decode()
     record = json.loads((tmp_path / "bench-run.json").read_text())
     assert record["status"].startswith("interrupted (SIGTERM)")
@@ -165,7 +165,7 @@ def test_case3_an_interrupt_in_a_query_is_an_interrupt_not_a_fault():
     tuning curve's ``finally: chip.set_controls(zeros)`` talked to the instrument while the interrupt unwound
     and read the interrupted query's late reply: exit 4 "expected OK after a set command, got '0.0000'". Now
     the interrupt propagates, every link resynchronises first and the heaters reach zero."""
-    from chil.control import build_model
+    from chil.control.model.build import build_model
 
     chip, vb = local_chip(paper_bench_dict())
     with pytest.raises(KeyboardInterrupt):

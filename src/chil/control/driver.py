@@ -175,7 +175,7 @@ class _Loop:
         counted = rs.trace.counted[-1]
         bits = bits_from_rmse(health.masked_rmse(verified, self.problem.target, counted))
         room = stop.fits(self.stop_rule, elapsed_s=self.elapsed_s(), cost_s=2.0 * rs.clock.cycle_s)
-        return stop.unconfirmed(self.stop_rule, rs.reason, verified_bits=bits, iterations=rs.iterations, room=room)
+        return stop.unconfirmed(self.stop_rule, rs.reason, verified_bits=bits, next_k=rs.k, room=room)
 
     def elapsed_s(self) -> float:
         """Lab time of the run so far (s)."""

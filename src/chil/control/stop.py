@@ -168,14 +168,15 @@ def stopped(reason: np.ndarray) -> np.ndarray:
     return out
 
 
-def unconfirmed(rule: StopRule, reason: np.ndarray, *, verified_bits, iterations, room: bool) -> np.ndarray:
+def unconfirmed(rule: StopRule, reason: np.ndarray, *, verified_bits, next_k: int, room: bool) -> np.ndarray:
     """Trials that stopped at the target but whose verification reading (``verified_bits``, per trial) fell
-    below ``target_bits``, and that may go on (iterations left, room in the lab-time budget)."""
-    if rule.target_bits is None or not room:
+    below ``target_bits``, and that may go on: the next iterate (control updates ``next_k``) is within
+    ``max_iterations`` and there is room in the lab-time budget."""
+    if rule.target_bits is None or not room or next_k > rule.max_iterations:
         return np.zeros(np.shape(reason), bool)
     with np.errstate(invalid="ignore"):
         below = np.asarray(verified_bits) < rule.target_bits
-    return (np.asarray(reason) == StopReason.TARGET_REACHED) & below & (np.asarray(iterations) < rule.max_iterations)
+    return (np.asarray(reason) == StopReason.TARGET_REACHED) & below
 
 
 def resume(reason: np.ndarray, which) -> np.ndarray:
