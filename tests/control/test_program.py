@@ -90,3 +90,25 @@ def test_reached_means_the_requested_precision_not_the_stop_rule(paper_prepared)
         requested_bits=14.0,
     )
     assert not res.reached
+
+
+def test_the_method_sees_the_channels_the_chip_has_now(monkeypatch):
+    """A channel plan retunes the lasers after the one-ring model was taken: chil-fast's row model (the other
+    rings' tails) must use the channels the chip has now, not those the model recorded."""
+    from chil.control.methods.chil_fast.chil_fast import ChilFast
+    from chil.control.model.build import build_model
+
+    chip = catalogue.make("paper")
+    model = build_model(chip)
+    chip.set_channel_wavelengths(chip.channel_wavelengths_nm + 0.2)
+    seen = {}
+    init = ChilFast.init
+
+    def spy(self, problem, p0_mA2, *, hint=None):
+        seen["channels"] = problem.channels_nm
+        return init(self, problem, p0_mA2, hint=hint)
+
+    monkeypatch.setattr(ChilFast, "init", spy)
+    program(chip, np.full((4, 4), 0.5), model, max_iterations=1)
+    np.testing.assert_allclose(seen["channels"], chip.channel_wavelengths_nm)
+    assert not np.allclose(seen["channels"], model.data["channel_wavelengths_nm"])

@@ -117,7 +117,7 @@ def program(
         cost = cost + calibration_data.counters
     health_config = HealthConfig(checks=False) if health is False else (HealthConfig() if health is True else health)
     problem = Problem(
-        target=target, model=model, limits=chip.limits, data=calibration_data, channels_nm=_channels(model, target)
+        target=target, model=model, limits=chip.limits, data=calibration_data, channels_nm=_channels(chip, target)
     )
     bits = requested_bits if requested_bits is not None else (rule.target_bits if rule.target_bits is not None else 9.0)
     res = drive(
@@ -140,12 +140,13 @@ def program(
     return res if plan is None else with_plan(res, plan)
 
 
-def _channels(model: OneRingModel, target) -> np.ndarray | None:
-    """The channel wavelengths (nm) the one-ring model was taken with, when it has one per column of ``target``."""
-    recorded = model.data.get("channel_wavelengths_nm")
-    if recorded is None or len(recorded) != target.shape[-1]:
+def _channels(chip: Chip, target) -> np.ndarray | None:
+    """The chip's channel wavelengths now (nm; after a channel plan tuned the lasers, the plan's), when there is one
+    per column of ``target``."""
+    channels = getattr(chip, "channel_wavelengths_nm", None)
+    if channels is None or len(channels) != target.shape[-1]:
         return None
-    return np.asarray(recorded, dtype=float)
+    return np.asarray(channels, dtype=float)
 
 
 def plan_report(plan) -> dict:
