@@ -15,7 +15,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["atomic_write_text", "atomic_write_json", "atomic_write_npz", "to_jsonable"]
+__all__ = [
+    "atomic_write_text",
+    "atomic_write_json",
+    "atomic_write_npz",
+    "to_jsonable",
+    "read_text_file",
+    "parse_record",
+]
 
 
 def _atomic_write(path, write, *, binary: bool) -> None:
@@ -63,6 +70,27 @@ def to_jsonable(obj):
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     return obj
+
+
+def read_text_file(path, *, what: str, how_to_make: str) -> str:
+    """The text of the file ``path``; a ValueError saying which kind of file (``what``) is missing and how to make
+    one (``how_to_make``) when it does not exist."""
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{what} file {p} does not exist; {how_to_make}")
+    return p.read_text()
+
+
+def parse_record(text: str, *, schema: str, what: str, source: str, hint: str = "") -> dict:
+    """A JSON object tagged ``"schema": schema`` (a model, a plan, a preparation); a ValueError naming ``source``
+    when the text is not JSON or not that kind of file (``hint``: how to make one)."""
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{source}: not valid JSON ({e})") from None
+    if not isinstance(d, dict) or d.get("schema") != schema:
+        raise ValueError(f'{source}: not a chil {what} (expected "schema": "{schema}"){"; " + hint if hint else ""}')
+    return d
 
 
 def atomic_write_json(path, data) -> None:

@@ -30,7 +30,7 @@ from chil.control.model.one_ring import OneRingModel
 from chil.control.program import program
 from chil.control.registry import DEFAULT_METHOD
 from chil.control.result import ProgramResult
-from chil.files import atomic_write_text, to_jsonable
+from chil.files import atomic_write_text, parse_record, read_text_file, to_jsonable
 
 __all__ = ["prepare", "Session", "SESSION_SCHEMA", "BRINGUPS", "PREPARATIONS"]
 
@@ -126,16 +126,9 @@ class Session:
     def load(cls, path, chip: Chip) -> Session:
         """The preparation saved at ``path``, on ``chip`` (same bank shape); a saved channel plan is applied to
         the chip's lasers. A ValueError names the file and the field that is wrong."""
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"preparation file {p} does not exist; write one with Session.save or `chil calibrate`")
-        try:
-            d = json.loads(p.read_text())
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{p}: not valid JSON ({e})") from None
-        if not isinstance(d, dict) or d.get("schema") != SESSION_SCHEMA:
-            raise ValueError(f'{p}: not a chil preparation (expected "schema": "{SESSION_SCHEMA}")')
-        return _from_dict(d, chip, source=str(p))
+        text = read_text_file(path, what="preparation", how_to_make="write one with Session.save or `chil calibrate`")
+        d = parse_record(text, schema=SESSION_SCHEMA, what="preparation", source=str(path))
+        return _from_dict(d, chip, source=str(path))
 
 
 def _check_shape(chip: Chip, shape, source: str) -> None:

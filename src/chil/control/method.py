@@ -28,7 +28,17 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
-__all__ = ["Ask", "StartHint", "Problem", "Method", "Hyperparameters", "select_trials", "check_fraction", "check_count"]
+__all__ = [
+    "Ask",
+    "StartHint",
+    "start_branches",
+    "Problem",
+    "Method",
+    "Hyperparameters",
+    "select_trials",
+    "check_fraction",
+    "check_count",
+]
 
 
 @dataclass(frozen=True)
@@ -110,6 +120,15 @@ class StartHint:
     slope_sign: np.ndarray | None = None
     gradient_per_mA2: np.ndarray | None = None
     coupling: Any = None
+
+
+def start_branches(hint: StartHint | None, shape) -> tuple[np.ndarray, bool]:
+    """Each ring's branch at the start, (…, rows, cols): +1 with its resonance blue of its laser (the left
+    branch, dW/dP < 0, the default), -1 red of it; and whether a hint's slope signs gave them."""
+    sign = None if hint is None else hint.slope_sign
+    if sign is None:
+        return np.ones(shape), False
+    return np.where(np.broadcast_to(sign, shape) > 0, -1.0, 1.0), True
 
 
 class Method(Protocol):

@@ -30,7 +30,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from chil.control.method import Ask, Hyperparameters, Problem, StartHint, check_count, check_fraction
+from chil.control.method import (
+    Ask,
+    Hyperparameters,
+    Problem,
+    StartHint,
+    check_count,
+    check_fraction,
+    start_branches,
+)
 from chil.control.model.lineshape import LineShape
 from chil.control.model.one_ring import OneRingModel
 from chil.metrics import bits_from_rmse
@@ -81,11 +89,7 @@ class ChilLineshape(Hyperparameters):
     def init(self, problem: Problem, p0_mA2, *, hint: StartHint | None = None) -> ChilLineshapeState:
         """Start at ``p0_mA2`` on the left branch, or on the branches a warm start's slope signs give."""
         p0 = problem.start(p0_mA2)
-        branch = np.ones(p0.shape)
-        sign = None if hint is None else hint.slope_sign
-        known = sign is not None
-        if sign is not None:  # dW/dP < 0 on the left branch (+1 here)
-            branch = np.where(np.broadcast_to(sign, p0.shape) > 0, -1.0, 1.0)
+        branch, known = start_branches(hint, p0.shape)
         return ChilLineshapeState(
             p_mA2=p0,
             p_prev=None,

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from chil.control.model.lineshape import LineShape
-from chil.files import atomic_write_text
+from chil.files import atomic_write_text, parse_record, read_text_file
 
 __all__ = ["OneRingModel", "MODEL_SCHEMA"]
 
@@ -73,12 +73,7 @@ class OneRingModel:
 
     @classmethod
     def from_json(cls, text: str, *, source: str = "<string>") -> OneRingModel:
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{source}: not valid JSON ({e})") from None
-        if not isinstance(d, dict) or d.get("schema") != MODEL_SCHEMA:
-            raise ValueError(f'{source}: not a chil one-ring model (expected "schema": "{MODEL_SCHEMA}")')
+        d = parse_record(text, schema=MODEL_SCHEMA, what="one-ring model", source=source)
         missing = [k for k in ("gamma_nm_per_mA2", "g_min_per_mA2", "g_max_per_mA2") if k not in d]
         if missing:
             raise ValueError(f"{source}: model is missing field(s) {', '.join(missing)}")
@@ -105,9 +100,5 @@ class OneRingModel:
 
     @classmethod
     def load(cls, path) -> OneRingModel:
-        from pathlib import Path
-
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"model file {p} does not exist; create one with `chil calibrate --out {p}`")
-        return cls.from_json(p.read_text(), source=str(p))
+        text = read_text_file(path, what="model", how_to_make=f"create one with `chil calibrate --out {path}`")
+        return cls.from_json(text, source=str(path))

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from chil.control.bringup.dip_corrector import with_crosstalk
 from chil.control.bringup.identify.identify import RingMap
-from chil.files import atomic_write_text, to_jsonable
+from chil.files import atomic_write_text, parse_record, read_text_file, to_jsonable
 
 __all__ = ["PLAN_SCHEMA", "TARGET_RANGE", "ChannelPlan", "PlanFeasibility", "RingReach"]
 
@@ -204,15 +203,9 @@ class ChannelPlan:
 
     @classmethod
     def from_json(cls, text: str, *, source: str = "<string>") -> ChannelPlan:
-        try:
-            d = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise ValueError(f"{source}: not valid JSON ({e})") from None
-        if not isinstance(d, dict) or d.get("schema") != PLAN_SCHEMA:
-            raise ValueError(
-                f'{source}: not a chil channel plan (expected "schema": "{PLAN_SCHEMA}"); '
-                "make one with `chil plan --out FILE`"
-            )
+        d = parse_record(
+            text, schema=PLAN_SCHEMA, what="channel plan", source=source, hint="make one with `chil plan --out FILE`"
+        )
         need = ["wavelengths_nm", "order", "cold_nm", "heat_nm", "reachable", "ring_map", "target_range"]
         missing = [k for k in need if k not in d]
         if missing:
@@ -249,7 +242,5 @@ class ChannelPlan:
 
     @classmethod
     def load(cls, path) -> ChannelPlan:
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"plan file {p} does not exist; create one with `chil plan --out {p}`")
-        return cls.from_json(p.read_text(), source=str(p))
+        text = read_text_file(path, what="plan", how_to_make=f"create one with `chil plan --out {path}`")
+        return cls.from_json(text, source=str(path))

@@ -41,7 +41,15 @@ from typing import ClassVar
 
 import numpy as np
 
-from chil.control.method import Ask, Hyperparameters, Problem, StartHint, check_count, check_fraction
+from chil.control.method import (
+    Ask,
+    Hyperparameters,
+    Problem,
+    StartHint,
+    check_count,
+    check_fraction,
+    start_branches,
+)
 from chil.control.methods.chil_fast.branches import resolve_branches
 from chil.control.methods.chil_fast.coupling import (
     Coupling,
@@ -149,11 +157,7 @@ class ChilFast(Hyperparameters):
         self._channels(problem)
         p0 = problem.start(p0_mA2)
         trials = p0.shape[:-2]
-        branch = np.ones(p0.shape)
-        sign = None if hint is None else hint.slope_sign
-        known = sign is not None
-        if sign is not None:  # dW/dP < 0 on the left branch (+1 here)
-            branch = np.where(np.broadcast_to(sign, p0.shape) > 0, -1.0, 1.0)
+        branch, known = start_branches(hint, p0.shape)
         prior = None if hint is None else hint.coupling
         rows, cols = p0.shape[-2:]
         if prior is not None and prior.coef.shape[-1] != Coupling.none((), (rows, cols), 1.0).coef.size:
