@@ -4,6 +4,11 @@ Each entry of :data:`DRIVERS` says which class a bench-file ``driver = "..."`` b
 kind of instrument it is (heater ``source``, power ``meter``, ``laser``, ``attenuator``), which
 driver options the bench file may give, and which channel ids and limits those options imply
 (known before anything is opened, so a bench file is checked without hardware).
+
+The drivers of one kind look alike on purpose: each declares its own instrument's commands as
+pymeasure properties (a property per SCPI command, its validator and its unit), so the duplicate
+finder pairs them by shape; what they share as logic (the heater limit, the guard that lets only
+current-sourcing commands through) lives once, in :mod:`chil.bench.drivers.heater`.
 """
 
 from __future__ import annotations

@@ -1,6 +1,10 @@
 """Instrument emulators for the virtual bench (state and command parsing; physics comes from the bench).
 
 :data:`EMULATORS` maps every bench-file driver name to the emulator that answers its commands.
+
+Emulators look alike on purpose: each lists its own instrument's command table (pattern -> handler)
+and the handlers' argument checks; the parsing, the error queue and the physics they share live once,
+in :mod:`chil.bench.emulators.scpi` and the virtual bench.
 """
 
 from __future__ import annotations
