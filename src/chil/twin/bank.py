@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -29,8 +29,10 @@ from chil.twin.params import BankParams
 
 __all__ = ["WeightBank", "DenseCrosstalk", "ring_positions_um", "die_gradient_nm"]
 
-#: Largest bank for which a dense N x N crosstalk matrix is built.
-DENSE_CROSSTALK_MAX_RINGS = 4096
+#: Largest bank for which a dense N x N crosstalk matrix is built (the paper's chips and the 64 x 16 preset keep
+#: the matrix product; above it the FFT operator is faster, and its memory O(N)). Was 4096 before the twin's
+#: scaling work: banks of 1 025-4 096 rings now get the grid operator, equal to the matrix to rounding.
+DENSE_CROSSTALK_MAX_RINGS = 1024
 
 
 class DenseCrosstalk:
@@ -62,12 +64,32 @@ def die_gradient_nm(*, positions_um, tilt_nm_per_mm: float, bow_nm_per_mm2: floa
     return tilt_nm_per_mm * (r_mm @ u) + bow_nm_per_mm2 * (r2 - np.mean(r2))
 
 
-def _build_crosstalk(params: BankParams, positions_um: np.ndarray):
-    """Dense matrix up to DENSE_CROSSTALK_MAX_RINGS rings; above, the O(N log N) grid operator (same kernel)."""
-    if params.n_rings > DENSE_CROSSTALK_MAX_RINGS:
-        from chil.physics.crosstalk_ops import GridCrosstalk
+def _grid_differences_exact(positions_um: np.ndarray, params: BankParams) -> bool:
+    """True when every pairwise coordinate difference of the ring centres is exactly (index difference) x pitch,
+    so that a distance computed from the grid offsets equals the one computed from the two positions, bit for bit."""
+    m, n = params.rows, params.cols
+    x, y = positions_um[:n, 0], positions_um[::n, 1]
+    j, i = np.arange(n), np.arange(m)
+    return bool(
+        np.array_equal(x[:, None] - x[None, :], (j[:, None] - j[None, :]) * params.pitch_x_um)
+        and np.array_equal(y[:, None] - y[None, :], (i[:, None] - i[None, :]) * params.pitch_y_um)
+    )
 
+
+def _build_crosstalk(params: BankParams, positions_um: np.ndarray):
+    """Dense matrix up to DENSE_CROSSTALK_MAX_RINGS rings; above, the O(N log N) grid operator (same kernel).
+
+    The dense matrix is gathered from the grid's kernel image ((2 rows - 1) x (2 cols - 1) kernel
+    evaluations instead of N^2), which gives the same numbers as ``crosstalk_matrix`` whenever the ring
+    centres' differences are exact multiples of the pitch (always for integer pitches); otherwise it is
+    built pair by pair.
+    """
+    from chil.physics.crosstalk_ops import GridCrosstalk
+
+    if params.n_rings > DENSE_CROSSTALK_MAX_RINGS:
         return GridCrosstalk.from_params(params)
+    if _grid_differences_exact(positions_um, params):
+        return DenseCrosstalk(GridCrosstalk.from_params(params).to_dense(max_rings=DENSE_CROSSTALK_MAX_RINGS))
     return DenseCrosstalk(
         crosstalk_matrix(
             positions_um=positions_um,
@@ -95,6 +117,8 @@ class WeightBank:
     dlambda_dT_nm_per_K: np.ndarray
     positions_um: np.ndarray  # (rows * cols, 2)
     crosstalk: Any  # has apply(p_flat) -> X @ p_flat (and .matrix for dense banks)
+    # "heat": (p, X @ p) of the last evaluation; a cache, the same p always gives the same heat
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -190,15 +214,44 @@ class WeightBank:
         return dataclasses.replace(self, channel_nm=wl)
 
     # ------------------------------------------------------------------ evaluation
-    def resonance_nm(self, p_mA2, delta_T_K=0.0) -> np.ndarray:
-        """Resonance wavelengths (..., rows, cols) for control powers (..., rows, cols) in mA^2."""
+    def crosstalk_heat(self, p_mA2) -> np.ndarray:
+        """Crosstalk heating X @ p (..., rows, cols) in mA^2 for controls (..., rows, cols); read-only.
+
+        Every reading and spectrum sweep at the same controls needs the same X @ p: it is kept for the
+        last ``p`` (compared by value) and computed again only for new controls.
+        """
         p = np.asarray(p_mA2, dtype=float)
         m, n = self.shape
         if p.shape[-2:] != (m, n):
             raise ValueError(f"p_mA2 must have shape (..., {m}, {n}), got {p.shape}")
+        last = self._cache.get("heat")
+        if last is not None and last[0].shape == p.shape and (last[0] == p).all():
+            return last[1]
         heat = self.crosstalk.apply(p.reshape(p.shape[:-2] + (m * n,))).reshape(p.shape)
+        heat.flags.writeable = False
+        key = p.copy()
+        key.flags.writeable = False
+        self._cache["heat"] = (key, heat)
+        return heat
+
+    def resonance_from_heat(self, heat, delta_T_K=0.0, *, rows=None) -> np.ndarray:
+        """Resonance wavelengths (nm) for a crosstalk heating (..., rows, cols) from :meth:`crosstalk_heat`.
+
+        ``rows``: row indices to evaluate (default all); the result then has one row per index.
+        """
         dT = np.asarray(delta_T_K, dtype=float)[..., None, None]
-        return self.lambda0_nm + self.dlambda_dT_nm_per_K * dT + self.gamma_nm_per_mA2 * heat
+        if rows is None:
+            return self.lambda0_nm + self.dlambda_dT_nm_per_K * dT + self.gamma_nm_per_mA2 * heat
+        rows = np.asarray(rows, dtype=int)
+        lam0, dldt, gamma = self.lambda0_nm[rows], self.dlambda_dT_nm_per_K[rows], self.gamma_nm_per_mA2[rows]
+        return lam0 + dldt * dT + gamma * heat[..., rows, :]
+
+    def resonance_nm(self, p_mA2, delta_T_K=0.0, *, rows=None) -> np.ndarray:
+        """Resonance wavelengths (..., rows, cols) for control powers (..., rows, cols) in mA^2.
+
+        ``rows``: row indices to evaluate (default all); the result then has one row per index.
+        """
+        return self.resonance_from_heat(self.crosstalk_heat(p_mA2), delta_T_K, rows=rows)
 
     def _through(self, wavelength_nm, resonance_nm, ring_slice=(slice(None), slice(None))):
         fsr, r1, r2, a = (x[ring_slice][..., None] for x in (self.fsr_nm, self.r1, self.r2, self.a))
@@ -223,30 +276,59 @@ class WeightBank:
             np.sin(theta),
         )
 
-    def weights(self, p_mA2, delta_T_K=0.0) -> np.ndarray:
-        """Noise-free weight matrix (..., rows, cols): through-port power at each channel / input."""
-        res = self.resonance_nm(p_mA2, delta_T_K)  # (..., m, n_ring)
+    @functools.cached_property
+    def _constants_by_channel(self):
+        """(b, c, d) per ring (m, n_ring) and cos, sin of the laser phases channel first (n_channel, m, n_ring)."""
         b, c, d, cos_l, sin_l = self._weight_constants
-        theta_res = 2.0 * np.pi * res / self.fsr_nm
-        c_cos = c * (cos_l * np.cos(theta_res)[..., None] + sin_l * np.sin(theta_res)[..., None])
-        t = (b - c_cos) / (d - c_cos)  # (..., m, n_ring, n_channel)
-        return np.prod(t, axis=-2)
+        return b[..., 0], c[..., 0], d[..., 0], np.moveaxis(cos_l, -1, 0).copy(), np.moveaxis(sin_l, -1, 0).copy()
+
+    def weights_at(self, resonance_nm, *, channels=None) -> np.ndarray:
+        """Noise-free weights (..., rows, k) at resonances (..., rows, cols) in nm, for the channel indices
+        ``channels`` (default all k = cols); each column is exactly the one of the whole matrix.
+
+        Small evaluations broadcast over the channels at once; larger ones take one channel at a time
+        (contiguous arrays, the same operations on the same numbers).
+        """
+        theta_res = 2.0 * np.pi * resonance_nm / self.fsr_nm
+        cos_r, sin_r = np.cos(theta_res), np.sin(theta_res)
+        chans = np.arange(self.params.cols) if channels is None else np.asarray(channels, dtype=int).ravel()
+        if chans.size > 1 and theta_res.size < 1024:
+            b, c, d, cos_l, sin_l = self._weight_constants
+            if channels is not None:
+                cos_l, sin_l = cos_l[..., chans], sin_l[..., chans]
+            c_cos = c * (cos_l * cos_r[..., None] + sin_l * sin_r[..., None])
+            t = (b - c_cos) / (d - c_cos)  # (..., m, n_ring, n_channel)
+            return np.multiply.reduce(t, axis=-2)
+        b, c, d, cos_by, sin_by = self._constants_by_channel
+        out = np.empty(theta_res.shape[:-1] + (chans.size,))
+        for k, j in enumerate(chans):
+            c_cos = c * (cos_by[j] * cos_r + sin_by[j] * sin_r)
+            out[..., k] = np.multiply.reduce((b - c_cos) / (d - c_cos), axis=-1)
+        return out
+
+    def weights(self, p_mA2, delta_T_K=0.0, *, channels=None) -> np.ndarray:
+        """Noise-free weight matrix (..., rows, cols): through-port power at each channel / input.
+
+        ``channels``: column (channel) indices to evaluate (default all); the result then has one
+        column per index, (..., rows, len(channels)), each exactly as in the whole matrix.
+        """
+        return self.weights_at(self.resonance_nm(p_mA2, delta_T_K), channels=channels)
 
     def through_spectrum(self, row: int, wavelengths_nm, p_mA2, delta_T_K=0.0) -> np.ndarray:
         """Through-port power transmission of one row over ``wavelengths_nm`` (..., L)."""
-        res = self.resonance_nm(p_mA2, delta_T_K)[..., row, :]  # (..., n_ring)
+        res = self.resonance_nm(p_mA2, delta_T_K, rows=[row])[..., 0, :]  # (..., n_ring)
         t = self._through(np.asarray(wavelengths_nm, dtype=float), res, (row, slice(None)))
         return np.prod(t, axis=-2)
 
     def through_spectra(self, rows, wavelengths_nm, p_mA2, delta_T_K=0.0, *, max_elements: int = 2**24) -> np.ndarray:
         """Through-port transmission of several rows over ``wavelengths_nm``: (..., len(rows), L).
 
-        One evaluation of the resonances for all rows; the product over each row's rings is taken in
+        The resonances of these rows only; the product over each row's rings is taken in
         chunks of rows so that no intermediate array exceeds ``max_elements`` numbers.
         """
         rows = np.atleast_1d(np.asarray(rows, dtype=int))
         wl = np.asarray(wavelengths_nm, dtype=float)
-        res = self.resonance_nm(p_mA2, delta_T_K)[..., rows, :]  # (..., R, n_ring)
+        res = self.resonance_nm(p_mA2, delta_T_K, rows=rows)  # (..., R, n_ring)
         per_row = max(1, int(np.prod(res.shape[:-2], dtype=int)) * res.shape[-1] * max(wl.size, 1))
         step = max(1, max_elements // per_row)
         parts = [

@@ -15,6 +15,8 @@ Only the experiment layer may call the ``true_*`` methods (noise-free weights fo
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from chil.chip import Chip, ChipLimits, Counters, LaserTuning, check_controls, check_wavelengths
@@ -89,7 +91,7 @@ class TwinChip(Chip):
         dt = t - self._wander_time_s
         sigma = self.params.ambient_wander_K_per_sqrt_s
         if dt > 0 and sigma > 0:
-            self._wander_K = self._wander_K + sigma * np.sqrt(dt) * self.rng.standard_normal(self.batch_shape)
+            self._wander_K = self._wander_K + sigma * math.sqrt(dt) * self.rng.standard_normal(self.batch_shape)
         self._wander_time_s = t
         return self._fault_hook("temperature_K", np.asarray(self.ambient.offset_K(t), dtype=float) + self._wander_K, t)
 
@@ -128,9 +130,39 @@ class TwinChip(Chip):
         x = np.asarray(x, dtype=float)
         if x.shape not in ((self.cols,), self.batch_shape + (self.cols,)):
             raise ValueError(f"input vector has shape {x.shape}; expected ({self.cols},) relative channel powers")
-        if not np.all(np.isfinite(x)) or np.any(x < 0) or np.any(x > 1):
+        if not (x.min() >= 0 and x.max() <= 1):  # NaN fails both comparisons
             raise ValueError("input powers must be finite relative powers in [0, 1] per channel")
         return x
+
+    def _lit_weights(self, p_mA2, delta_T_K, x_lit) -> tuple[np.ndarray, np.ndarray]:
+        """(lit channel indices, weights (..., m, n)) of the channels lit in ``x_lit``: a dark channel adds
+        nothing to a reading, so only the lit columns are evaluated (one of n for an identity input; the
+        dark columns are 0)."""
+        lit = x_lit != 0
+        lit = np.flatnonzero(lit if lit.ndim == 1 else np.logical_or.reduce(lit.reshape(-1, self.cols), axis=0))
+        res = self.bank.resonance_nm(p_mA2, delta_T_K)
+        if lit.size == self.cols:
+            return lit, self.bank.weights_at(res)
+        w = np.zeros(res.shape)
+        if lit.size:
+            w[..., lit] = self.bank.weights_at(res, channels=lit)
+        return lit, w
+
+    def _noisy_reading(self, lit, w, x_lit, n_avg: int) -> np.ndarray:
+        """Detected powers (mW) of one reading: every lit channel fluctuates independently at every row
+        (laser power + polarisation at the row's input coupler), then the power meter's additive noise;
+        draws (*batch, m, n) then (*batch, m) normals from ``rng``."""
+        p = self.params
+        shape = self.batch_shape + (self.rows, self.cols)
+        scale = p.relative_power_noise / math.sqrt(n_avg)
+        z = self.rng.standard_normal(shape)
+        if lit.size == 1 and not np.signbit(x_lit).any():
+            # one lit channel: the sum over channels adds +0.0 for every dark one, so it is that channel's term
+            j = int(lit[0])
+            y_mW = p.channel_power_mW * (w[..., j] * (1.0 + scale * z[..., j]) * x_lit[..., None, j])
+        else:
+            y_mW = p.channel_power_mW * np.add.reduce(w * (1.0 + scale * z) * x_lit[..., None, :], axis=-1)
+        return y_mW + p.detector_noise_mW / math.sqrt(n_avg) * self.rng.standard_normal(y_mW.shape)
 
     def measure(self, x, *, n_average: int | None = None) -> np.ndarray:
         x = self._check_input(x)
@@ -138,20 +170,32 @@ class TwinChip(Chip):
         if n_avg < 1:
             raise ValueError(f"n_average must be >= 1, got {n_average}")
         self._before_reading()
-        w = self.bank.weights(self.applied_controls(), self.delta_T_K())  # (..., m, n)
+        p_applied, dT = self.applied_controls(), self.delta_T_K()
         p = self.params
-        x_lit = self._fault_hook("light", x, self.counters.lab_time_s)  # what reaches the chip
-        # each reading: every lit channel fluctuates independently at every row (laser power +
-        # polarisation at the row's input coupler)
-        shape = self.batch_shape + (self.rows, self.cols)
-        fluct = 1.0 + p.relative_power_noise / np.sqrt(n_avg) * self.rng.standard_normal(shape)
-        y_mW = p.channel_power_mW * np.sum(w * fluct * x_lit[..., None, :], axis=-1)
-        y_mW = y_mW + p.detector_noise_mW / np.sqrt(n_avg) * self.rng.standard_normal(y_mW.shape)
+        x_lit = np.asarray(self._fault_hook("light", x, self.counters.lab_time_s))  # what reaches the chip
+        y_mW = self._noisy_reading(*self._lit_weights(p_applied, dT, x_lit), x_lit, n_avg)
         for fault in self.faults:
             y_mW = fault.reading(y_mW, x)
         self.counters.readings += 1
         self.counters.lab_time_s += p.integration_time_s * n_avg
         return y_mW / p.channel_power_mW
+
+    def measure_sequence(self, p_mA2, x, *, n_average=None, take=None, apply=None) -> np.ndarray:
+        """Readings at K control settings in one call: the same numbers, noise and clock as
+
+            for k in range(K):
+                if apply[k]: set_controls(p_mA2[k])
+                for j in range(J):
+                    if take[k, j]: y[k, j] = measure(x[k, j], n_average=n_average[j])
+
+        p_mA2 (K, *control_shape) in mA^2; x (K, J, cols) or (K, J, *batch, cols) relative powers;
+        n_average None, one count or (J,) counts; take (K, J) and apply (K,) bools (default all).
+        Returns (K, J, *batch, rows); a reading not taken is 0. Every setting is checked against the
+        limits before anything is applied. See :mod:`chil.twin.sequence`.
+        """
+        from chil.twin.sequence import measure_sequence
+
+        return measure_sequence(self, p_mA2, x, n_average=n_average, take=take, apply=apply)
 
     def read_spectrum(self, row: int, wavelengths_nm) -> np.ndarray:
         if not 0 <= int(row) < self.rows:
