@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chil.apps.mvm_passes import assemble, pass_inputs, read_passes
 from chil.apps.mvm_scaling import (
     TransmissionRange,
     linear_scaling,
@@ -297,13 +298,6 @@ class PhotonicMatrix:
         if not np.array_equal(self.chip.controls(), p):
             self.chip.set_controls(p)
 
-    def _pass(self, x_part, n_average: int | None) -> np.ndarray:
-        """One non-negative pass through the current tile: y = T x (skipped when x = 0)."""
-        if not np.any(x_part):
-            return np.zeros(x_part.shape[:-1] + (self.chip.rows,))
-        self.passes += 1
-        return self.chip.measure(x_part, n_average=n_average)
-
     def matvec(self, x, *, n_average: int | None = None) -> np.ndarray:
         """A x computed on the chip. x: (n,) or batch + (n,) real; returns batch + (m,).
 
@@ -324,19 +318,8 @@ class PhotonicMatrix:
         n_col = np.broadcast_to(
             np.asarray(self.n_average if n_average is None else n_average, dtype=object), (x.shape[-1],)
         )
-        for i, tile in enumerate(self.tiles):
-            self._use_tile(i)
-            k, b = tile.gain[..., None], tile.offset[..., None]  # A x = gain T x + offset sum(x), per trial
-            nc, nr = tile.cols.stop - tile.cols.start, tile.rows.stop - tile.rows.start
-            xt = x[..., tile.cols, :]
-            xs = np.max(np.abs(xt), axis=-2)  # (batch..., N): this tile's input scale into [0, 1]
-            pos, neg = split_signed(xt / np.where(xs > 0, xs, 1.0)[..., None, :])
-            for c in range(x.shape[-1]):
-                yt = np.zeros(bshape + (self.chip.rows,))
-                for part, sign in ((pos, 1.0), (neg, -1.0)):
-                    xin = np.zeros(bshape + (self.chip.cols,))
-                    xin[..., :nc] = part[..., c]
-                    y = self._pass(xin, None if n_col[c] is None else int(n_col[c]))
-                    yt = yt + sign * stretch(y, np.sum(xin, axis=-1), k=k, b=b)
-                out[..., tile.rows, c] += yt[..., :nr] * xs[..., c, None]
-        return out
+        x_in, scales = pass_inputs(x, self.tiles, bank_cols=self.chip.cols)
+        n_pass = [None if n is None else int(n) for n in np.repeat(n_col, 2)]  # column c's two passes
+        y, passes = read_passes(self.chip, np.stack([t.p_mA2 for t in self.tiles]), x_in, n_average=n_pass)
+        self.passes += passes
+        return assemble(out, y, x_in, scales, self.tiles)
