@@ -38,21 +38,22 @@ def round_trip_phase(*, wavelength_nm, resonance_nm, fsr_nm):
     return 2.0 * np.pi * (np.asarray(wavelength_nm) - resonance_nm) / fsr_nm
 
 
-def _denominator(*, r1, r2, a, cos_phi):
-    return 1.0 - 2.0 * r1 * r2 * a * cos_phi + (r1 * r2 * a) ** 2
+def _denominator(*, r1, r2, a, cross):
+    """1 - 2 r1 r2 a cos(phi) + (r1 r2 a)^2, from ``cross`` = 2 r1 r2 a cos(phi)."""
+    return 1.0 - cross + (r1 * r2 * a) ** 2
 
 
 def through_power(*, r1, r2, a, phi):
     """Through-port power transmission (dimensionless, 0..1) of an add-drop ring."""
-    cos_phi = np.cos(phi)  # once for numerator and denominator
-    num = (r2 * a) ** 2 - 2.0 * r1 * r2 * a * cos_phi + r1**2
-    return num / _denominator(r1=r1, r2=r2, a=a, cos_phi=cos_phi)
+    cross = 2.0 * r1 * r2 * a * np.cos(phi)  # shared by numerator and denominator
+    num = (r2 * a) ** 2 - cross + r1**2
+    return num / _denominator(r1=r1, r2=r2, a=a, cross=cross)
 
 
 def drop_power(*, r1, r2, a, phi):
     """Drop-port power transmission (dimensionless, 0..1) of an add-drop ring."""
     num = (1.0 - r1**2) * (1.0 - r2**2) * a
-    return num / _denominator(r1=r1, r2=r2, a=a, cos_phi=np.cos(phi))
+    return num / _denominator(r1=r1, r2=r2, a=a, cross=2.0 * r1 * r2 * a * np.cos(phi))
 
 
 def fsr_nm(*, wavelength_nm, group_index, radius_um):
