@@ -132,11 +132,12 @@ class GridCrosstalk:
             raise ValueError(
                 f"refusing to build a dense {self.n_rings} x {self.n_rings} matrix (max {max_rings} rings)"
             )
-        r = np.arange(self.rows)
-        c = np.arange(self.cols)
-        di = r[:, None, None, None] - r[None, None, :, None] + self.rows - 1
-        dj = c[None, :, None, None] - c[None, None, None, :] + self.cols - 1
-        return self.kernel[di, dj].reshape(self.n_rings, self.n_rings)
+        m, n = self.rows, self.cols
+        # X[(i, j), (k, l)] = K[i - k + m - 1, j - l + n - 1]: block (i, k) is the (n, n) Toeplitz block
+        # blocks[m - 1 + i - k], copied out of a sliding window over the blocks (no per-entry gather)
+        blocks = self.kernel[:, np.arange(n)[:, None] - np.arange(n)[None, :] + n - 1]  # (2 m - 1, n, n)
+        window = np.lib.stride_tricks.sliding_window_view(blocks[::-1], m, axis=0)[::-1]  # [i, j, l, k]
+        return np.ascontiguousarray(window.transpose(0, 1, 3, 2)).reshape(m * n, m * n)
 
     @property
     def matrix(self) -> np.ndarray:
