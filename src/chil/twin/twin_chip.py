@@ -139,7 +139,7 @@ class TwinChip(Chip):
         nothing to a reading, so only the lit columns are evaluated (one of n for an identity input; the
         dark columns are 0)."""
         lit = x_lit != 0
-        lit = np.flatnonzero(lit if lit.ndim == 1 else np.logical_or.reduce(lit.reshape(-1, self.cols), axis=0))
+        lit = (lit if lit.ndim == 1 else np.logical_or.reduce(lit.reshape(-1, self.cols), axis=0)).nonzero()[0]
         res = self.bank.resonance_nm(p_mA2, delta_T_K)
         if lit.size == self.cols:
             return lit, self.bank.weights_at(res)
