@@ -11,6 +11,7 @@ printed next to its table (and stored in the file):
     benchmarks/scale_precision.json      python benchmarks/scale_precision.py --rings 16,1024,8192,65536 --trials 4 ...
     benchmarks/scale_precision_plan.json python benchmarks/scale_precision.py --plan auto --rings 8192,65536 ...
     benchmarks/iteration_cost.json       OMP_NUM_THREADS=1 ... python benchmarks/iteration_cost.py --out ...
+    benchmarks/scaling.json              OMP_NUM_THREADS=1 ... python benchmarks/scaling.py ... (scripts/performance_scaling.py)
     benchmarks/prepare_profile.json      OMP_NUM_THREADS=1 python benchmarks/prepare_profile.py --rings 1024,65536 ...
     benchmarks/calibration_budget.json   python benchmarks/calibration_budget.py --targets 8 --seeds 0,1,2 --out ...
 
@@ -25,6 +26,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from performance_scaling import scaling_section
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "performance.md"
@@ -394,9 +396,9 @@ one more iteration; 2 shared CPU cores (other work ran beside it), process time 
     }
 
 At {fast["rings"]:,} rings the default method's controller step takes **{fast["controller_cpu_s"]:.3f} s** of CPU
-(goal <= 0.2 s); the twin's readings add {fast["twin_cpu_s"]:.3f} s: it evaluates the whole bank once per
-reading, `cols` times per iteration (a twin change, not the controller's: evaluating the bank once
-per control update would take that to about one evaluation). Memory is O(N): the controller keeps
+(goal <= 0.2 s); the twin's readings add {fast["twin_cpu_s"]:.3f} s: every reading evaluates every ring at the
+lit channel (the crosstalk heating once per control update), the twin's stages apart in the next
+section. Memory is O(N): the controller keeps
 {MEMORY} iterates of (controls, detuning, variance) per ring and a crosstalk operator of a few dozen
 coefficients applied by FFT; no N x N array exists."""
 
@@ -642,6 +644,7 @@ def main() -> None:
         scale_section(),
         scale_plan_section(),
         iteration_section(),
+        scaling_section(),
         profile_section(),
         budget_section(),
         notes_section(),

@@ -1,0 +1,135 @@
+"""The scaling section of docs/performance.md, written from benchmarks/scaling.json (and the record of the code
+before the twin's scaling work, benchmarks/scaling_before.json, where it exists): see benchmarks/scaling.py."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORD, BEFORE = "benchmarks/scaling.json", "benchmarks/scaling_before.json"
+FLAT_FROM = 1024  # the issue's range for "cost per ring flat within 2x": 1 024 to 65 536 rings
+ITERATION_GOAL_S = 0.1
+
+
+def _load(rel: str) -> dict | None:
+    path = ROOT / rel
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def _table(header, rows) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(out + ["| " + " | ".join(str(c) for c in r) + " |" for r in rows])
+
+
+def _by(records) -> dict:
+    return {(r["stage"], r["rings"]): r for r in records}
+
+
+def _cpu(v: float) -> str:
+    return f"{v:.3g}" if v < 100 else f"{v:.0f}"
+
+
+def _spread(recs: dict, stage: str, sizes) -> str:
+    """Largest over smallest CPU per ring from FLAT_FROM rings on (1.0: flat), and where the largest is."""
+    per = {n: recs[(stage, n)]["cpu_s"] / n for n in sizes if n >= FLAT_FROM and (stage, n) in recs}
+    if len(per) < 2:
+        return "-"
+    hi = max(per, key=lambda n: per[n])
+    return f"{max(per.values()) / min(per.values()):.1f} (most at {hi:,})"
+
+
+def scaling_section() -> str:
+    d = _load(RECORD)
+    if d is None:
+        raise SystemExit(f"{RECORD} is missing: run the commands in benchmarks/scaling.py's docstring first")
+    recs = _by(d["records"])
+    before = _load(BEFORE)
+    old = _by(before["records"]) if before else {}
+    stages = list(dict.fromkeys(r["stage"] for r in d["records"]))
+    sizes = sorted({r["rings"] for r in d["records"]})
+    big = max(sizes)
+    head = ["stage"] + [f"{n:,}" for n in sizes]
+    cpu_rows = [[s] + [_cpu(recs[(s, n)]["cpu_s"]) if (s, n) in recs else "-" for n in sizes] for s in stages]
+    per_rows = [
+        [s]
+        + [f"{recs[(s, n)]['cpu_s'] / n * 1e6:.3g}" if (s, n) in recs else "-" for n in sizes]
+        + [_spread(recs, s, sizes)]
+        + ([_cpu(old[(s, big)]["cpu_s"]) if (s, big) in old else "-"] if old else [])
+        for s in stages
+    ]
+    per_head = head + [f"spread {FLAT_FROM:,}+"] + ([f"before: CPU s at {big:,}"] if old else [])
+
+    def mem(r):
+        traced = "-" if r.get("traced_MB") is None else f"{r['traced_MB']:.3g}"
+        return f"{traced} / {r['rss_MB']:.3g}"
+
+    mem_rows = [[s] + [mem(recs[(s, n)]) if (s, n) in recs else "-" for n in sizes] for s in stages]
+    commands = "\n".join(f"    {c}" for c in d["commands"])
+    before_note = (
+        f"\n\nBefore the twin's scaling work (commit {before['measured_code']}, the same benchmark):\n\n"
+        + "\n".join(f"    {c}" for c in before["commands"])
+        if before
+        else ""
+    )
+    return f"""## Cost against size: every stage of the twin and of bring-up
+
+{commands}{before_note}
+
+Banks of 16, 64 and 256 rings are square (the paper chip, 8 x 8, 16 x 16), larger ones rows x 16
+(`compare_params`, the scale study's banks); every (bank, stage) runs in its own one-thread process.
+`reading` = one reading of every row with one channel lit; `spectra` = one spectrum sweep of every row on
+the bring-up's scan grid; `iteration` = one iteration of the default method, split into the twin's share
+(apply the controls, `cols` readings) and the controller's; `model`, `preparation` (no plan) and `bring-up`
+(identification, channel plan, initialisation) call `build_model`, `prepare_chip` and `bring_up` on a cold
+chip. The stages are described in benchmarks/scaling.py.
+
+![CPU per ring and memory of every stage against ring count](figures/scaling.png)
+
+*CPU per ring (left) and peak memory (right) of every stage against ring count, one core; dashed: the
+same twin stages before this work. Drawn by `{d["commands"][-1]}`.*
+
+CPU seconds per stage:
+
+{_table(head, cpu_rows)}
+
+CPU per ring (us); "spread" = the largest over the smallest CPU per ring from {FLAT_FROM:,} rings on (1.0 is
+flat; the issue asks for at most 2):
+
+{_table(per_head, per_rows)}
+
+Memory (MB): `tracemalloc` peak of the stage (for the iteration: of the whole iteration) / how far the stage
+raised the process's peak resident set ("-": not traced):
+
+{_table(head, mem_rows)}
+
+{_findings(recs, big)}"""
+
+
+def _findings(recs: dict, big: int) -> str:
+    out = []
+    twin, ctrl = recs.get(("iteration (twin)", big)), recs.get(("iteration (controller)", big))
+    if twin and ctrl:
+        total = twin["cpu_s"] + ctrl["cpu_s"]
+        verdict = "met" if total <= ITERATION_GOAL_S else "**not met**"
+        out.append(
+            f"At {big:,} rings one iteration takes {total:.3f} s of CPU: the twin {twin['cpu_s']:.3f} s, the "
+            f"controller {ctrl['cpu_s']:.3f} s (goal <= {ITERATION_GOAL_S} s: {verdict})."
+        )
+    reading = recs.get(("reading", big))
+    if reading and "trig_cpu_s" in reading:
+        out.append(
+            f"A reading of the whole bank takes {reading['cpu_s'] * 1e3:.2f} ms, of which "
+            f"{reading['trig_cpu_s'] * 1e3:.2f} ms are the cosine and sine of every ring's resonance phase (the "
+            f"temperature wanders between readings, so every reading needs them) and "
+            f"{reading['noise_cpu_s'] * 1e3:.2f} ms the reading's noise draws (one per ring and row, in the "
+            "generator's order): the twin keeps its numbers bit for bit, and these two are what is left."
+        )
+    spectra = recs.get(("spectra", big))
+    if spectra and "grid_points" in spectra:
+        out.append(
+            f"A sweep of every row evaluates every ring at each of the grid's {spectra['grid_points']:,} points: "
+            f"{spectra['cpu_s']:.1f} s at {big:,} rings, {spectra['cpu_s'] / big / spectra['grid_points'] * 1e9:.0f} "
+            "ns per ring and point (one cosine each)."
+        )
+    return "\n".join(out)
