@@ -4,7 +4,10 @@
 offsets, tuning efficiencies, Q and dlambda/dT spreads, and the direction of the
 systematic die tilt) and builds the crosstalk operator from the ring layout.
 Evaluation methods are pure functions of the control powers and the temperature offset; they broadcast over any leading
-batch dimensions (independent trials on copies of the same chip).
+batch dimensions (independent trials on copies of the same chip). What does not change between evaluations is
+computed once: the per-ring constants of the through-port formula at the channel wavelengths, and the crosstalk
+heating X @ p of the last controls (every reading at one setting needs it); a reading evaluates only the lit
+channels, a spectrum only the swept rows (the same numbers as the whole evaluation, bit for bit).
 
 Row i is one bus waveguide with n rings; channel j (wavelength lambda_j) passes
 every ring of the row, so

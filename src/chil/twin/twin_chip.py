@@ -7,7 +7,8 @@ tunable channel lasers (``laser_tuning``, ``set_channel_wavelengths``: the bank 
 evaluated at the new channel wavelengths), and a bench clock that charges settle time per
 heater update, integration time per reading, sweep time per spectrum sweep (one row per
 sweep, as ASE + OSA, or ``spectrum_rows_per_sweep`` rows at once, as a swept laser with a
-multiport meter) and settle time per laser retuning.
+multiport meter) and settle time per laser retuning. ``measure_sequence`` takes the readings of many
+control settings in one call (a tiled matrix product), with the numbers of the calls one by one.
 
 Only the experiment layer may call the ``true_*`` methods (noise-free weights for
 "true bits"); controllers see the chip through the :class:`Chip` interface only.
