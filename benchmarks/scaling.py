@@ -70,10 +70,11 @@ def _rss_MB() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
 
 
-def _timed(fn, repeats: int = 1) -> tuple[float, float, object]:
-    """(median CPU s, median wall s, last result) of ``repeats`` calls of ``fn``."""
+def _timed(fn, repeats: int = 1, budget_s: float = 2.0) -> tuple[float, float, object]:
+    """(median CPU s, median wall s, last result) of up to ``repeats`` calls of ``fn``: more calls while the
+    CPU spent so far is below ``budget_s`` (a shared machine: one call of a cheap stage says little)."""
     cpu, wall, out = [], [], None
-    for _ in range(repeats):
+    while len(cpu) < max(1, repeats) and (not cpu or sum(cpu) < budget_s):
         c0, w0 = time.process_time(), time.perf_counter()
         out = fn()
         cpu.append(time.process_time() - c0)
@@ -155,7 +156,7 @@ def worker(stage: str, rows: int, cols: int, repeats: int) -> list[dict]:
             chip.set_controls(np.zeros(chip.control_shape))
             grid = scan_grid(chip.channel_wavelengths_nm)
             base["grid_points"] = int(grid.size)
-            fn, reps, trace = (lambda: chip.read_spectra(grid)), 1, True
+            fn, reps, trace = (lambda: chip.read_spectra(grid)), repeats, True
         elif stage in BRING_UP_STAGES:
             run = {"model": _model, "preparation": _preparation, "bring-up": _bring_up}[stage]
             fn, reps, trace = (lambda: run(chip)), 1, False

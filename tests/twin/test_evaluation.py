@@ -125,8 +125,8 @@ def test_crosstalk_heat_follows_the_controls_by_value():
 
 @pytest.mark.parametrize("pitch", [(50.0, 60.0), (33.3, 47.1), (17.0, 5.5)])
 def test_dense_crosstalk_from_the_kernel_image_equals_the_pairwise_matrix(pitch):
-    params = generated_bank(rows=7, cols=6, pitch_x_um=pitch[0], pitch_y_um=pitch[1])
-    pos = ring_positions_um(rows=7, cols=6, pitch_x_um=pitch[0], pitch_y_um=pitch[1])
+    params = generated_bank(rows=11, cols=7, pitch_x_um=pitch[0], pitch_y_um=pitch[1])  # 77 rings: from the image
+    pos = ring_positions_um(rows=11, cols=7, pitch_x_um=pitch[0], pitch_y_um=pitch[1])
     np.testing.assert_array_equal(_build_crosstalk(params, pos).matrix, _dense(params))
 
 

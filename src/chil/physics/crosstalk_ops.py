@@ -21,7 +21,7 @@ import scipy.fft
 
 from chil.physics.thermal import crosstalk_kernel
 
-__all__ = ["GridCrosstalk", "grid_kernel", "floor_heating_factor"]
+__all__ = ["GridCrosstalk", "grid_kernel", "dense_from_kernel", "floor_heating_factor"]
 
 
 def grid_kernel(
@@ -44,6 +44,19 @@ def grid_kernel(
         )
     k[rows - 1, cols - 1] = 1.0
     return k
+
+
+def dense_from_kernel(kernel) -> np.ndarray:
+    """The dense (N, N) matrix of a kernel image (2 rows - 1, 2 cols - 1) from :func:`grid_kernel`, N = rows cols.
+
+    X[(i, j), (k, l)] = K[i - k + rows - 1, j - l + cols - 1]: block (i, k) is the (cols, cols) Toeplitz block
+    of row offset i - k, copied out of a sliding window over those blocks (no gather entry by entry).
+    """
+    k = np.asarray(kernel, dtype=float)
+    m, n = (k.shape[0] + 1) // 2, (k.shape[1] + 1) // 2
+    blocks = k[:, np.arange(n)[:, None] - np.arange(n)[None, :] + n - 1]  # (2 m - 1, n, n)
+    window = np.lib.stride_tricks.sliding_window_view(blocks[::-1], m, axis=0)[::-1]  # [i, j, l, k]
+    return np.ascontiguousarray(window.transpose(0, 1, 3, 2)).reshape(m * n, m * n)
 
 
 class GridCrosstalk:
@@ -132,12 +145,7 @@ class GridCrosstalk:
             raise ValueError(
                 f"refusing to build a dense {self.n_rings} x {self.n_rings} matrix (max {max_rings} rings)"
             )
-        m, n = self.rows, self.cols
-        # X[(i, j), (k, l)] = K[i - k + m - 1, j - l + n - 1]: block (i, k) is the (n, n) Toeplitz block
-        # blocks[m - 1 + i - k], copied out of a sliding window over the blocks (no per-entry gather)
-        blocks = self.kernel[:, np.arange(n)[:, None] - np.arange(n)[None, :] + n - 1]  # (2 m - 1, n, n)
-        window = np.lib.stride_tricks.sliding_window_view(blocks[::-1], m, axis=0)[::-1]  # [i, j, l, k]
-        return np.ascontiguousarray(window.transpose(0, 1, 3, 2)).reshape(m * n, m * n)
+        return dense_from_kernel(self.kernel)
 
     @property
     def matrix(self) -> np.ndarray:

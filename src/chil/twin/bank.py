@@ -87,12 +87,23 @@ def _build_crosstalk(params: BankParams, positions_um: np.ndarray):
     centres' differences are exact multiples of the pitch (always for integer pitches); otherwise it is
     built pair by pair.
     """
-    from chil.physics.crosstalk_ops import GridCrosstalk
+    from chil.physics.crosstalk_ops import GridCrosstalk, dense_from_kernel, grid_kernel
 
     if params.n_rings > DENSE_CROSSTALK_MAX_RINGS:
         return GridCrosstalk.from_params(params)
-    if _grid_differences_exact(positions_um, params):
-        return DenseCrosstalk(GridCrosstalk.from_params(params).to_dense(max_rings=DENSE_CROSSTALK_MAX_RINGS))
+    if params.n_rings > 64 and _grid_differences_exact(positions_um, params):  # (small banks: pair by pair is quicker)
+        kernel = grid_kernel(
+            rows=params.rows,
+            cols=params.cols,
+            pitch_x_um=params.pitch_x_um,
+            pitch_y_um=params.pitch_y_um,
+            short_fraction=params.crosstalk_short_fraction,
+            short_length_um=params.crosstalk_short_length_um,
+            floor_fraction=params.crosstalk_floor_fraction,
+            floor_length_um=params.crosstalk_floor_length_um,
+            scale=params.crosstalk_scale,
+        )
+        return DenseCrosstalk(dense_from_kernel(kernel))
     return DenseCrosstalk(
         crosstalk_matrix(
             positions_um=positions_um,
