@@ -222,16 +222,19 @@ class TwinChip(Chip):
             raise ValueError(f"rows {bad or rows} out of range 0..{self.rows - 1} (give at least one row)")
         wl = np.asarray(wavelengths_nm, dtype=float)
         per_sweep = int(self.params.spectrum_rows_per_sweep)
-        parts = []
+        out = None  # filled sweep by sweep: one array of the result's size, no list of parts to join
         for k in range(0, len(rows), per_sweep):
             group = rows[k : k + per_sweep]
             self._before_reading()
             t = self.bank.through_spectra(group, wl, self.applied_controls(), self.delta_T_K())  # (…, R, L)
             t = np.moveaxis(t, -2, 0)
-            parts.append(t + self.params.osa_noise * self.rng.standard_normal(t.shape))
+            if out is None:
+                out = np.empty((len(rows),) + t.shape[1:])
+            out[k : k + len(group)] = t + self.params.osa_noise * self.rng.standard_normal(t.shape)
             self.counters.spectra += 1
             self.counters.lab_time_s += self.params.spectrum_time_s
-        return np.concatenate(parts, axis=0)
+        assert out is not None  # rows is not empty
+        return out
 
     # ------------------------------------------------------------------ tunable lasers
     @property
