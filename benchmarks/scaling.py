@@ -28,7 +28,9 @@ CPU = process time of the stage (``reading``, ``fabrication``: median of ``--rep
 ``tracemalloc`` peak of one more run of the stage (twin stages; the iteration: of one more iteration)
 and, for every stage, how far the stage raised the process's peak resident set (``ru_maxrss``).
 ``--update`` merges into an existing record (entries of the same stage and bank are replaced); the
-figure (``--figure``, default docs/figures/scaling.png) is drawn from the whole record.
+figure (``--figure``, default docs/figures/scaling.png) is drawn from the whole record, and again without
+measuring anything by ``python benchmarks/scaling.py --redraw --out benchmarks/scaling.json --before
+benchmarks/scaling_before.json`` (``--before``: the twin stages of older code, dashed).
 docs/performance.md is written from the record by scripts/write_performance.py.
 """
 
@@ -38,6 +40,7 @@ import argparse
 import json
 import os
 import resource
+import shlex
 import subprocess
 import sys
 import time
@@ -221,6 +224,14 @@ def figure(records: list[dict], path: Path, before: list[dict] | None = None, be
     plt.close(fig)
 
 
+def _pruned(commands: list, records: list) -> dict:
+    """The record: only the commands some entry was measured with (entries renumbered)."""
+    used = sorted({r["command"] for r in records})
+    index = {old: new for new, old in enumerate(used)}
+    renumbered = [{**r, "command": index[r["command"]]} for r in records]
+    return {"commands": [commands[i] for i in used], "records": renumbered}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--stages", default="twin", help=f"twin, bring-up, all, or stage names: {', '.join(GROUPS['all'])}")
@@ -229,7 +240,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="repeats of the cheap stages (median)")
     ap.add_argument("--out", default=None, help="JSON record")
     ap.add_argument("--update", action="store_true", help="merge into the record at --out")
-    ap.add_argument("--figure", default=str(ROOT / "docs" / "figures" / "scaling.png"))
+    ap.add_argument(
+        "--figure",
+        nargs="?",
+        const="",
+        default=str(ROOT / "docs" / "figures" / "scaling.png"),
+        help="the figure to draw (default docs/figures/scaling.png); --figure alone or '': none",
+    )
     ap.add_argument("--before", default=None, help="a record of older code, drawn dashed in the figure")
     ap.add_argument(
         "--measured-code",
@@ -237,6 +254,7 @@ def main() -> None:
         metavar="COMMIT",
         help="the commit whose src/ is first on PYTHONPATH, when it is not this checkout's (recorded)",
     )
+    ap.add_argument("--redraw", action="store_true", help="measure nothing: draw the figure from the record at --out")
     ap.add_argument("--worker", nargs=3, metavar=("STAGE", "ROWS", "COLS"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
@@ -246,13 +264,20 @@ def main() -> None:
         return
     from chil.records import atomic_write_json
 
+    if args.redraw:
+        if not (args.out and Path(args.out).is_file()):
+            raise SystemExit("--redraw needs --out RECORD, an existing record")
+        before = json.loads(Path(args.before).read_text()) if args.before else {}
+        records = json.loads(Path(args.out).read_text())["records"]
+        figure(records, Path(args.figure), before.get("records"), before.get("measured_code", "older code"))
+        return
     stages = [s for part in args.stages.split(",") for s in GROUPS.get(part, (part,))]
     bad = [s for s in stages if s not in GROUPS["all"]]
     if bad:
         allowed = ", ".join(("twin", "bring-up", "all", *GROUPS["all"]))
         raise SystemExit(f"--stages: unknown {', '.join(bad)}; allowed: {allowed}")
     rings = [int(v) for v in args.rings.split(",") if args.max_rings is None or int(v) <= args.max_rings]
-    argv = " ".join(sys.argv[1:])
+    argv = shlex.join(sys.argv[1:])
     command = " ".join(f"{k}=1" for k in THREADS) + " python benchmarks/scaling.py " + argv
     if args.measured_code:
         command = f"PYTHONPATH=<a checkout of {args.measured_code}>/src " + command
@@ -269,7 +294,7 @@ def main() -> None:
             records = [r for r in records if (r["stage"], r["rings"]) not in keys] + new
             if args.out:
                 meta = {"measured_code": args.measured_code} if args.measured_code else {}
-                atomic_write_json(args.out, {**meta, "commands": commands, "records": records})
+                atomic_write_json(args.out, {**meta, **_pruned(commands, records)})
     if args.figure:
         before = json.loads(Path(args.before).read_text()) if args.before else {}
         figure(records, Path(args.figure), before.get("records"), before.get("measured_code", "older code"))

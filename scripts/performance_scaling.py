@@ -10,6 +10,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RECORD, BEFORE = "benchmarks/scaling.json", "benchmarks/scaling_before.json"
 FLAT_FROM = 1024  # the issue's range for "cost per ring flat within 2x": 1 024 to 65 536 rings
 ITERATION_GOAL_S = 0.1
+REDRAW = f"python benchmarks/scaling.py --redraw --out {RECORD} --before {BEFORE}"
 
 
 def _load(rel: str) -> dict | None:
@@ -39,6 +40,10 @@ def _spread(recs: dict, stage: str, sizes) -> str:
     return f"{max(per.values()) / min(per.values()):.1f} (most at {hi:,})"
 
 
+def _ratio(before: dict, now: dict) -> str:
+    return f"{before['cpu_s'] / now['cpu_s']:.1f}"
+
+
 def scaling_section() -> str:
     d = _load(RECORD)
     if d is None:
@@ -51,24 +56,35 @@ def scaling_section() -> str:
     big = max(sizes)
     head = ["stage"] + [f"{n:,}" for n in sizes]
     cpu_rows = [[s] + [_cpu(recs[(s, n)]["cpu_s"]) if (s, n) in recs else "-" for n in sizes] for s in stages]
-    per_rows = [
-        [s]
-        + [f"{recs[(s, n)]['cpu_s'] / n * 1e6:.3g}" if (s, n) in recs else "-" for n in sizes]
-        + [_spread(recs, s, sizes)]
-        + ([_cpu(old[(s, big)]["cpu_s"]) if (s, big) in old else "-"] if old else [])
+
+    def per_ring(s, n):
+        return f"{recs[(s, n)]['cpu_s'] / n * 1e6:.3g}" if (s, n) in recs else "-"
+
+    per_rows = [[s, *(per_ring(s, n) for n in sizes), _spread(recs, s, sizes)] for s in stages]
+    per_head = head + [f"spread {FLAT_FROM:,}+"]
+    then = [
+        [s, f"{n:,}", _cpu(old[(s, n)]["cpu_s"]), _cpu(recs[(s, n)]["cpu_s"]), _ratio(old[(s, n)], recs[(s, n)])]
         for s in stages
+        for n in sorted({4096, max(m for (t, m) in recs if t == s)})
+        if (s, n) in old and (s, n) in recs
     ]
-    per_head = head + [f"spread {FLAT_FROM:,}+"] + ([f"before: CPU s at {big:,}"] if old else [])
+    then_table = (
+        f"\n\nBefore (commit {before['measured_code']}) and now, CPU s:\n\n"
+        + _table(("stage", "rings", "before", "now", "before / now"), then)
+        if then
+        else ""
+    )
 
     def mem(r):
         traced = "-" if r.get("traced_MB") is None else f"{r['traced_MB']:.3g}"
         return f"{traced} / {r['rss_MB']:.3g}"
 
     mem_rows = [[s] + [mem(recs[(s, n)]) if (s, n) in recs else "-" for n in sizes] for s in stages]
-    commands = "\n".join(f"    {c}" for c in d["commands"])
+    used = sorted({r["command"] for r in d["records"]})
+    commands = "\n".join(f"    {d['commands'][i]}" for i in used)
     before_note = (
         f"\n\nBefore the twin's scaling work (commit {before['measured_code']}, the same benchmark):\n\n"
-        + "\n".join(f"    {c}" for c in before["commands"])
+        + "\n".join(f"    {before['commands'][i]}" for i in sorted({r["command"] for r in before["records"]}))
         if before
         else ""
     )
@@ -82,12 +98,13 @@ Banks of 16, 64 and 256 rings are square (the paper chip, 8 x 8, 16 x 16), large
 the bring-up's scan grid; `iteration` = one iteration of the default method, split into the twin's share
 (apply the controls, `cols` readings) and the controller's; `model`, `preparation` (no plan) and `bring-up`
 (identification, channel plan, initialisation) call `build_model`, `prepare_chip` and `bring_up` on a cold
-chip. The stages are described in benchmarks/scaling.py.
+chip. The stages are described in benchmarks/scaling.py. 2 shared CPU cores, other work ran beside it: one
+number can be off by up to 2x (the before and the now twin stages ran side by side, under the same load).
 
 ![CPU per ring and memory of every stage against ring count](figures/scaling.png)
 
 *CPU per ring (left) and peak memory (right) of every stage against ring count, one core; dashed: the
-same twin stages before this work. Drawn by `{d["commands"][-1]}`.*
+same stages on the code before this work. Drawn by `{REDRAW}`.*
 
 CPU seconds per stage:
 
@@ -96,7 +113,7 @@ CPU seconds per stage:
 CPU per ring (us); "spread" = the largest over the smallest CPU per ring from {FLAT_FROM:,} rings on (1.0 is
 flat; the issue asks for at most 2):
 
-{_table(per_head, per_rows)}
+{_table(per_head, per_rows)}{then_table}
 
 Memory (MB): `tracemalloc` peak of the stage (for the iteration: of the whole iteration) / how far the stage
 raised the process's peak resident set ("-": not traced):
@@ -122,8 +139,9 @@ def _findings(recs: dict, big: int) -> str:
             f"A reading of the whole bank takes {reading['cpu_s'] * 1e3:.2f} ms, of which "
             f"{reading['trig_cpu_s'] * 1e3:.2f} ms are the cosine and sine of every ring's resonance phase (the "
             f"temperature wanders between readings, so every reading needs them) and "
-            f"{reading['noise_cpu_s'] * 1e3:.2f} ms the reading's noise draws (one per ring and row, in the "
-            "generator's order): the twin keeps its numbers bit for bit, and these two are what is left."
+            f"{reading['noise_cpu_s'] * 1e3:.2f} ms the reading's noise draws (one per ring, in the generator's "
+            "order, lit channel or not): the twin keeps its numbers bit for bit, so neither can be left out; the "
+            "rest is the through-port formula at the lit channel, a dozen array operations over the rings."
         )
     spectra = recs.get(("spectra", big))
     if spectra and "grid_points" in spectra:
