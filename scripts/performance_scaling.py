@@ -120,7 +120,38 @@ raised the process's peak resident set ("-": not traced):
 
 {_table(head, mem_rows)}
 
-{_findings(recs, big)}"""
+{_findings(recs, big)}{_eigen()}"""
+
+
+EIGEN = ("docs/figures/fig4-64/fig4.json", "docs/figures/fig4-64-pairs10/fig4.json")
+EIGEN_GOAL_S = 300.0
+
+
+def _eigen() -> str:
+    """The 64 x 64 eigen-solver's CPU (power iteration + deflation, every product on the twin) from its records."""
+    rows = []
+    for rel in EIGEN:
+        d = _load(rel)
+        if d is None or "64" not in d.get("sizes", {}):
+            continue
+        r = d["sizes"]["64"]
+        verdict = (
+            ""
+            if r["n_pairs"] < 10
+            else (" (goal <= 5 min: met)" if r["cpu_time_s"] <= EIGEN_GOAL_S else " (goal <= 5 min: **not met**)")
+        )
+        rows.append(
+            f"* `{d['command']}`: {r['n_matrices']} matrices, their first {r['n_pairs']} pairs, "
+            f"{r['cpu_time_s']:.0f} s of CPU for the decomposition{verdict}, "
+            f"{r['cost']['readings']:,} readings per matrix"
+        )
+    if not rows:
+        return ""
+    return (
+        "\n\nThe 64 x 64 eigen-solver (docs/computing.md; 256 tiles on the 4 x 4 bank; the passes of every product, "
+        "all tiles, read with one `measure_sequence` call of the twin; each deflated matrix programmed tile by tile "
+        "with the paper's rule):\n\n" + "\n".join(rows)
+    )
 
 
 def _findings(recs: dict, big: int) -> str:
