@@ -102,6 +102,7 @@ def measure_sequence(chip, p_mA2, x, *, n_average=None, take=None, apply=None) -
         chip._p = p[np.flatnonzero(apply)[-1]].copy()
     counters.control_updates += int(apply.sum())
     counters.readings += len(times)
+    counters.raw_readings += int(sum(int(n_avg[j]) for j in reads))
     counters.lab_time_s = t
     return y
 
