@@ -16,7 +16,7 @@ It implements :class:`chil.chip.Chip` from scratch and differs from :mod:`chil.t
   ``read_spectra``), its own clock constants; the lasers are tunable only if asked.
 
 Noise-free truth for tests: :meth:`IndependentChip.true_weights`. Run this file to reproduce the
-finding of issue 13 on this model (``python tests/independent_chip.py``).
+finding of issue 13 on this model (``python -m tests.independent_chip``).
 """
 
 from __future__ import annotations
@@ -315,5 +315,5 @@ if __name__ == "__main__":  # the finding of issue 13 on this model, with and wi
         from chil.files import atomic_write_text
 
         atomic_write_text(
-            sys.argv[2], f"python tests/independent_chip.py {sigma} {sys.argv[2]}\n" + "\n".join(text) + "\n"
+            sys.argv[2], f"python -m tests.independent_chip {sigma} {sys.argv[2]}\n" + "\n".join(text) + "\n"
         )

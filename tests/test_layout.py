@@ -72,7 +72,9 @@ def _cycles(graph: dict) -> list:
 
 
 def test_no_module_over_400_lines():
-    long = {name: n for name, f in _modules().items() if (n := len(f.read_text().splitlines())) > MAX_LINES}
+    """The package's modules and the tools' (page writers, benchmarks) alike."""
+    files = [*_modules().values(), *(SRC.parent / "tools").rglob("*.py")]
+    long = {str(f.relative_to(SRC.parent)): n for f in files if (n := len(f.read_text().splitlines())) > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 
 

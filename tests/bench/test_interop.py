@@ -8,7 +8,7 @@ the B2900, the N77xx, the 816x and the N776x. Each call is tried once and record
 every call worked and that the committed record (``docs/data/bench/interop.json``, the source of the
 interop table in docs/bench.md) is the one this run produces. Regenerate it with
 ``CHIL_WRITE_RECORDS=1 python -m pytest -q tests/bench/test_interop.py`` (then
-``python scripts/write_tables.py``).
+``python -m tools.pages.write_tables``).
 
 Before issue 21, 20 of these calls failed - every failure the emulator refusing what the instrument
 accepts (``Iall?``, ``IVEC0=``, ``smua.source.limiti``, ``:MEASURE:VOLTAGE?``, ``:READ?``,

@@ -1,17 +1,12 @@
 """One code path on twin and bench: a heater fault on the bench exits 4 with a message, not a traceback."""
 
 import json
-import sys
-from pathlib import Path
 
 from click.testing import CliRunner
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "bench"))
-
-from benchfiles import EXAMPLE  # noqa: E402
-
-from chil.cli.chips import REPORT_KEYS  # noqa: E402
-from chil.cli.main import cli  # noqa: E402
+from chil.cli.chips import REPORT_KEYS
+from chil.cli.main import cli
+from tests.bench.benchfiles import EXAMPLE
 
 
 def test_a_heater_fault_on_the_bench_exits_4_with_a_message(tmp_path, monkeypatch):

@@ -208,14 +208,10 @@ def test_fault_arguments_are_validated():
 
 def test_faults_act_on_the_virtual_bench_too(tmp_path):
     """The virtual bench is backed by a twin: a fault on ``vb.twin`` is seen through SCPI and flagged."""
-    import os
-    import sys
-
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "bench"))
-    from benchfiles import local_chip, paper_bench_dict
 
     from chil import prepare
     from chil.bench.virtual import virtual_twin
+    from tests.bench.benchfiles import local_chip, paper_bench_dict
 
     chip, vb = local_chip(paper_bench_dict(), record=tmp_path / "run.json")
     prep = prepare(virtual_twin(vb.config))  # same fabricated chip, characterised on a plain twin (fast)

@@ -1,19 +1,10 @@
-"""The prototype initialisation of benchmarks/calibration_budget.py: two sweeps in all, then readings."""
-
-import sys
-from pathlib import Path
+"""The prototype initialisation of tools/benchmarks/calibration_budget.py: two sweeps in all, then readings."""
 
 import numpy as np
+from tools.benchmarks.calibration_budget import prototype_initialise
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-
-from calibration_budget import prototype_initialise  # noqa: E402
-
-from chil.control.model.build import (
-    build_model,  # noqa: E402
-    cold_spectra,  # noqa: E402
-)
-from chil.twin import make_twin, paper_4x4  # noqa: E402
+from chil.control.model.build import build_model, cold_spectra
+from chil.twin import make_twin, paper_4x4
 
 
 def test_prototype_aligns_the_paper_chip_with_one_sweep_beyond_the_models():

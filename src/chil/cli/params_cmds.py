@@ -30,7 +30,7 @@ def params_cmd(presets, markdown, preset, rows, cols, seed, params):
 
 
 def params_markdown(table) -> str:
-    """The parameter table and its sources as Markdown (docs/parameters.md, via scripts/write_tables.py)."""
+    """The parameter table and its sources as Markdown (docs/parameters.md, via tools/pages/write_tables.py)."""
     from chil.twin.params import SOURCES
 
     lines = ["| name | value | unit | description | source | allowed range |", "|---|---|---|---|---|---|"]

@@ -50,7 +50,7 @@ def compare_cmd(out_dir, sizes, methods, trials, seed, temperatures):
 
     Per size and method: measured and true bits, iterations to 9 bits, readings with and without
     the calibration, lab time, CPU time, and ratios to the paper's rule (method chil) of the same
-    run. docs/performance.md is written from the record by scripts/write_performance.py.
+    run. docs/performance.md is written from the record by tools/pages/write_performance.py.
     """
     import shlex
     import sys

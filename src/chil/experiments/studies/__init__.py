@@ -7,7 +7,7 @@ returns records (a list of flat dicts). ``run_study`` writes them as ``DIR/NAME.
      "options": {...}, "versions": {...}, "records": [...]}
 
 and ``study_table(record)`` renders the study's Markdown table from that file, so a table in
-``docs/`` is regenerated from its record (``python scripts/write_tables.py``), never pasted.
+``docs/`` is regenerated from its record (``python -m tools.pages.write_tables``), never pasted.
 """
 
 from __future__ import annotations

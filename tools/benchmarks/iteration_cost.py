@@ -1,13 +1,13 @@
 """CPU time and memory of one programming iteration against ring count, on one core: twin and controller apart.
 
 Run:  OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
-      python benchmarks/iteration_cost.py --out benchmarks/iteration_cost.json
+      python -m tools.benchmarks.iteration_cost --out docs/data/benchmarks/iteration_cost.json
 
 One JSON line per bank (16, 1 024, 8 192, 65 536 rings) and method (default: the default method and
 the paper's rule; ``chil.experiments.scale.iteration_cost``): the twin's share (apply the controls,
 ``cols`` noisy readings of the whole bank) and the controller's (health monitor + one step of the
 method), median of ``--repeats`` iterations after two warm-up ones, and the peak memory of one
-more. docs/performance.md is written from the JSON by scripts/write_performance.py.
+more. docs/performance.md is written from the JSON by tools/pages/write_performance.py.
 """
 
 import argparse

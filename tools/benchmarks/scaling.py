@@ -1,9 +1,10 @@
 """CPU time and peak memory of every stage of the twin and of bring-up against ring count, one core.
 
 Run:  OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
-      python benchmarks/scaling.py --stages twin --out benchmarks/scaling.json
+      python -m tools.benchmarks.scaling --stages twin --out docs/data/benchmarks/scaling.json
       OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
-      python benchmarks/scaling.py --stages bring-up --max-rings 4096 --out benchmarks/scaling.json --update
+      python -m tools.benchmarks.scaling --stages bring-up --max-rings 4096 \
+          --out docs/data/benchmarks/scaling.json --update
 
 Banks: 16, 64, 256 rings square (4 x 4 = the paper chip, 8 x 8, 16 x 16), from 1 024 rings on
 rows x 16 (``--rings``), each ``chil.experiments.compare.compare_params`` (the scale study's banks:
@@ -29,9 +30,9 @@ CPU = process time of the stage (``reading``, ``fabrication``: median of ``--rep
 and, for every stage, how far the stage raised the process's peak resident set (``ru_maxrss``).
 ``--update`` merges into an existing record (entries of the same stage and bank are replaced); the
 figure (``--figure``, default docs/figures/scaling.png) is drawn from the whole record, and again without
-measuring anything by ``python benchmarks/scaling.py --redraw --out benchmarks/scaling.json --before
-benchmarks/scaling_before.json`` (``--before``: the twin stages of older code, dashed).
-docs/performance.md is written from the record by scripts/write_performance.py.
+measuring anything by ``python -m tools.benchmarks.scaling --redraw --out docs/data/benchmarks/scaling.json --before
+docs/data/benchmarks/scaling_before.json`` (``--before``: the twin stages of older code, dashed).
+docs/performance.md is written from the record by tools/pages/write_performance.py.
 """
 
 from __future__ import annotations
@@ -45,11 +46,12 @@ import subprocess
 import sys
 import time
 import tracemalloc
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 THREADS = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 TWIN_STAGES = ("fabrication", "reading", "spectra", "iteration")
 BRING_UP_STAGES = ("model", "preparation", "bring-up")
@@ -76,7 +78,9 @@ def _rss_MB() -> float:
 def _timed(fn, repeats: int = 1, budget_s: float = 2.0) -> tuple[float, float, object]:
     """(median CPU s, median wall s, last result) of up to ``repeats`` calls of ``fn``: more calls while the
     CPU spent so far is below ``budget_s`` (a shared machine: one call of a cheap stage says little)."""
-    cpu, wall, out = [], [], None
+    cpu: list[float] = []
+    wall: list[float] = []
+    out = None
     while len(cpu) < max(1, repeats) and (not cpu or sum(cpu) < budget_s):
         c0, w0 = time.process_time(), time.perf_counter()
         out = fn()
@@ -101,9 +105,9 @@ def _model(chip):
 
 
 def _preparation(chip):
-    from chil.control.bringup.preparation import prepare_chip
+    from chil import prepare
 
-    return prepare_chip(chip)
+    return prepare(chip, bringup="none")  # the preparation without a plan
 
 
 def _bring_up(chip):
@@ -118,13 +122,14 @@ def worker(stage: str, rows: int, cols: int, repeats: int) -> list[dict]:
     from chil.twin import make_twin
 
     params = compare_params(rows, cols)
-    base = {"rings": rows * cols, "rows": rows, "cols": cols}
+    base: dict = {"rings": rows * cols, "rows": rows, "cols": cols}
     if stage == "iteration":
         from chil.control import DEFAULT_METHOD
         from chil.experiments.scale import iteration_cost
 
         rss0 = _rss_MB()
-        info = iteration_cost(rows, cols, repeats=3, method=DEFAULT_METHOD, **(LARGE_DIE if rows * cols >= 256 else {}))
+        extra: dict = LARGE_DIE if rows * cols >= 256 else {}
+        info = iteration_cost(rows, cols, repeats=3, method=DEFAULT_METHOD, **extra)
         rss = max(0.0, _rss_MB() - rss0)
         return [
             {**base, "stage": "iteration (twin)", "cpu_s": info["twin_cpu_s"], "traced_MB": None, "rss_MB": rss},
@@ -138,6 +143,7 @@ def worker(stage: str, rows: int, cols: int, repeats: int) -> list[dict]:
                 "method": info["method"],
             },
         ]
+    fn: Callable[[], object]
     if stage == "fabrication":
         fn, reps, trace = (lambda: make_twin(params, seed=0)), repeats, True
     else:
@@ -278,7 +284,7 @@ def main() -> None:
         raise SystemExit(f"--stages: unknown {', '.join(bad)}; allowed: {allowed}")
     rings = [int(v) for v in args.rings.split(",") if args.max_rings is None or int(v) <= args.max_rings]
     argv = shlex.join(sys.argv[1:])
-    command = " ".join(f"{k}=1" for k in THREADS) + " python benchmarks/scaling.py " + argv
+    command = " ".join(f"{k}=1" for k in THREADS) + " python -m tools.benchmarks.scaling " + argv
     if args.measured_code:
         command = f"PYTHONPATH=<a checkout of {args.measured_code}>/src " + command
     old = json.loads(Path(args.out).read_text()) if args.update and args.out and Path(args.out).is_file() else {}

@@ -1,16 +1,16 @@
-"""The scaling section of docs/performance.md, written from benchmarks/scaling.json (and the record of the code
-before the twin's scaling work, benchmarks/scaling_before.json, where it exists): see benchmarks/scaling.py."""
+"""The scaling section of docs/performance.md, written from docs/data/benchmarks/scaling.json (and the record of the code
+before the twin's scaling work, docs/data/benchmarks/scaling_before.json, where it exists): see tools/benchmarks/scaling.py."""
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-RECORD, BEFORE = "benchmarks/scaling.json", "benchmarks/scaling_before.json"
+from tools.pages.pagekit import ROOT
+
+RECORD, BEFORE = "docs/data/benchmarks/scaling.json", "docs/data/benchmarks/scaling_before.json"
 FLAT_FROM = 1024  # the issue's range for "cost per ring flat within 2x": 1 024 to 65 536 rings
 ITERATION_GOAL_S = 0.1
-REDRAW = f"python benchmarks/scaling.py --redraw --out {RECORD} --before {BEFORE}"
+REDRAW = f"python -m tools.benchmarks.scaling --redraw --out {RECORD} --before {BEFORE}"
 
 
 def _load(rel: str) -> dict | None:
@@ -47,7 +47,7 @@ def _ratio(before: dict, now: dict) -> str:
 def scaling_section() -> str:
     d = _load(RECORD)
     if d is None:
-        raise SystemExit(f"{RECORD} is missing: run the commands in benchmarks/scaling.py's docstring first")
+        raise SystemExit(f"{RECORD} is missing: run the commands in tools/benchmarks/scaling.py's docstring first")
     recs = _by(d["records"])
     before = _load(BEFORE)
     old = _by(before["records"]) if before else {}
@@ -69,7 +69,7 @@ def scaling_section() -> str:
         if (s, n) in old and (s, n) in recs
     ]
     then_table = (
-        f"\n\nBefore (commit {before['measured_code']}) and now, CPU s:\n\n"
+        f"\n\nBefore (commit {(before or {}).get('measured_code')}) and now, CPU s:\n\n"
         + _table(("stage", "rings", "before", "now", "before / now"), then)
         if then
         else ""
@@ -98,7 +98,7 @@ Banks of 16, 64 and 256 rings are square (the paper chip, 8 x 8, 16 x 16), large
 the bring-up's scan grid; `iteration` = one iteration of the default method, split into the twin's share
 (apply the controls, `cols` readings) and the controller's; `model`, `preparation` (no plan) and `bring-up`
 (identification, channel plan, initialisation) call `build_model`, `prepare_chip` and `bring_up` on a cold
-chip. The stages are described in benchmarks/scaling.py. 2 shared CPU cores, other work ran beside it: one
+chip. The stages are described in tools/benchmarks/scaling.py. 2 shared CPU cores, other work ran beside it: one
 number can be off by up to 2x (the before and the now twin stages ran side by side, under the same load).
 
 ![CPU per ring and memory of every stage against ring count](figures/scaling.png)

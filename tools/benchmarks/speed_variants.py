@@ -1,6 +1,6 @@
 """Iterations to 9 bits, side by side, on the project's twin and on other physics: nothing tuned to one twin.
 
-Run:  python benchmarks/speed_variants.py --out docs/data/compare/variants.json
+Run:  python -m tools.benchmarks.speed_variants --out docs/data/compare/variants.json
       (--sizes 16,64,1024 --variants twin,xt-shape,xt-2x,noise-2x,independent --trials 8 are the defaults)
 
 Methods: the paper's rule (``chil``), the line-shape method that was the default before the crosstalk
@@ -31,19 +31,16 @@ import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from chil import prepare  # noqa: E402
-from chil.experiments.compare import SIZES, compare_params  # noqa: E402
-from chil.experiments.pipeline import run_trials, true_bits  # noqa: E402
-from chil.experiments.targets import random_targets  # noqa: E402
-from chil.metrics import bit_precision  # noqa: E402
-from chil.records import atomic_write_json  # noqa: E402
-from chil.twin import make_twin  # noqa: E402
+from chil import prepare
+from chil.experiments.compare import SIZES, compare_params
+from chil.experiments.pipeline import run_trials, true_bits
+from chil.experiments.targets import random_targets
+from chil.metrics import bit_precision
+from chil.records import atomic_write_json
+from chil.twin import make_twin
 
 METHODS = ("chil", "chil-lineshape", "chil-fast")
 VARIANTS = {
@@ -85,7 +82,7 @@ def twin_runs(rows, cols, overrides, trials, seed, preparation="fast") -> tuple[
 
 
 def independent_runs(rows, cols, trials, seed, preparation="fast") -> tuple[float, int, dict]:
-    from independent_chip import make_independent
+    from tests.independent_chip import make_independent
 
     chip = make_independent(rows, cols, seed=seed)
     prep = prepare(chip, preparation=preparation)

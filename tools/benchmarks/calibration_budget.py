@@ -1,6 +1,6 @@
 """Lab time to 9 bits on paper-4x4: where the calibration's time goes, and a prototype that spends spectra, not time.
 
-Run:  python benchmarks/calibration_budget.py [--targets 8] [--out benchmarks/calibration_budget.json]
+Run:  python -m tools.benchmarks.calibration_budget [--targets 8] [--out docs/data/benchmarks/calibration_budget.json]
 
 Every pipeline characterises one chip (one-ring model), initialises it, then programs ``targets``
 random targets one after the other from the initialisation (the default method, stopped at 9
@@ -60,8 +60,6 @@ from chil.metrics import bit_precision
 from chil.records import atomic_write_json
 from chil.twin import make_twin, paper_4x4
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
 
 def _resonances(grid, spectra, lasers) -> np.ndarray:
     rows = []
@@ -89,15 +87,15 @@ def prototype_initialise(chip, model, *, spectra, grid, max_iterations: int = 20
     p2 = chip.limits.clip(p1 + solve_coupled(lasers - lam1, gains, coupling, tol=1e-6))
     problem = Problem(target=np.zeros(chip.control_shape), model=model, limits=chip.limits, channels_nm=lasers)
     method = Chil() if align == "chil" else ChilFast()
-    align = drive(chip, method, problem, p0_mA2=p2, stop_rule=StopRule(max_iterations=max_iterations, patience=6))
-    chip.set_controls(align.p_mA2)
+    aligned = drive(chip, method, problem, p0_mA2=p2, stop_rule=StopRule(max_iterations=max_iterations, patience=6))
+    chip.set_controls(aligned.p_mA2)
     return InitResult(
-        p_mA2=align.p_mA2,
+        p_mA2=aligned.p_mA2,
         lambda0_nm=lam0,
-        chil=align,
+        chil=aligned,
         wavelength_nm=grid,
         spectra_cold=spectra,
-        spectra_aligned=None,
+        spectra_aligned=np.empty((0, grid.size)),
         counters=chip.counters.since(start),
     ), coupling
 
@@ -179,7 +177,7 @@ def _run_default(chip, targets, true_weights) -> dict:
 
 
 def chips(seed: int):
-    from independent_chip import make_independent
+    from tests.independent_chip import make_independent
 
     yield (
         "twin paper-4x4, 1 row per sweep (ASE + OSA)",
@@ -202,7 +200,7 @@ def virtual_bench(seed: int, n_targets: int) -> list[dict]:
     from chil.bench.server import VirtualBenchServer
     from chil.bench.virtual import VirtualBench, virtual_twin
 
-    config = load_bench(Path(__file__).resolve().parents[1] / "examples" / "paper-bench.toml")
+    config = load_bench(Path(__file__).resolve().parents[2] / "examples" / "paper-bench.toml")
     out = []
     for pipeline in PIPELINES:
         vb = VirtualBench(config, virtual_twin(config, seed=seed))

@@ -1,9 +1,9 @@
 """One chip of the bring-up yield sweep, taken apart: what the plan said, how each trial ended, and
 which rings missed (docs/bring-up.md, "What the tables say").
 
-Run:  python benchmarks/diagnose_bringup.py --rows 4 --sigma 0.4 --seed 30
-      python benchmarks/diagnose_bringup.py --rows 4 --sigma 0.4 --seed 30 --trial 7 --ring 3,0
-      python benchmarks/diagnose_bringup.py --rows 4 --sigma 0.5 --seed 14 --patience 10
+Run:  python -m tools.benchmarks.diagnose_bringup --rows 4 --sigma 0.4 --seed 30
+      python -m tools.benchmarks.diagnose_bringup --rows 4 --sigma 0.4 --seed 30 --trial 7 --ring 3,0
+      python -m tools.benchmarks.diagnose_bringup --rows 4 --sigma 0.5 --seed 14 --patience 10
 
 The chip, its targets and its trial chip are those of ``chil sweep --param fab_resonance_sigma_nm
 --values SIGMA --plan auto --trials 8 --rows R --cols R`` (seed = chip index with ``--seed 0``). With
@@ -38,6 +38,7 @@ def main() -> None:
     chip = make_twin(chip_params(task), seed=a.seed)
     session = prepare(chip, bringup="auto")  # as `chil sweep --plan auto` prepares the chip
     model, init, plan, cal = session.model, session.init, session.plan, session.calibration
+    assert plan is not None  # a bring-up always makes a plan
     truth = oracle_ring_map(make_twin(chip_params(task), seed=a.seed))
     err = plan.ring_map.lambda0_nm - truth.lambda0_nm
     err = (err + truth.fsr_nm / 2) % truth.fsr_nm - truth.fsr_nm / 2
@@ -55,7 +56,7 @@ def main() -> None:
     )
     tw = trial.true_weights(res.p_mA2)
     print(f"pooled true bits {float(bit_precision(tw, targets, axis=None)):.2f}")
-    print("trials", [s.name for s in res.trial_status], "iterations", np.asarray(res.iterations).tolist())
+    print("trials", [s.name for s in res.trial_outcome], "iterations", np.asarray(res.iterations).tolist())
     for t, i, j in np.argwhere(np.abs(tw - targets) > 0.01):
         print(f"  trial {t} ring ({i},{j}): target {targets[t, i, j]:.3f}, true weight {tw[t, i, j]:.3f}")
     if a.trial is not None and a.ring is not None:

@@ -1,6 +1,6 @@
 """The stop rule's defaults, measured: precision, iterations and programming lab time over many seeds.
 
-Run:  python benchmarks/stop_rule.py --seeds 20 --out docs/data/stop-rule/stop-rule.json
+Run:  python -m tools.benchmarks.stop_rule --seeds 20 --out docs/data/stop-rule/stop-rule.json
 
 For every seed, a chip is fabricated and prepared as ``chil program --seed S`` prepares it (the paper's
 4x4 twin by default; ``--chip independent`` for the independent chip model of the tests) and programmed
@@ -8,14 +8,13 @@ to the same random target as ``chil program --seed S``, once per variant: the de
 paper's rule, each with its default stop rule and with ``--target-bits 9``, and the variants of the
 default method's stop rule and averaging that the defaults were chosen among. One record row per
 (variant, seed): measured and true bits, outcome, stop reason, iterations, programming lab time and
-readings. docs/cli.md's stop-rule table is written from the record by ``scripts/write_tables.py``.
+readings. docs/cli.md's stop-rule table is written from the record by ``tools/pages/write_tables.py``.
 """
 
 import argparse
 import json
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -25,10 +24,8 @@ from chil.metrics import bit_precision
 from chil.records import atomic_write_json
 from chil.twin import make_twin, paper_4x4
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
 #: (name, method, program options) of every variant measured; the first four are what users get.
-VARIANTS = (
+VARIANTS: tuple[tuple[str, str, dict], ...] = (
     ("chil-fast, default", "chil-fast", {}),
     ("chil-fast, --target-bits 9", "chil-fast", {"target_bits": 9.0}),
     ("chil, default", "chil", {}),
@@ -44,7 +41,7 @@ VARIANTS = (
 def _chip(kind: str, seed: int):
     if kind == "paper":
         return make_twin(paper_4x4(), seed=seed)
-    from independent_chip import make_independent
+    from tests.independent_chip import make_independent
 
     return make_independent(4, 4, seed=seed)
 

@@ -15,7 +15,7 @@ interop table (tests/bench/test_interop.py's record), and ``demo:RECORD`` the RE
 of the demo figure, ``tracking:RECORD`` the per-seed table of ``chil track``, ``recovery:RECORD`` Fig. 3c-d's recovery table. Pages: README.md and docs/*.md. Nothing
 between markers is ever edited by hand.
 
-Usage: python scripts/write_tables.py [--check]     (--check: exit 1 if a page is out of date)
+Usage: python -m tools.pages.write_tables [--check]     (--check: exit 1 if a page is out of date)
 """
 
 from __future__ import annotations
@@ -27,8 +27,8 @@ import sys
 from pathlib import Path
 
 from chil.experiments.studies import STUDY_SCHEMA, study_table
+from tools.pages.pagekit import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 MARKER = re.compile(r"(<!-- table: (?P<path>\S+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.DOTALL)
 RENDERERS = {STUDY_SCHEMA: study_table}
 
@@ -120,7 +120,7 @@ RENDERERS["chil.bench-interop/1"] = interop_table
 
 
 def stop_rule_table(record: dict) -> str:
-    """Per variant of the stop rule: medians over the seeds of ``benchmarks/stop_rule.py``'s record."""
+    """Per variant of the stop rule: medians over the seeds of ``tools/benchmarks/stop_rule.py``'s record."""
     import statistics as st
 
     rows = [
@@ -189,6 +189,11 @@ def main(argv=None) -> int:
                 page.write_text(new)
     for page in stale:
         print(f"{'out of date' if args.check else 'rewrote'}: {page}")
+    if args.check:  # the pages written whole by a writer of their own must match it too
+        from tools.pages import write_computing, write_performance, write_results
+
+        writers = (write_performance, write_computing, write_results)
+        stale += [Path(w.__name__) for w in writers if w.main(["--check"])]
     return 1 if (args.check and stale) else 0
 
 

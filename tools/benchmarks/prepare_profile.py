@@ -1,11 +1,12 @@
 """Where the CPU time of preparing a bank goes (one-ring model + initialisation), today's and the prototype's.
 
-Run:  OMP_NUM_THREADS=1 python benchmarks/prepare_profile.py --rings 1024,65536 --out benchmarks/prepare_profile.json
+Run:  OMP_NUM_THREADS=1 python -m tools.benchmarks.prepare_profile --rings 1024,65536 \
+          --out docs/data/benchmarks/prepare_profile.json
 
 Pipelines: ``before`` (main before issue 15: the paper's model procedure, 16 spectra, and the
 initialisation of ``chil compare``: the paper's on paper-4x4, ``initialise_tracked`` on generated banks),
 ``today`` (the default model procedure, one cold sweep and readings, and the same initialisation) and
-``prototype`` (benchmarks/calibration_budget.py's benchmarks/calibration_budget.py's (the
+``prototype`` (tools/benchmarks/calibration_budget.py's tools/benchmarks/calibration_budget.py's (the
 readings model on one cold sweep, one more sweep, the crosstalk fitted to it, the W = 0 alignment by
 readings, on a twin that reads every row in one sweep). ``before`` and ``today`` use the twin's default
 (one row per sweep). Each runs under cProfile; the record gives the
@@ -22,12 +23,9 @@ import json
 import pstats
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from chil.experiments.scale import SCALE_BANKS  # noqa: E402
-from chil.records import atomic_write_json  # noqa: E402
+from chil.experiments.scale import SCALE_BANKS
+from chil.records import atomic_write_json
 
 #: (label, file suffix, function name) of the calls whose cumulative time is reported.
 PARTS = (
@@ -46,8 +44,8 @@ PARTS = (
 
 
 def _cumulative(stats: pstats.Stats) -> dict:
-    out = {}
-    for (path, _, name), (_, _, _, cum, _) in stats.stats.items():
+    out: dict = {}
+    for (path, _, name), (_, _, _, cum, _) in stats.stats.items():  # type: ignore[attr-defined]
         for label, suffix, fn in PARTS:
             if name == fn and path.replace("\\", "/").endswith(suffix):
                 out[label] = out.get(label, 0.0) + cum
@@ -93,11 +91,10 @@ def before(rows, cols):
 
 
 def prototype(rows, cols):
-    from calibration_budget import prototype_initialise
-
     from chil.control.model.build import build_model, cold_spectra
     from chil.experiments.compare import compare_params
     from chil.twin import make_twin
+    from tools.benchmarks.calibration_budget import prototype_initialise
 
     chip = make_twin(compare_params(rows, cols).with_overrides(spectrum_rows_per_sweep=4096), seed=0)
     t0 = time.process_time()

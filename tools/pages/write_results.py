@@ -14,16 +14,14 @@ printed next to its table:
     docs/data/table1/table1.json       chil reproduce table1 --trials 10 --out docs/data/table1
     docs/data/studies/*.json           chil study fig2i-causes / generated-banks --out docs/data/studies
 
-Usage: python scripts/write_results.py
+Usage: python -m tools.pages.write_results
 """
 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-DOCS = ROOT / "docs"
+from tools.pages.pagekit import DOCS, write_page
 
 
 def load(rel):
@@ -282,10 +280,11 @@ More sizes (2 to 1 024 rings), the improved variant and scale to 65 536 rings:
 """
 
 
-def main():
-    page = f"""# Results: the paper's figures on the twin, side by side with the paper
+def page() -> str:
+    """docs/results.md, written from its records."""
+    return f"""# Results: the paper's figures on the twin, side by side with the paper
 
-Written by `python scripts/write_results.py` from the records the commands below leave in
+Written by `python -m tools.pages.write_results` from the records the commands below leave in
 `docs/`; every figure there names the command that regenerates it. Twin: `paper-4x4`
 (parameters and calibration: [parameters.md](parameters.md)). Measured bits use the noisy
 readings the controller sees; true bits the twin's noise-free weights at the same controls;
@@ -313,9 +312,12 @@ random target per seed (64 coupled rings; tables for 64 and 1 024 rings:
 
 ![demo](figures/demo/demo.png)
 """
-    (DOCS / "results.md").write_text(page)
-    print(f"wrote {DOCS / 'results.md'}")
+
+
+def main(argv=None) -> int:
+    """Write docs/results.md (``--check``: only say whether it is out of date)."""
+    return write_page(DOCS / "results.md", page(), argv)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

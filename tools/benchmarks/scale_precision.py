@@ -1,10 +1,10 @@
 """Precision and iterations of the paper's rule, the line-shape method and the default method against bank size,
 from a cold chip, with the preparation's cost (model and initialisation apart).
 
-Run:  python benchmarks/scale_precision.py --rings 16,1024,8192,65536 --trials 4 \
-          --out benchmarks/scale_precision.json
-      python benchmarks/scale_precision.py --plan auto --rings 8192 --trials 4 \
-          --out benchmarks/scale_precision_plan.json
+Run:  python -m tools.benchmarks.scale_precision --rings 16,1024,8192,65536 --trials 4 \
+          --out docs/data/benchmarks/scale_precision.json
+      python -m tools.benchmarks.scale_precision --plan auto --rings 8192 --trials 4 \
+          --out docs/data/benchmarks/scale_precision_plan.json
 
 With ``--plan auto`` the bank is brought up as ``chil program --plan auto`` does (identification,
 channel plan, lasers set; ``chil.experiments.scale.scale_precision_planned``) and programmed with the
