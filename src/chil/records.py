@@ -31,6 +31,7 @@ __all__ = [
     "record_program",
     "load_program",
     "program_callback",
+    "read_npz",
 ]
 
 #: Schema tag of run.json (also used by experiments/figures/fig2.py).
@@ -61,10 +62,24 @@ class Checkpoint:
         atomic_write_json(js, meta)
 
     def load(self, key: str) -> tuple[dict, dict]:
+        """The arrays and the metadata of a complete block; a damaged block raises ValueError naming its file."""
         npz, js = self._paths(key)
-        with np.load(npz) as z:
-            arrays = {k: z[k] for k in z.files}
-        return arrays, json.loads(js.read_text())
+        arrays = read_npz(npz, hint=f"delete {npz.name} and {js.name} and resume: the block is computed again")
+        try:
+            return arrays, json.loads(js.read_text())
+        except ValueError as e:
+            raise ValueError(f"{js}: damaged block metadata ({e}); delete it and {npz.name} and resume") from None
+
+
+def read_npz(path, *, hint: str = "") -> dict:
+    """Every array of an NPZ file; a truncated or damaged file raises ValueError naming it (and ``hint``)."""
+    import zipfile
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as e:
+        raise ValueError(f"{path}: damaged or truncated array file ({e}){'; ' + hint if hint else ''}") from None
 
 
 def versions() -> dict:
@@ -150,11 +165,11 @@ class RunRecord:
         atomic_write_npz(self.folder / f"{name}.npz", arrays)
 
     def load_arrays(self, name: str) -> dict:
+        """The arrays of ``<name>.npz``; a missing or damaged file raises ValueError naming it."""
         path = self.folder / f"{name}.npz"
         if not path.is_file():
             raise ValueError(f"{path}: array file missing from the run record")
-        with np.load(path, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+        return read_npz(path)
 
 
 _HISTORY_FIELDS = ("p_mA2", "weights", "rmse", "healthy", "usable")
@@ -239,6 +254,7 @@ def load_program(folder):
         options=r["options"],
         healthy=a.get("healthy"),
         common_mode=tuple((k, tuple(t), f, tuple(c)) for k, t, f, c in r["common_mode"]),
+        requested_bits=float(r.get("summary", {}).get("requested_bits", 9.0)),
     )
 
 

@@ -118,9 +118,11 @@ class Session:
             "calibration": self.calibration.as_dict(),
         }
 
-    def save(self, path) -> None:
-        """Write the whole preparation to ``path`` (JSON, atomically) so that :meth:`load` can reuse it."""
-        atomic_write_text(path, json.dumps(to_jsonable(self.as_dict()), indent=1))
+    def save(self, path, **extra) -> None:
+        """Write the whole preparation to ``path`` (JSON, atomically) so that :meth:`load` can reuse it; ``extra``:
+        more top-level fields (e.g. the chip's identity and the readings a reuse is checked against,
+        :func:`chil.recheck.reference`), which :meth:`load` ignores."""
+        atomic_write_text(path, json.dumps(to_jsonable(self.as_dict() | extra), indent=1))
 
     @classmethod
     def load(cls, path, chip: Chip) -> Session:

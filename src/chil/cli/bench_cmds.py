@@ -16,13 +16,14 @@ from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, _notes, handle_errors
 
 
 # ---------------------------------------------------------------------------------- shared
-def open_bench(path, *, dry_run: bool = False, record: str | None = None):
-    """An unconnected BenchChip for a bench file (dry run: prints SCPI, answers from the virtual bench)."""
+def open_bench(path, *, dry_run: bool = False, record: str | None = None, stream=None):
+    """An unconnected BenchChip for a bench file (dry run: the SCPI written to ``stream``, default stderr, and
+    answered by the virtual bench)."""
     from chil.bench import BenchChip, load_bench
 
     config = load_bench(path)
     if dry_run:
-        return BenchChip.dry_run(config, record_path=record)
+        return BenchChip.dry_run(config, record_path=record, stream=stream or click.get_text_stream("stderr"))
     return BenchChip(config, record_path=record)
 
 

@@ -17,15 +17,21 @@ from chil.cli.common import (
     EXIT_HARDWARE,
     bench_options,
     chip_options,
+    cli_config,
     echo_json,
     exit_code_for,
+    force_option,
     handle_errors,
-    load_target,
     method_option,
     preparation_args,
+    record_folder,
+    resume_option,
+    start_record,
     stop_options,
     stop_rule_options,
 )
+from chil.cli.values import SEED
+from chil.records import RunRecord
 
 
 def _ring(text):
@@ -41,45 +47,104 @@ def _ring(text):
 
 
 def _load_model(path):
+    """The one-ring model of ``--model``: a model file, or the model of a saved preparation."""
+    import json
+
     from chil.control import OneRingModel
 
-    return None if path is None else OneRingModel.load(path)
+    if path is None:
+        return None
+    try:
+        d = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        d = None
+    if isinstance(d, dict) and str(d.get("schema", "")).startswith("chil.session") and isinstance(d.get("model"), dict):
+        return OneRingModel.from_json(json.dumps(d["model"]), source=f"{path} (model)")
+    return OneRingModel.load(path)
 
 
 @click.command("calibrate")
 @chip_options
 @bench_options
 @click.option("--ring", default=None, metavar="ROW,COL", help="ring to characterise (default: a last-column ring)")
-@click.option("--out", type=click.Path(dir_okay=False), default="model.json", show_default=True)
+@click.option(
+    "--plan",
+    "plan",
+    default="none",
+    show_default=True,
+    metavar="none|auto|fixed|FILE",
+    help="bring-up of the preparation, as `chil program --plan`",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False),
+    default="chil-prep.json",
+    show_default=True,
+    help="the whole preparation (model, initialisation, plan, chip identity, temperature, time): "
+    "`chil program --prep FILE` reuses it",
+)
+@click.option(
+    "--model-out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="also write the one-ring model alone here (`chil program --model FILE`)",
+)
+@force_option
 @handle_errors
-def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, out):
-    """Build the one-ring model (Supplementary 4) and save it as JSON."""
+def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, plan, out, model_out, force):
+    """Prepare the chip (one-ring model, bring-up, initialisation) and save the whole preparation, with the
+    readings a later `chil program --prep` checks the chip against."""
+    from chil.cli.program_run import identity, save_preparation
     from chil.control.model.build import build_model
+    from chil.run_folder import check_file
+    from chil.session import prepare
 
+    check_file(out, option="--out", force=force)
+    if model_out is not None:
+        check_file(model_out, option="--model-out", force=force)
+    ring = _ring(ring)
     with open_chip(
         bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
     ) as chip:
-        model = build_model(chip, ring=_ring(ring))
-        model.save(out)
-    click.echo(
-        f"model of ring {model.ring}: gamma = {model.gamma_nm_per_mA2:.5f} nm/mA^2, "
-        f"|dW/dP| in [{model.g_min_per_mA2:.4f}, {model.g_max_per_mA2:.4f}] /mA^2 -> {out} "
-        f"({chip.counters.measurements} measurements, {chip.counters.lab_time_s:.1f} s lab time)",
-        err=dry_run,
-    )
+        model = None if ring is None else build_model(chip, ring=ring)
+        prep = prepare(chip, model=model, **preparation_args(plan))
+        ident = identity(chip, bench_path=bench_path, preset=preset, rows=rows, cols=cols, seed=seed, params=params)
+        save_preparation(prep, out, ident=ident)
+        if model_out is not None:
+            prep.model.save(model_out)
+        chip.safe_state()
+    for line in prep.report().splitlines():
+        click.echo(line, err=dry_run)
+    click.echo(f"preparation -> {out}" + (f"; one-ring model -> {model_out}" if model_out else ""), err=dry_run)
 
 
 @click.command("program")
 @chip_options
 @bench_options
 @click.option("--target", default="random", show_default=True, help="'random' or a .npy/.csv/.json (rows, cols) file")
+@click.option(
+    "--targets",
+    "targets_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="program every matrix of this .npy/.json file, (n, rows, cols), against one preparation; with --record "
+    "one record per target (DIR/target-000, ...)",
+)
 @method_option
 @click.option(
     "--model",
     "model_path",
     type=click.Path(dir_okay=False),
     default=None,
-    help="one-ring model JSON (default: characterise one ring first)",
+    help="one-ring model JSON, or a preparation file's model (default: characterise one ring first)",
+)
+@click.option(
+    "--prep",
+    "prep_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="start from the preparation `chil calibrate` saved: a few readings check that the chip is still where "
+    "the file says; only the rings that moved are re-aligned",
 )
 @stop_rule_options
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object")
@@ -88,8 +153,10 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
     "record_dir",
     type=click.Path(file_okay=False),
     default=None,
-    help="write a run record (run.json + result.npz with the full history) to this folder",
+    help="write a run record (run.json + result.npz with the full history, prep.json) to this folder",
 )
+@force_option
+@resume_option
 @click.option(
     "--plan",
     "plan",
@@ -116,8 +183,10 @@ def program_cmd(
     bench_path,
     dry_run,
     target,
+    targets_path,
     method,
     model_path,
+    prep_path,
     target_bits,
     patience,
     max_iterations,
@@ -125,58 +194,125 @@ def program_cmd(
     n_average,
     as_json,
     record_dir,
+    force,
+    resume,
     plan,
     check_wiring,
 ):
-    """Program one target: one-ring model (unless given), initialisation from a cold chip, then the method."""
-    from chil.session import prepare
+    """Program one target (or every one of --targets): one-ring model (unless given), initialisation from a cold
+    chip (or --prep), then the method."""
+    import contextlib
+
+    from chil.cli.program_run import identity, load_targets, program_targets, save_preparation, session_for
 
     options = stop_options(target_bits, patience, max_iterations, max_lab_time_s, n_average)
+    if targets_path is not None and target != "random":
+        raise click.UsageError("give --target or --targets, not both")
+    if prep_path is not None and (model_path is not None or plan != "none"):
+        raise click.UsageError("--prep holds the model and the plan; it cannot be combined with --model or --plan")
+    if resume and record_dir is None:
+        raise click.UsageError("--resume needs --record DIR (the record to continue)")
+    if prep_path is None and plan not in ("none", "auto", "fixed", "check") and not Path(plan).is_file():
+        raise ValueError(f"--plan {plan}: no such plan file; give none, auto, fixed or a file written by `chil plan`")
+    model = _load_model(model_path)
+    guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else None
     with (
+        guard if guard is not None else contextlib.nullcontext() as folder,
         open_chip(
             bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
         ) as chip,
         cpu_timer() as cpu,
     ):
+        config = {**cli_config(), "bench": bench_path, "preset": preset, "method": method, "plan": plan, **options}
+        if folder is not None and not resume:
+            start_record(folder, command="program", seed=seed)
+        if prep_path is None and Path(plan).is_file():
+            _check_plan_file(plan, chip)
+        targets = load_targets(target, targets_path, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         if check_wiring:
             _check_wiring(chip, bench_path)
-        prep = prepare(chip, model=_load_model(model_path), **preparation_args(plan))
-        t = load_target(target, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
-        trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
-        res = prep.program(t, method=method, **options)
-        if hasattr(chip, "record_extra"):
-            chip.record_extra["result"] = res.summary()
-    out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips)
-    if record_dir is not None:
-        from chil.records import record_program
-
-        record_program(
-            record_dir,
-            res,
-            command="program",
-            seed=seed,
-            model=prep.model,
-            config={
-                "bench": bench_path,
-                "preset": preset,
-                "rows": rows,
-                "cols": cols,
-                "params": list(params),
-                "target": target,
-                "method": method,
-                "model": model_path,
-                "plan": plan,
-                **options,
-            },
+        ident = identity(chip, bench_path=bench_path, preset=preset, rows=rows, cols=cols, seed=seed, params=params)
+        saved = None if folder is None else Path(folder) / "prep.json"
+        from_file = saved if resume and saved is not None and saved.is_file() else prep_path
+        prep, check = session_for(
+            chip, prep_path=from_file, model=model, preparation=preparation_args(plan), ident=ident
         )
-    if as_json:
-        echo_json(out)
-    else:
-        for line in report_lines(out):
-            click.echo(line, err=dry_run)
-    code = exit_code_for(res)
+        if saved is not None and from_file is None:
+            save_preparation(prep, saved, ident=ident, spectra_folder=folder)
+        trips = getattr(chip, "message_stats", lambda: {"total": {"queries": 0}})()["total"]["queries"]
+        runs = program_targets(
+            prep, targets, folder=folder, resume=resume, method=method, options=options, config=config, seed=seed
+        )
+        if hasattr(chip, "record_extra"):
+            chip.record_extra["result"] = [res.summary() for res, _ in runs]
+        if folder is not None and len(runs) > 1:
+            RunRecord(folder).finish(status=_worst(runs), targets=len(runs), check=check)
+    reports = [program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips) for res, _ in runs]
+    _print(reports, runs, check, as_json=as_json, err=dry_run)
+    code = max(exit_code_for(res) for res, _ in runs) if runs else 0
     if code:
         sys.exit(code)
+
+
+def _worst(runs) -> str:
+    """The outcome that decides the exit code of several targets (FAULT, then NOT_REACHED / INFEASIBLE)."""
+    names = [res.outcome.name for res, _ in runs]
+    return next((n for n in ("FAULT", "NOT_REACHED", "INFEASIBLE") if n in names), "REACHED")
+
+
+def _print(reports, runs, check, *, as_json: bool, err: bool) -> None:
+    """The result for people (or one JSON object): the report of one target, a line per target of several."""
+    if as_json:
+        if len(reports) == 1 and check is None:
+            echo_json(reports[0])
+        else:
+            echo_json({"check": check, "targets": reports, "records": [None if s is None else str(s) for _, s in runs]})
+        return
+    if check is not None:
+        moved = f"{len(check['moved'])} ring(s) moved, re-aligned" if check["realigned"] else "nothing moved"
+        click.echo(
+            f"{'preparation':12s} checked with {check['counters']['readings']} readings: {moved} "
+            f"(largest weight change {check['largest_change']:.3f})",
+            err=err,
+        )
+    if len(reports) == 1:
+        for line in report_lines(reports[0]):
+            click.echo(line, err=err)
+        return
+    for k, (out, (_, sub)) in enumerate(zip(reports, runs, strict=True)):
+        where = "" if sub is None else f" -> {sub}"
+        click.echo(
+            f"target {k:3d}  {out['outcome']:11s} {out['bits']:6.2f} bit  {out['iterations']:3d} iterations  "
+            f"{out['programming']['lab_time_s']:7.2f} s lab time{where}",
+            err=err,
+        )
+
+
+def _check_plan_file(path, chip) -> None:
+    """A plan file's channels within the chip's laser tuning ranges (exit 2 naming the file and the field), before
+    anything is tuned."""
+    from chil.control.bringup.plan.channel_plan import ChannelPlan
+
+    p = Path(path)
+    plan = ChannelPlan.from_json(p.read_text(), source=str(p))
+    wl = np.asarray(plan.wavelengths_nm, dtype=float)
+    if wl.shape != (chip.cols,):
+        raise ValueError(f"{p}: wavelengths_nm has {wl.size} channels; this chip has {chip.cols} columns")
+    tuning = chip.laser_tuning
+    if tuning is None:
+        moved = np.flatnonzero(~np.isclose(wl, chip.channel_wavelengths_nm, atol=1e-6))
+        for j in moved[:1]:
+            raise ValueError(
+                f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm moves channel {j}, but this chip's lasers are fixed "
+                f"(at {chip.channel_wavelengths_nm[j]:.4f} nm)"
+            )
+        return
+    lo, hi = np.broadcast_to(tuning.min_nm, wl.shape), np.broadcast_to(tuning.max_nm, wl.shape)
+    for j in np.flatnonzero((wl < lo - 1e-9) | (wl > hi + 1e-9))[:1]:
+        raise ValueError(
+            f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm is outside laser {j}'s tuning range "
+            f"[{lo[j]:.4f}, {hi[j]:.4f}] nm"
+        )
 
 
 def _check_wiring(chip, bench_path) -> None:
@@ -194,7 +330,7 @@ def _check_wiring(chip, bench_path) -> None:
 
 
 @click.command("demo")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--out",
     type=click.Path(file_okay=False),
@@ -202,22 +338,27 @@ def _check_wiring(chip, bench_path) -> None:
     show_default=True,
     help="folder for the figure and the JSON record",
 )
+@force_option
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
 @bench_options
 @handle_errors
-def demo_cmd(seed, out, params, bench_path, dry_run):
+def demo_cmd(seed, out, force, params, bench_path, dry_run):
     """The main job: the default method, the paper's rule and the LUT on the paper's 4x4 bank, from a cold chip."""
+    from chil.cli.common import build_params
     from chil.experiments.demo import run_demo
 
-    out = Path(out)
-    with open_chip(
-        bench_path=bench_path,
-        dry_run=dry_run,
-        record=str(out / "bench-run.json") if bench_path else None,
-        seed=seed,
-        params=params,
-    ) as chip:
-        run_demo(chip, seed=seed, out=out, quiet=dry_run)
+    build_params("paper-4x4", None, None, params)  # --param checked before the run
+    with (
+        record_folder(out, option="--out", force=force, resumable=False) as folder,
+        open_chip(
+            bench_path=bench_path,
+            dry_run=dry_run,
+            record=str(folder / "bench-run.json") if bench_path else None,
+            seed=seed,
+            params=params,
+        ) as chip,
+    ):
+        run_demo(chip, seed=seed, out=folder, quiet=dry_run)
 
 
 #: The commands this module adds to ``chil``.

@@ -65,8 +65,18 @@ def open_chip(
     if bench_path is not None:
         from chil.cli.bench_cmds import open_bench
 
-        with open_bench(bench_path, dry_run=dry_run, record=record) as chip:
-            yield chip
+        with contextlib.ExitStack() as stack:
+            stream = None
+            if dry_run:  # the SCPI stream: stderr, or the --scpi-log file; stdout keeps the command's output
+                log = click.get_current_context(silent=True)
+                log_path = None if log is None else log.meta.get("chil.scpi_log")
+                stream = stack.enter_context(open(log_path, "w")) if log_path else click.get_text_stream("stderr")
+            try:
+                with open_bench(bench_path, dry_run=dry_run, record=record, stream=stream) as chip:
+                    yield chip
+            except BaseException as e:
+                e.add_note("heaters set to their safe state")
+                raise
         return
     from chil.twin import make_twin
 
@@ -101,8 +111,9 @@ def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> 
 
 
 def report_lines(out: dict) -> list[str]:
-    """The report of one programming run for people: outcome and stop reason, precision, cost of the
-    programming and of the calibration apart, the message."""
+    """The report of one programming run for people, rounded and with units: outcome and stop reason,
+    precision, cost of the programming and of the calibration apart, the heater drive (P and current), the
+    message."""
 
     def cost(c: dict) -> str:
         raw = f" ({c['raw_readings']} raw readings)" if c.get("raw_readings", 0) > c["readings"] else ""
@@ -110,15 +121,37 @@ def report_lines(out: dict) -> list[str]:
         return f"{c['readings']} readings{raw}{spectra}, {c['lab_time_s']:.2f} s of lab time"
 
     true = "" if out["true_bits"] is None else f", {out['true_bits']:.2f} true"
-    return [
+    lines = [
         f"{'method':12s} {out['method']}",
         f"{'outcome':12s} {out['outcome']} ({out['stop_reason']})",
         f"{'precision':12s} {out['bits']:.2f} bit measured{true}; {out['requested_bits']:g} bit requested",
         f"{'iterations':12s} {out['iterations']}",
         f"{'programming':12s} {cost(out['programming'])}",
         f"{'calibration':12s} {cost(out['calibration'])}",
-        f"{'message':12s} {out['message']}",
+        f"{'lab time':12s} {out['lab_time_s']:.2f} s in all",
     ]
+    lines += heater_lines(out["p_mA2"])
+    lines.append(f"{'message':12s} {out['message']}")
+    return lines
+
+
+def heater_lines(p_mA2) -> list[str]:
+    """The heater drive of a bank for people: P = I^2 (mA^2) and the current I (mA) of every ring, one line per
+    row (a summary line for banks of more than 8 columns or rows)."""
+    p = np.asarray(p_mA2, dtype=float)
+    if p.ndim > 2:  # trials: the first one
+        p = p.reshape((-1,) + p.shape[-2:])[0]
+    i_mA = np.sqrt(np.clip(p, 0.0, None))
+    if p.shape[0] > 8 or p.shape[1] > 8:
+        return [
+            f"{'heaters':12s} P {p.min():.2f}-{p.max():.2f} mA^2, I {i_mA.min():.3f}-{i_mA.max():.3f} mA "
+            f"({p.size} rings; total {p.sum():.1f} mA^2)"
+        ]
+    out = []
+    for r in range(p.shape[0]):
+        cells = "  ".join(f"{pp:6.2f} mA^2 = {ii:5.3f} mA" for pp, ii in zip(p[r], i_mA[r], strict=True))
+        out.append(f"{'heaters' if r == 0 else '':12s} row {r}: {cells}")
+    return out
 
 
 def _true_bits(chip, res) -> float:

@@ -9,6 +9,7 @@ import sys
 import click
 import numpy as np
 
+from chil.cli.values import SEED, FiniteRange
 from chil.records import to_jsonable
 
 #: Documented exit codes of every chil command.
@@ -17,7 +18,7 @@ EXIT_CODES = {
     2: "bad input (file, option or parameter)",
     3: "requested precision not reached, or some rings cannot reach their targets (the message names them)",
     4: "hardware fault or limit violation (heaters left in their safe state)",
-    130: "interrupted (Ctrl-C, SIGTERM, SIGHUP); heaters left in their safe state",
+    130: "interrupted (Ctrl-C, SIGTERM, SIGHUP); heaters left in their safe state, the partial record kept",
 }
 EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_HARDWARE, EXIT_INTERRUPTED = 2, 3, 4, 130
 
@@ -31,7 +32,7 @@ def chip_options(f):
         metavar="NAME=VALUE",
         help="override a physical parameter (repeatable); `chil params` lists them",
     )(f)
-    f = click.option("--seed", type=int, default=0, show_default=True, help="fabrication and noise seed")(f)
+    f = click.option("--seed", type=SEED, default=0, show_default=True, help="fabrication and noise seed")(f)
     f = click.option("--cols", type=click.IntRange(1, 4096), default=None, help="columns of a generated bank")(f)
     f = click.option("--rows", type=click.IntRange(1, 4096), default=None, help="rows of a generated bank")(f)
     f = click.option(
@@ -40,10 +41,33 @@ def chip_options(f):
     return f
 
 
+def _scpi_log(ctx, param, value):
+    if value is not None:
+        from chil.run_folder import check_file
+
+        try:
+            check_file(value, option="--scpi-log", force=True)
+        except ValueError as e:
+            raise click.BadParameter(str(e)) from None
+        ctx.meta["chil.scpi_log"] = value
+    return value
+
+
 def bench_options(f):
-    """--bench FILE / --dry-run: run on the lab bench of a bench file instead of the twin."""
+    """--bench FILE / --dry-run / --scpi-log FILE: run on the lab bench of a bench file instead of the twin."""
     f = click.option(
-        "--dry-run", is_flag=True, help="with --bench: print the SCPI instead of sending it (the virtual bench answers)"
+        "--scpi-log",
+        type=click.Path(dir_okay=False),
+        default=None,
+        expose_value=False,
+        callback=_scpi_log,
+        help="with --dry-run: write the SCPI stream to this file instead of stderr",
+    )(f)
+    f = click.option(
+        "--dry-run",
+        is_flag=True,
+        help="with --bench: send the SCPI to stderr (or --scpi-log FILE) instead of the instruments (the virtual "
+        "bench answers); stdout keeps the command's own output, e.g. clean JSON with --json",
     )(f)
     f = click.option(
         "--bench",
@@ -80,19 +104,6 @@ def build_params(preset: str, rows, cols, params):
             raise click.BadParameter("give both --rows and --cols for a generated bank")
         return generated_bank(rows=rows, cols=cols, **overrides)
     return get_preset(preset, **overrides)
-
-
-class FiniteRange(click.FloatRange):
-    """A float within [min, max] that is a finite number (click's FloatRange lets NaN through)."""
-
-    name = "finite float range"
-
-    def convert(self, value, param, ctx):
-        """The value as a float, or a usage error naming the option and the range (NaN and inf refused)."""
-        v = super().convert(value, param, ctx)
-        if not np.isfinite(v):
-            self.fail(f"{value!r} is not a finite number; {self._describe_range()}", param, ctx)
-        return v
 
 
 def stop_rule_options(f):
@@ -166,7 +177,12 @@ def _notes(e: BaseException) -> str:
 
 
 def handle_errors(f):
-    """Exit codes for every command: hardware errors 4, bad input 2, Ctrl-C / SIGTERM / SIGHUP 130."""
+    """Exit codes for every command: hardware errors 4, bad input 2, Ctrl-C / SIGTERM / SIGHUP 130.
+
+    A file that cannot be read or written (permissions, a disk full, a damaged file) is bad input (2); the notes
+    of an exception (the bench's run record, the heaters' safe state, a partial record and how to resume it)
+    are printed under its message.
+    """
 
     @functools.wraps(f)
     def wrapper(*args, **kwargs):
@@ -179,20 +195,61 @@ def handle_errors(f):
             click.echo(f"error: hardware limit: {e}{_notes(e)}", err=True)
             sys.exit(EXIT_HARDWARE)
         except (ValueError, FileNotFoundError) as e:
-            click.echo(f"error: {e}", err=True)
+            click.echo(f"error: {e}{_notes(e)}", err=True)
             sys.exit(EXIT_BAD_INPUT)
         except KeyboardInterrupt as e:
-            click.echo(f"interrupted: heaters set to their safe state{_notes(e)}", err=True)
+            click.echo(f"interrupted{_notes(e)}", err=True)
             sys.exit(EXIT_INTERRUPTED)
         except Exception as e:
-            if not _is_hardware_error(e):
-                raise
-            click.echo(
-                f"error: hardware: {e} (heaters set to their safe state; see the run record){_notes(e)}", err=True
-            )
-            sys.exit(EXIT_HARDWARE)
+            if _is_hardware_error(e):
+                click.echo(f"error: hardware: {e} (see the run record){_notes(e)}", err=True)
+                sys.exit(EXIT_HARDWARE)
+            if isinstance(e, OSError) and not isinstance(e, BrokenPipeError):
+                where = f" ({e.filename})" if getattr(e, "filename", None) else ""
+                click.echo(f"error: file{where}: {e.strerror or e}{_notes(e)}", err=True)
+                sys.exit(EXIT_BAD_INPUT)
+            raise
 
     return wrapper
+
+
+def keeps_record(e: BaseException) -> bool:
+    """Whether a run stopped by ``e`` keeps its partial record (an interrupt, a hardware error or limit)."""
+    from chil.chip import LimitError
+
+    return isinstance(e, (KeyboardInterrupt, LimitError)) or _is_hardware_error(e)
+
+
+def record_folder(path, *, option: str, force: bool = False, resume: bool = False, resumable: bool = True):
+    """The :class:`chil.run_folder.RecordFolder` of a command's output (checked now, before any lab time)."""
+    from chil.run_folder import RecordFolder
+
+    return RecordFolder(path, option=option, force=force, resume=resume, resumable=resumable, keep=keeps_record)
+
+
+def cli_config() -> dict:
+    """The invocation's options as plain data (what ``chil resume`` passes back to the command)."""
+    ctx = click.get_current_context()
+    params = {k: v for k, v in ctx.params.items() if k not in ("resume", "force")}
+    return {"cli": to_jsonable(params)}
+
+
+def start_record(folder, *, command: str, seed=None, **fields):
+    """Create the run.json of a resumable command in ``folder`` (status running; its options for ``chil resume``)."""
+    from chil.records import RunRecord
+
+    return RunRecord.create(folder, command=command, config=cli_config(), seed=seed, **fields)
+
+
+#: ``--force``: replace an existing record at the output path (the rule of docs/cli.md, "Records").
+force_option = click.option(
+    "--force", is_flag=True, help="replace an existing record at the output path (removed once the new run ends)"
+)
+
+#: ``--resume``: continue the interrupted record at the output path.
+resume_option = click.option(
+    "--resume", is_flag=True, help="continue the interrupted record at the output path (as `chil resume PATH`)"
+)
 
 
 class interrupt_signals:

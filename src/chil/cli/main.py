@@ -12,18 +12,16 @@ import sys
 import click
 
 from chil.cli import (
-    apps_cmds,
     bench_cmds,
     chip_cmds,
     common,
+    console,
     drift_cmds,
+    harness_cmds,
     params_cmds,
-    perf_cmds,
     plan_cmds,
     records_cmds,
-    reliability_cmds,
-    reproduce_fig2,
-    study_cmds,
+    reproduce_cmds,
     sweep_cmds,
 )
 
@@ -31,15 +29,12 @@ from chil.cli import (
 COMMAND_MODULES = (
     params_cmds,
     chip_cmds,
-    reproduce_fig2,
-    perf_cmds,
-    apps_cmds,
+    reproduce_cmds,
+    harness_cmds,
     records_cmds,
-    reliability_cmds,
     bench_cmds,
     drift_cmds,
     sweep_cmds,
-    study_cmds,
     plan_cmds,
 )
 
@@ -51,8 +46,15 @@ EXIT_CODES = common.EXIT_CODES
     epilog="Exit codes: " + "; ".join(f"{k} {v}" for k, v in common.EXIT_CODES.items()),
 )
 @click.version_option(package_name="chil")
-def cli():
-    """chil: program microring weight banks by chip-in-the-loop optimisation."""
+@console.console_options
+@click.pass_context
+def cli(ctx, verbose, quiet, log_file):
+    """chil: program microring weight banks by chip-in-the-loop optimisation.
+
+    Progress of long work is drawn on a terminal (one log line per step elsewhere, shown with -v or in
+    --log-file); records are never overwritten (docs/cli.md, "Records").
+    """
+    console.setup(ctx, verbose=verbose, quiet=quiet, log_file=log_file)
 
 
 @cli.group()

@@ -32,6 +32,7 @@ import numpy as np
 from chil.control import METHODS, get_method
 from chil.experiments.pipeline import run_trials, true_bits
 from chil.experiments.targets import random_targets
+from chil.progress import task
 from chil.session import Session, prepare
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
@@ -42,6 +43,9 @@ __all__ = [
     "SIZES",
     "LARGE_DIE",
     "RATIO_KEYS",
+    "table_rows",
+    "markdown_table",
+    "plot_compare",
 ]
 
 #: Generator overrides for dies of hundreds of rings and more (see docs/performance.md,
@@ -160,26 +164,94 @@ def compare_size(
     if unknown:
         raise ValueError(f"unknown method(s) {unknown}; allowed: {', '.join(METHODS)}")
     prep = prepare(make_twin(compare_params(rows, cols), seed=seed))  # as `chil program` prepares a cold chip
-    prep_cpu = prep.cost
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
     cache: dict = {}
     records = []
-    for method in methods:
-        t0 = time.process_time()
-        res, chip = _run(method, prep, targets, seed=seed + 1, cache=cache)
-        calibrated = get_method(method).calibrate is not None
-        cpu_cal = cache[method + ":cpu"] if calibrated else prep_cpu["model"] + prep_cpu["init"]
-        cpu_prog = time.process_time() - t0 - (cache[method + ":cpu"] if calibrated else 0.0)
-        rec = _record(method, rows, cols, res, chip, cpu_calibration_s=cpu_cal, cpu_programming_s=cpu_prog)
-        rec["delta_T_C"] = None
-        for dt in temperature_offsets_K:
-            r_dt, _ = _run(method, prep, targets, seed=seed + 2, ambient=ConstantTemperature(dt), cache=cache)
-            if r_dt.bits >= 9.0:
-                rec["delta_T_C"] = float(dt)
-            else:
-                break
-        records.append(rec)
-        if progress is not None:
-            progress(rec)
+    with task(f"compare {rows} x {cols}", total=len(methods)) as t:
+        for method in methods:
+            records.append(_method_record(method, prep, targets, rows, cols, seed, cache, temperature_offsets_K))
+            t.advance(note=f"{method}: {records[-1]['bits']:.2f} bit")
+            if progress is not None:
+                progress(records[-1])
     _ratios(records)
     return records
+
+
+def _method_record(method, prep, targets, rows, cols, seed, cache, temperature_offsets_K) -> dict:
+    """One method's record of :func:`compare_size` (its robustness to the temperature offsets included)."""
+    prep_cpu = prep.cost
+    t0 = time.process_time()
+    res, chip = _run(method, prep, targets, seed=seed + 1, cache=cache)
+    calibrated = get_method(method).calibrate is not None
+    cpu_cal = cache[method + ":cpu"] if calibrated else prep_cpu["model"] + prep_cpu["init"]
+    cpu_prog = time.process_time() - t0 - (cache[method + ":cpu"] if calibrated else 0.0)
+    rec = _record(method, rows, cols, res, chip, cpu_calibration_s=cpu_cal, cpu_programming_s=cpu_prog)
+    rec["delta_T_C"] = None
+    for dt in temperature_offsets_K:
+        r_dt, _ = _run(method, prep, targets, seed=seed + 2, ambient=ConstantTemperature(dt), cache=cache)
+        if r_dt.bits >= 9.0:
+            rec["delta_T_C"] = float(dt)
+        else:
+            break
+    return rec
+
+
+#: Columns of the comparison table for people: (header, function of a record -> text).
+TABLE_COLUMNS = (
+    ("rings", lambda r: f"{r['rows'] * r['cols']}"),
+    ("method", lambda r: r["method"]),
+    ("bits", lambda r: f"{r['bits']:.2f}"),
+    ("true bits", lambda r: "-" if r["true_bits"] is None else f"{r['true_bits']:.2f}"),
+    ("it. to 9 bit", lambda r: "-" if r["iterations_to_9bit"] is None else f"{r['iterations_to_9bit']:g}"),
+    ("readings", lambda r: f"{r['readings']}"),
+    ("with calibration", lambda r: f"{r['readings_with_calibration']}"),
+    ("programming (s)", lambda r: f"{r['programming_lab_time_s']:.2f}"),
+    ("lab time (s)", lambda r: f"{r['lab_time_s']:.2f}"),
+    ("CPU (s)", lambda r: f"{r['cpu_time_s']:.2f}"),
+    ("robust to (K)", lambda r: "-" if r["delta_T_C"] is None else f"{r['delta_T_C']:g}"),
+)
+
+
+def table_rows(records: list[dict]) -> tuple[list[str], list[list[str]]]:
+    """The comparison as a table for people: headers and rows of rounded text with units in the headers
+    (lab time: calibration + programming on the twin's clock; readings: programming, and with calibration)."""
+    return [h for h, _ in TABLE_COLUMNS], [[f(r) for _, f in TABLE_COLUMNS] for r in records]
+
+
+def markdown_table(records: list[dict], *, command: str | None = None) -> str:
+    """The comparison as a Markdown table (written from its record), headed by the command that wrote it."""
+    head, rows = table_rows(records)
+    lines = ([f"Regenerate: `{command}`", ""] if command else []) + [
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def plot_compare(records: list[dict], path, *, command: str = "") -> None:
+    """True (else measured) precision and programming lab time of every method against the ring count (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    methods = list(dict.fromkeys(r["method"] for r in records))
+    for k, method in enumerate(methods):
+        rs = sorted((r for r in records if r["method"] == method), key=lambda r: r["rows"] * r["cols"])
+        n = [r["rows"] * r["cols"] for r in rs]
+        bits = [r["true_bits"] if r["true_bits"] is not None else r["bits"] for r in rs]
+        ax[0].plot(n, bits, "o-", color=f"C{k}", label=method)
+        ax[1].plot(n, [max(r["programming_lab_time_s"], 1e-6) for r in rs], "o-", color=f"C{k}", label=method)
+    ax[0].axhline(9, color="k", ls=":", lw=0.8)
+    ax[0].set(xscale="log", xlabel="rings", ylabel="true precision (bit)", title="precision")
+    ax[1].set(xscale="log", yscale="log", xlabel="rings", ylabel="programming lab time (s)", title="cost")
+    ax[0].legend(fontsize=7)
+    if command:
+        import textwrap
+
+        fig.suptitle("regenerate: " + textwrap.shorten(command, 140), fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

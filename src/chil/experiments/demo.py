@@ -11,6 +11,7 @@ from chil.control import DEFAULT_METHOD
 from chil.experiments.targets import random_targets
 from chil.files import atomic_write_json
 from chil.metrics import bit_precision
+from chil.progress import task
 from chil.session import prepare
 
 #: The methods the demo runs, in order, with their display names.
@@ -24,7 +25,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
 
     console = Console(stderr=quiet)
     twin = hasattr(chip, "true_weights")
-    with console.status("characterising one ring and initialising the cold chip ..."):
+    with task("demo: characterising one ring and initialising the cold chip"):
         prep = prepare(chip)
     m = prep.model
     truth = f" (twin: {chip.bank.gamma_nm_per_mA2[m.ring]:.4f})" if twin else ""
@@ -35,7 +36,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
     target = random_targets(np.random.default_rng(seed + 1), (chip.rows, chip.cols))
     results: dict = {}
     rows: list[dict] = []
-    with console.status("programming with each method ..."):
+    with task("demo: programming with each method", total=len(DEMO_METHODS)) as t:
         for method, label in DEMO_METHODS:
             res = prep.program(target, method=method, calibration=None if method == "lut" else prep.calibration)
             results[method] = res
@@ -56,6 +57,7 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
                     "stop_reason": res.stop_reason.name,
                 }
             )
+            t.advance(note=f"{method}: {res.bits:.2f} bit")
     table = Table(title=f"{'twin' if twin else 'bench'}, seed {seed}: one random target, {chip.rows * chip.cols} rings")
     for col in ("method", "bits", "true bits", "iterations", "measurements (+calibration)", "lab time"):
         table.add_column(col, justify="right")

@@ -19,6 +19,7 @@ from chil.control import DEFAULT_METHOD, program
 from chil.experiments.pipeline import trial_chip
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
+from chil.progress import task
 from chil.records import Checkpoint, RunRecord, atomic_write_json, atomic_write_text, to_jsonable
 from chil.session import prepare
 from chil.twin import faults as F
@@ -182,13 +183,15 @@ def run_fault_matrix(out, *, config: FaultMatrixConfig | None = None, resume: bo
     prep = prepare(make_twin(params, seed=cfg.seed), preparation="paper")
     targets = random_targets(np.random.default_rng([cfg.seed, 1]), (cfg.n_targets, 4, 4))
     rows = []
-    for stream, name in enumerate(SCENARIOS):
-        if progress:
-            progress(name)
-        if not (resume and ckpt.has(name)):
-            ckpt.save(name, *_scenario(prep, targets, name, cfg, stream))
-        rows.append(ckpt.load(name)[1])
-        run.update(scenarios_done=len(rows))
+    with task("fault matrix", total=len(SCENARIOS)) as t:
+        for stream, name in enumerate(SCENARIOS):
+            if progress:
+                progress(name)
+            if not (resume and ckpt.has(name)):
+                ckpt.save(name, *_scenario(prep, targets, name, cfg, stream))
+            rows.append(ckpt.load(name)[1])
+            run.update(scenarios_done=len(rows))
+            t.advance(note=f"{name}: {rows[-1]['outcome']}")
     result = {"config": asdict(cfg), "model": prep.model.to_json(), "scenarios": rows}
     atomic_write_json(out / "fault_matrix.json", result)
     atomic_write_text(out / "fault_matrix.md", markdown_table(rows, cfg))

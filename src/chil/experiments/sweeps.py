@@ -33,6 +33,7 @@ __all__ = [
     "sweep_tasks",
     "run_task",
     "run_sweep",
+    "read_sweep_csv",
     "yield_table",
     "plot_yield",
     "comparison_table",
@@ -226,13 +227,16 @@ def run_sweep(
     n_workers: int = 2,
     processes: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    on_row: Callable[[int, dict], None] | None = None,
+    timeout_s: float = 30.0,
 ):
     """Run the tasks and return a tidy pandas DataFrame (one row per chip), in task order.
 
     scheduler: None runs serially in this process; "local" starts an embedded Dask
     LocalCluster (``n_workers`` single-threaded workers; threads when ``processes`` is False) and
     closes it; any other string is the address of an existing Dask scheduler (e.g.
-    ``tcp://host:8786``). ``progress(done, total)`` is called as tasks complete.
+    ``tcp://host:8786``), reached within ``timeout_s``. ``progress(done, total)`` is called as tasks
+    complete, ``on_row(index, row)`` with each task's row as it completes (a record kept as the sweep goes).
     """
     import pandas as pd
 
@@ -242,6 +246,8 @@ def run_sweep(
         rows = []
         for i, t in enumerate(tasks):
             rows.append(run_task(t))
+            if on_row:
+                on_row(i, rows[-1])
             if progress:
                 progress(i + 1, total)
         return pd.DataFrame(rows)
@@ -252,13 +258,15 @@ def run_sweep(
         cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=processes, dashboard_address=None)
         client = Client(cluster)
     else:
-        client = Client(scheduler, timeout=30)
+        client = Client(scheduler, timeout=timeout_s)
     try:
         futures = client.map(run_task, tasks, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         rows = [None] * total
         for done, fut in enumerate(as_completed(futures), start=1):
             rows[index[fut.key]] = fut.result()
+            if on_row:
+                on_row(index[fut.key], rows[index[fut.key]])
             if progress:
                 progress(done, total)
     finally:
@@ -266,6 +274,30 @@ def run_sweep(
         if cluster is not None:
             cluster.close()
     return pd.DataFrame(rows)
+
+
+#: Columns every sweep table has (what ``yield_table`` and ``comparison_table`` read).
+SWEEP_COLUMNS = ("name", "value", "chip", "rows", "cols", "true_bits")
+
+
+def read_sweep_csv(path):
+    """A sweep table written by ``chil sweep`` (``sweep.csv``) as a DataFrame; a ValueError names the file and
+    what is wrong with it (unreadable, a missing column, a column that is not numeric)."""
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path, keep_default_na=True)
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as e:
+        raise ValueError(f"{path}: not a readable sweep table ({type(e).__name__}: {e}); rerun `chil sweep`") from None
+    missing = [c for c in SWEEP_COLUMNS if c not in df.columns]
+    if missing:
+        raise ValueError(f"{path}: not a sweep table written by chil sweep: column(s) {', '.join(missing)} missing")
+    for c in ("value", "chip", "rows", "cols", "true_bits"):
+        if not pd.api.types.is_numeric_dtype(df[c]):
+            raise ValueError(f"{path}: column {c!r} must hold numbers (a damaged sweep table?)")
+    if df.empty:
+        raise ValueError(f"{path}: the sweep table has no rows")
+    return df
 
 
 def yield_table(df, *, yield_bits: float = 9.0):

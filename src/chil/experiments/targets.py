@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["random_targets", "load_target_file", "TARGET_LOW", "TARGET_HIGH"]
+__all__ = ["random_targets", "load_target_file", "load_targets_file", "TARGET_LOW", "TARGET_HIGH"]
 
 #: Default range of random targets: inside the weights every ring of the paper chip reaches
 #: on the left branch at 22 degC (min ~0.002 at resonance; the max at P = 0 depends on how far
@@ -27,32 +27,49 @@ def random_targets(
 
 def load_target_file(path, shape) -> np.ndarray:
     """Load a (rows, cols) target from .npy, .csv or .json (a nested list); validate it."""
+    return _load(path, shape, many=False)
+
+
+def load_targets_file(path, shape) -> np.ndarray:
+    """Load several targets, (n, rows, cols), from .npy or .json (a list of (rows, cols) nested lists; one
+    (rows, cols) matrix is one target); validate every one. A ValueError names the file and what is wrong."""
+    return _load(path, shape, many=True)
+
+
+def _load(path, shape, *, many: bool) -> np.ndarray:
     p = Path(path)
+    what = "targets file" if many else "target file"
     if not p.is_file():
-        raise ValueError(f"target file {p} does not exist (use --target random or a .npy/.csv/.json file)")
+        raise ValueError(f"{what} {p} does not exist (use --target random or a .npy/.csv/.json file)")
     try:
         if p.suffix == ".npy":
-            t = np.load(p)
-        elif p.suffix == ".csv":
+            t = np.load(p, allow_pickle=False)
+        elif p.suffix == ".csv" and not many:
             t = np.loadtxt(p, delimiter=",", ndmin=2)
         elif p.suffix == ".json":
-            t = np.asarray(json.loads(p.read_text()), dtype=float)
+            t = np.asarray(json.loads(p.read_text()))
         else:
-            raise ValueError(f"target file {p}: unsupported extension {p.suffix!r}; use .npy, .csv or .json")
-    except (OSError, json.JSONDecodeError) as e:
-        raise ValueError(f"target file {p}: cannot be read ({e})") from None
-    except (ValueError, TypeError) as e:
+            allowed = ".npy or .json" if many else ".npy, .csv or .json"
+            raise ValueError(f"{what} {p}: unsupported extension {p.suffix!r}; use {allowed}")
+        if np.iscomplexobj(t):
+            raise ValueError(f"{what} {p}: complex weights are refused; weights are real numbers in [0, 1]")
+        t = np.asarray(t, dtype=float)
+    except (OSError, json.JSONDecodeError, EOFError) as e:
+        raise ValueError(f"{what} {p}: cannot be read ({e})") from None
+    except (ValueError, TypeError, OverflowError) as e:
         if str(p) in str(e):
             raise
         raise ValueError(
-            f"target file {p}: not a numeric (rows, cols) array ({e}); expected a {shape[0]} x "
+            f"{what} {p}: not a numeric (rows, cols) array ({e}); expected a {shape[0]} x "
             f"{shape[1]} array of weights in [0, 1]"
         ) from None
-    t = np.asarray(t, dtype=float)
-    if t.shape != tuple(shape):
-        raise ValueError(f"target file {p}: shape {t.shape} does not match the bank {tuple(shape)} (rows, cols)")
+    if many and t.shape == tuple(shape):
+        t = t[None]
+    want = ("n",) + tuple(shape) if many else tuple(shape)
+    if t.shape[-2:] != tuple(shape) or t.ndim != len(want) or (many and t.shape[0] == 0):
+        raise ValueError(f"{what} {p}: shape {t.shape} does not match the bank {want} (rows, cols)")
     if not np.all(np.isfinite(t)):
-        raise ValueError(f"target file {p}: contains NaN or inf")
+        raise ValueError(f"{what} {p}: contains NaN or inf")
     if np.any(t < 0) or np.any(t > 1):
-        raise ValueError(f"target file {p}: weights must lie in [0, 1], got [{t.min():.4g}, {t.max():.4g}]")
+        raise ValueError(f"{what} {p}: weights must lie in [0, 1], got [{t.min():.4g}, {t.max():.4g}]")
     return t

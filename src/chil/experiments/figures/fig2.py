@@ -32,6 +32,7 @@ from chil.control.model.build import build_model
 from chil.experiments.convergence import convergence_statistics
 from chil.experiments.targets import TARGET_HIGH, TARGET_LOW, random_targets
 from chil.metrics import bit_precision
+from chil.progress import task
 from chil.records import Checkpoint, atomic_write_json, to_jsonable
 from chil.twin import TwinChip, make_twin
 from chil.twin.params import paper_4x4, parse_param
@@ -177,12 +178,14 @@ def run_fig2(out, *, config: Fig2Config | None = None, resume: bool = False, pro
             )
         )
     blocks = {}
-    for key, m, n, make_targets, stream in jobs:
-        if progress:
-            progress(key)
-        if not (resume and ckpt.has(key)):
-            ckpt.save(key, *_program_block(cfg, full_chip.bank.sub_bank(m, n), model, make_targets(), stream))
-        blocks[key] = ckpt.load(key)
+    with task("Fig. 2 blocks", total=len(jobs)) as t:
+        for key, m, n, make_targets, stream in jobs:
+            if progress:
+                progress(key)
+            if not (resume and ckpt.has(key)):
+                ckpt.save(key, *_program_block(cfg, full_chip.bank.sub_bank(m, n), model, make_targets(), stream))
+            blocks[key] = ckpt.load(key)
+            t.advance(note=key)
     result = _assemble(cfg, model, blocks)
     from chil.experiments.figures.fig2_plots import write_panels
 

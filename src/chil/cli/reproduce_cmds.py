@@ -1,4 +1,6 @@
-"""``chil reproduce fig4`` (eigen-solver) and ``chil reproduce fig5`` (photonic neural network)."""
+"""The paper's figures that are not about drift: ``chil reproduce fig2`` (ChiL vs LUT), ``fig4`` and
+``fig4-limits`` (eigen-solver), ``fig5`` (photonic neural network). Fig. 3 and Fig. S3 live with the drift
+commands (:mod:`chil.cli.drift_cmds`), Table 1 with the harness (:mod:`chil.cli.harness_cmds`)."""
 
 from __future__ import annotations
 
@@ -6,7 +8,15 @@ from pathlib import Path
 
 import click
 
-from chil.cli.common import build_params, handle_errors
+from chil.cli.common import (
+    build_params,
+    echo_json,
+    force_option,
+    handle_errors,
+    record_folder,
+    resume_option,
+)
+from chil.cli.values import SEED, FiniteRange, FloatPair, IntList
 
 
 def _command_line() -> str:
@@ -17,10 +27,52 @@ def _command_line() -> str:
     return "chil " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
+@click.command("fig2", short_help="Fig. 2: ChiL vs LUT precision for 2-16 rings, convergence.")
+@click.option("--out", type=click.Path(file_okay=False), default="fig2", show_default=True, help="output folder")
+@click.option("--quick", is_flag=True, help="reduced run (20 targets, 1 repeat) for CI")
+@click.option("--seed", type=SEED, default=0, show_default=True)
+@resume_option
+@force_option
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
+@click.option("--json", "as_json", is_flag=True, help="print fig2.json")
+@handle_errors
+def fig2_cmd(out, quick, seed, resume, force, params, as_json):
+    """Fig. 2: ChiL vs LUT precision for 2 to 16 rings, convergence histories."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from chil.experiments.figures.fig2 import Fig2Config, run_fig2
+
+    console = Console(stderr=as_json)
+    cfg = Fig2Config.quick(seed, tuple(params)) if quick else Fig2Config(seed=seed, params=tuple(params))
+    build_params("paper-4x4", None, None, params)  # --param checked before the run
+    with record_folder(out, option="--out", force=force, resume=resume) as folder:
+        res = run_fig2(folder, config=cfg, resume=resume)
+    if as_json:
+        echo_json(res)
+        return
+    table = Table(title="Fig. 2e on the twin (paper: ChiL 9.4 bit at 2 rings, >= 9 at 16; LUT 5.4 -> 1.5 bit)")
+    for c in ("bank", "method", "bits", "true bits", "median iterations to 9 bit"):
+        table.add_column(c, justify="right")
+    for r in res["records"]:
+        table.add_row(
+            f"{r['rows']}x{r['cols']}",
+            r["method"],
+            f"{r['bits']:.2f}",
+            f"{r['true_bits']:.2f}",
+            "-" if r["iterations_to_9bit"] is None else f"{r['iterations_to_9bit']:.0f}",
+        )
+    console.print(table)
+    tr = res["two_ring"]
+    console.print(f"Fig. 2c-d two rings: ChiL {tr['chil']['bits']:.2f} bit, LUT {tr['lut']['bits']:.2f} bit")
+    console.print(f"panels and fig2.json in {out}")
+
+
 @click.command("fig4")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for fig4.json and the panels")
+@force_option
 @click.option("--quick", is_flag=True, help="fewer matrices (4x4: 20, 8x8: 5), for a smoke test")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--n-average",
     type=click.IntRange(1, 100_000),
@@ -30,6 +82,7 @@ def _command_line() -> str:
 )
 @click.option(
     "--entries",
+    type=FloatPair(-1e6, 1e6),
     default="0,1",
     show_default=True,
     metavar="LOW,HIGH",
@@ -37,6 +90,7 @@ def _command_line() -> str:
 )
 @click.option(
     "--sizes",
+    type=IntList(1, 64),
     default=None,
     metavar="N[,N...]",
     help="matrix sizes (default 4,8,16 with 100, 100, 20 matrices; --quick 4,8 with 20, 5)",
@@ -81,41 +135,52 @@ def _command_line() -> str:
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE", help="override a twin parameter")
 @handle_errors
 def fig4_cmd(
-    out, quick, seed, n_average, entries, sizes, matrices, correct_steps, scaling, averaging, pairs, method, params
+    out,
+    force,
+    quick,
+    seed,
+    n_average,
+    entries,
+    sizes,
+    matrices,
+    correct_steps,
+    scaling,
+    averaging,
+    pairs,
+    method,
+    params,
 ):
     """Eigenvectors/eigenvalues of random symmetric matrices by power iteration on the bank (Fig. 4)."""
     from chil.experiments.figures.fig4 import FULL_SIZES, PAPER, QUICK_SIZES, run_fig4
 
-    try:
-        low, high = (float(v) for v in entries.split(","))
-    except ValueError:
-        raise ValueError(f"--entries {entries!r}: expected LOW,HIGH, e.g. --entries -1,1") from None
+    low, high = entries
     size_map = None
     if sizes is not None:
         default = QUICK_SIZES if quick else FULL_SIZES
-        try:
-            ns = [int(v) for v in sizes.split(",")]
-        except ValueError:
-            raise ValueError(f"--sizes {sizes!r}: expected comma-separated integers, e.g. --sizes 4,8") from None
-        if any(n < 1 for n in ns):
-            raise ValueError(f"--sizes {sizes!r}: sizes must be >= 1")
-        size_map = {n: matrices or default.get(n, 20) for n in ns}
-    rec = run_fig4(
-        out=Path(out),
-        quick=quick,
-        seed=seed,
-        n_average=n_average,
-        low=low,
-        high=high,
-        sizes=size_map,
-        params=build_params("paper-4x4", None, None, params),
-        command=_command_line(),
-        correct_steps=correct_steps,
-        scaling=scaling,
-        method=method,
-        averaging=averaging,
-        n_pairs=pairs,
-    )
+        size_map = {n: matrices or default.get(n, 20) for n in sizes}
+    bank = build_params("paper-4x4", None, None, params)
+    with record_folder(out, option="--out", force=force, resumable=False) as folder:
+        rec = run_fig4(
+            out=Path(folder),
+            quick=quick,
+            seed=seed,
+            n_average=n_average,
+            low=low,
+            high=high,
+            sizes=size_map,
+            params=bank,
+            command=_command_line(),
+            correct_steps=correct_steps,
+            scaling=scaling,
+            method=method,
+            averaging=averaging,
+            n_pairs=pairs,
+        )
+    _show_fig4(rec, out, scaling, averaging, method, PAPER)
+
+
+def _show_fig4(rec, out, scaling, averaging, method, PAPER) -> None:
+    """Fig. 4's table on stdout."""
     click.echo(f"scaling {scaling}, averaging {averaging}, programmed with method {method}")
     click.echo(
         f"{'n':>3} {'matrices':>8} {'pairs':>5} {'eigvec err':>11} {'eigval err':>11} {'decomp err':>11} "
@@ -137,8 +202,9 @@ def fig4_cmd(
 
 @click.command("fig4-limits")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for fig4_limits.json")
+@force_option
 @click.option("--matrices", type=click.IntRange(1, 10_000), default=100, show_default=True, help="4 x 4 matrices")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--method",
     type=click.Choice(["chil", "chil-fast"]),
@@ -147,11 +213,12 @@ def fig4_cmd(
     help="programming method (chil: the paper's rule)",
 )
 @handle_errors
-def fig4_limits_cmd(out, matrices, seed, method):
+def fig4_limits_cmd(out, force, matrices, seed, method):
     """What limits the 4 x 4 eigenvalue error: scaling, averaging, correction steps, temperature wander."""
     from chil.experiments.figures.fig4_limits import run_fig4_limits
 
-    rec = run_fig4_limits(out=Path(out), n_matrices=matrices, seed=seed, method=method, command=_command_line())
+    with record_folder(out, option="--out", force=force, resumable=False) as folder:
+        rec = run_fig4_limits(out=Path(folder), n_matrices=matrices, seed=seed, method=method, command=_command_line())
     click.echo(
         f"{'variant':<30} {'eigvec err':>10} {'eigval err':>10} {'bank part':>10} {'decomp err':>10} {'lab time':>10}"
     )
@@ -171,8 +238,9 @@ def fig4_limits_cmd(out, matrices, seed, method):
 
 @click.command("fig5")
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="folder for fig5.json and the panels")
+@force_option
 @click.option("--quick", is_flag=True, help="200 test images instead of 1000")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option(
     "--mnist-dir",
     type=click.Path(file_okay=False),
@@ -204,7 +272,12 @@ def fig4_limits_cmd(out, matrices, seed, method):
     help="images between identity-input monitorings of the bank",
 )
 @click.option(
-    "--ramp", "ramp_K_per_s", type=float, default=0.01, show_default=True, help="temperature ramp during inference, K/s"
+    "--ramp",
+    "ramp_K_per_s",
+    type=FiniteRange(-1.0, 1.0, unit="K/s"),
+    default=0.01,
+    show_default=True,
+    help="temperature ramp during inference (K/s)",
 )
 @click.option(
     "--n-average",
@@ -223,6 +296,7 @@ def fig4_limits_cmd(out, matrices, seed, method):
 @handle_errors
 def fig5_cmd(
     out,
+    force,
     quick,
     seed,
     mnist_dir,
@@ -239,27 +313,29 @@ def fig5_cmd(
     """MNIST photonic neural network: convolution on the bank, FC layers digital, certified predictions (Fig. 5)."""
     from chil.experiments.figures.fig5 import run_fig5
 
-    if download_url:
-        from chil.apps.mnist import download
+    if download_url and mnist_dir is None:
+        raise ValueError("--download needs --mnist-dir (where to put the files)")
+    bank = build_params("paper-4x4", None, None, params)
+    with record_folder(out, option="--out", force=force, resumable=False) as folder:
+        if download_url:
+            from chil.apps.mnist import download
 
-        if mnist_dir is None:
-            raise ValueError("--download needs --mnist-dir (where to put the files)")
-        download(mnist_dir, base_url=download_url)
-    rec = run_fig5(
-        out=Path(out),
-        quick=quick,
-        seed=seed,
-        mnist_dir=mnist_dir,
-        split=split,
-        n_test=n_test,
-        epochs=epochs,
-        monitor_every=monitor_every,
-        ramp_K_per_s=ramp_K_per_s,
-        n_average=n_average,
-        params=build_params("paper-4x4", None, None, params),
-        method=method,
-        command=_command_line(),
-    )
+            download(mnist_dir, base_url=download_url)
+        rec = run_fig5(
+            out=Path(folder),
+            quick=quick,
+            seed=seed,
+            mnist_dir=mnist_dir,
+            split=split,
+            n_test=n_test,
+            epochs=epochs,
+            monitor_every=monitor_every,
+            ramp_K_per_s=ramp_K_per_s,
+            n_average=n_average,
+            params=bank,
+            method=method,
+            command=_command_line(),
+        )
     click.echo(f"data ({rec['split']}): train {rec['data']['train']}; test {rec['data']['test']}")
     click.echo(
         f"{'test set':<17} {'digital':>8} {'photonic':>8} {'identical':>9} {'re-measured':>11} "
@@ -285,4 +361,4 @@ def fig5_cmd(
 
 #: The commands this module adds to ``chil`` and to ``chil reproduce``.
 COMMANDS = ()
-REPRODUCE = (fig4_cmd, fig4_limits_cmd, fig5_cmd)
+REPRODUCE = (fig2_cmd, fig4_cmd, fig4_limits_cmd, fig5_cmd)
