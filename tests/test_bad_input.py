@@ -114,9 +114,12 @@ def test_resume_bad_records(tmp_path):
     (tmp_path / "run.json").write_text("{]")
     r = _chil("resume", str(tmp_path))
     assert r.exit_code == 2 and f"{tmp_path / 'run.json'}: not valid JSON" in r.output
+    RunRecord.create(tmp_path, command="demo", config={})
+    r = _chil("resume", str(tmp_path))
+    assert r.exit_code == 2 and "field 'command' is 'demo', which cannot be resumed; resumable commands:" in r.output
     RunRecord.create(tmp_path, command="program", config={})
     r = _chil("resume", str(tmp_path))
-    assert r.exit_code == 2 and "field 'command' is 'program', which cannot be resumed; resumable commands:" in r.output
+    assert r.exit_code == 2 and "field 'config' has no 'cli' options to run 'program' again" in r.output
     (tmp_path / "run.json").write_text(json.dumps({"schema": "chil.run/1", "command": "faults"}))
     r = _chil("resume", str(tmp_path))
     assert r.exit_code == 2 and "field 'config' is missing or not a dict" in r.output

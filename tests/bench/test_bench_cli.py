@@ -99,12 +99,16 @@ def test_virtual_bench_command_serves_a_usable_bench(tmp_path, monkeypatch):
     assert b"limit violations: 0" in out
 
 
-def test_calibrate_on_the_bench_saves_a_model(tmp_path, monkeypatch):
+def test_calibrate_on_the_bench_saves_the_preparation_and_a_model(tmp_path, monkeypatch):
     from chil.control import OneRingModel
 
     monkeypatch.chdir(tmp_path)
-    r = CliRunner().invoke(cli, ["calibrate", "--bench", str(EXAMPLE), "--dry-run", "--out", "model.json"])
+    r = CliRunner().invoke(
+        cli, ["calibrate", "--bench", str(EXAMPLE), "--dry-run", "--out", "prep.json", "--model-out", "model.json"]
+    )
     assert r.exit_code == 0, r.output[-2000:]
+    prep = json.loads((tmp_path / "prep.json").read_text())
+    assert prep["identity"]["bench"] == str(EXAMPLE) and prep["check"]["temperature_offset_K"] is None  # no sensor
     model = OneRingModel.load(tmp_path / "model.json")
     assert model.ring[1] == 3 and 0.015 < model.gamma_nm_per_mA2 < 0.035  # a last-column ring
     assert "laser1> sour0:wav:swe 1" in r.output

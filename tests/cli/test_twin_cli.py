@@ -57,10 +57,15 @@ def test_params_lists_units_and_sources():
     assert "gamma_nm_per_mA2" in r.output and "nm/mA^2" in r.output and "[paper]" in r.output
 
 
-def test_calibrate_writes_a_model(tmp_path):
-    out = tmp_path / "m.json"
-    r = run("calibrate", "--out", str(out))
-    assert r.exit_code == 0 and json.loads(out.read_text())["schema"] == "chil.one-ring-model/1"
+def test_calibrate_writes_the_preparation_and_a_model(tmp_path):
+    out, model = tmp_path / "prep.json", tmp_path / "m.json"
+    r = run("calibrate", "--out", str(out), "--model-out", str(model))
+    assert r.exit_code == 0, r.output
+    prep = json.loads(out.read_text())
+    assert prep["schema"] == "chil.session/1" and json.loads(model.read_text())["schema"] == "chil.one-ring-model/1"
+    assert prep["model"] == json.loads(model.read_text())  # the same model, in the preparation and alone
+    assert prep["identity"]["twin"]["seed"] == 0 and prep["created_utc"]  # which chip, and when
+    assert abs(prep["check"]["temperature_offset_K"]) < 0.01 and len(prep["check"]["weights"]) == 4  # K: wander only
 
 
 def test_demo_writes_figure_and_record(tmp_path):

@@ -13,6 +13,7 @@ import click
 import numpy as np
 
 from chil.cli.common import EXIT_BAD_INPUT, EXIT_HARDWARE, _notes, handle_errors
+from chil.cli.values import SEED, FiniteRange
 
 
 # ---------------------------------------------------------------------------------- shared
@@ -77,7 +78,7 @@ def _ports(config) -> dict:
     type=click.Path(dir_okay=False),
     help="bench file (its [virtual] table names the twin and any fault modes)",
 )
-@click.option("--seed", type=int, default=None, help="override [virtual] seed")
+@click.option("--seed", type=SEED, default=None, help="override [virtual] seed")
 @click.option(
     "--fault",
     "faults",
@@ -92,7 +93,12 @@ def _ports(config) -> dict:
     show_default=True,
     help="write a copy of the bench file that points at the virtual instruments",
 )
-@click.option("--duration", type=float, default=None, help="stop after this many seconds (default: until Ctrl-C)")
+@click.option(
+    "--duration",
+    type=FiniteRange(0.0, 1e7, unit="s"),
+    default=None,
+    help="stop after this many seconds (default: until Ctrl-C)",
+)
 @handle_errors
 def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
     """Serve the bench file's instruments on 127.0.0.1, emulated on the digital twin, to rehearse a run.
@@ -165,7 +171,7 @@ def virtual_bench_cmd(config_path, seed, faults, write_bench, duration):
 @click.option(
     "--heat",
     "heat_fraction",
-    type=click.FloatRange(0.01, 0.5),
+    type=FiniteRange(0.01, 0.5),
     default=0.1,
     show_default=True,
     help="with --map: heat each ring to this fraction of its P_max",

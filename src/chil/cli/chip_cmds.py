@@ -213,7 +213,7 @@ def program_cmd(
     if resume and record_dir is None:
         raise click.UsageError("--resume needs --record DIR (the record to continue)")
     if prep_path is None and plan not in ("none", "auto", "fixed", "check") and not Path(plan).is_file():
-        raise ValueError(f"--plan {plan}: no such plan file; give none, auto, fixed or a file written by `chil plan`")
+        raise ValueError(f"--plan {plan}: the plan file does not exist; give none, auto, fixed or a file written by `chil plan`")
     model = _load_model(model_path)
     guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else None
     with (
@@ -295,9 +295,11 @@ def _check_plan_file(path, chip) -> None:
 
     p = Path(path)
     plan = ChannelPlan.from_json(p.read_text(), source=str(p))
+    if tuple(plan.shape) != (chip.rows, chip.cols):
+        raise ValueError(
+            f"{p}: the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; this chip is {chip.rows} x {chip.cols}"
+        )
     wl = np.asarray(plan.wavelengths_nm, dtype=float)
-    if wl.shape != (chip.cols,):
-        raise ValueError(f"{p}: wavelengths_nm has {wl.size} channels; this chip has {chip.cols} columns")
     tuning = chip.laser_tuning
     if tuning is None:
         moved = np.flatnonzero(~np.isclose(wl, chip.channel_wavelengths_nm, atol=1e-6))

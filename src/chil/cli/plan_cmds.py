@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from chil.cli.common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, handle_errors
+from chil.cli.common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, force_option, handle_errors
+from chil.cli.values import FloatPair
 
 
 def _model(chip, model_path):
@@ -29,14 +30,6 @@ def _model(chip, model_path):
         return OneRingModel.paper(), "paper"
 
 
-def _target_range(text: str) -> tuple:
-    try:
-        lo, hi = (float(v) for v in text.split(","))
-    except ValueError:
-        raise click.BadParameter(f"--target-range {text!r}: expected LOW,HIGH, e.g. 0.05,0.9") from None
-    return lo, hi
-
-
 @click.command("plan")
 @chip_options
 @bench_options
@@ -48,7 +41,13 @@ def _target_range(text: str) -> tuple:
     help="one-ring model JSON (default: characterise one ring first)",
 )
 @click.option("--fixed-lasers", is_flag=True, help="keep the present channel wavelengths; only identify and evaluate")
-@click.option("--target-range", default="0.05,0.9", show_default=True, help="weights every ring must reach")
+@click.option(
+    "--target-range",
+    type=FloatPair(0.0, 1.0),
+    default="0.05,0.9",
+    show_default=True,
+    help="weights every ring must reach (LOW,HIGH in [0, 1])",
+)
 @click.option(
     "--out",
     "out_path",
@@ -72,6 +71,7 @@ def _target_range(text: str) -> tuple:
     help="also write the readable report to this file",
 )
 @click.option("--json", "as_json", is_flag=True, help="print one JSON object instead of the report")
+@force_option
 @handle_errors
 def plan_cmd(
     preset,
@@ -88,6 +88,7 @@ def plan_cmd(
     write_bench,
     report_path,
     as_json,
+    force,
 ):
     """Identify which dip belongs to which heater and choose the laser wavelengths (issue 13).
 
@@ -101,8 +102,17 @@ def plan_cmd(
     from chil.cli.chips import open_chip
     from chil.control.bringup.plan.make_plan import make_plan
     from chil.files import atomic_write_text
+    from chil.run_folder import check_file
 
-    target = _target_range(target_range)
+    target, bench_out = target_range, None
+    check_file(out_path, option="--out", force=force)
+    if report_path is not None:
+        check_file(report_path, option="--report", force=force)
+    if bench_path is not None:
+        bench_out = (
+            Path(write_bench) if write_bench else Path(bench_path).with_name(Path(bench_path).stem + "-planned.toml")
+        )
+        check_file(bench_out, option="--write-bench", force=force)
     with (
         hardware_errors(),
         open_chip(
@@ -115,13 +125,9 @@ def plan_cmd(
     plan.save(out_path)
     if report_path is not None:
         atomic_write_text(report_path, plan.report() + "\n")
-    bench_out = None
     if bench_path is not None:
         from chil.bench.config import with_wavelengths
 
-        bench_out = (
-            Path(write_bench) if write_bench else Path(bench_path).with_name(Path(bench_path).stem + "-planned.toml")
-        )
         atomic_write_text(bench_out, with_wavelengths(Path(bench_path).read_text(), plan.wavelengths_nm))
     feas = plan.feasibility()
     if as_json:

@@ -19,12 +19,15 @@ SEED = click.IntRange(0, 2**32 - 1)
 
 
 def _bounds(lo, hi, unit: str) -> str:
+    """What a value may be: "a finite number in [lo, hi] unit" (or at least / at most one bound)."""
     u = f" {unit}" if unit else ""
+    if lo is None and hi is None:
+        return f"a finite number{' (' + unit + ')' if unit else ''}"
     if lo is None:
-        return f"at most {hi:g}{u}"
+        return f"a finite number at most {hi:g}{u}"
     if hi is None:
-        return f"at least {lo:g}{u}"
-    return f"in [{lo:g}, {hi:g}]{u}"
+        return f"a finite number at least {lo:g}{u}"
+    return f"a finite number in [{lo:g}, {hi:g}]{u}"
 
 
 class FiniteRange(click.FloatRange):
@@ -71,7 +74,7 @@ class FloatList(click.ParamType):
         parts = [] if parts == [""] else parts
         if len(parts) < self.min_count:
             self.fail(
-                f"{value!r}: expected at least {self.min_count} comma-separated number(s) "
+                f"{value!r}: expected at least {self.min_count} comma-separated value(s), each "
                 f"{_bounds(self.lo, self.hi, self.unit)}, e.g. 0.1,0.2",
                 param,
                 ctx,
@@ -86,7 +89,7 @@ class FloatList(click.ParamType):
             low_bad = self.lo is not None and (v <= self.lo if self.lo_open else v < self.lo)
             if not math.isfinite(v) or low_bad or (self.hi is not None and v > self.hi):
                 self.fail(
-                    f"{p!r} in {value!r}: every value must be finite and {_bounds(self.lo, self.hi, self.unit)}",
+                    f"{p!r} in {value!r}: every value must be {_bounds(self.lo, self.hi, self.unit)}",
                     param,
                     ctx,
                 )
@@ -133,7 +136,7 @@ class FloatPair(click.ParamType):
         """(LOW, HIGH), or a usage error saying what is allowed."""
         if isinstance(value, tuple):
             return value
-        allowed = f"two finite numbers LOW < HIGH, {_bounds(self.lo, self.hi, self.unit)}"
+        allowed = f"LOW < HIGH, each {_bounds(self.lo, self.hi, self.unit)}"
         try:
             low, high = (float(v) for v in str(value).split(","))
         except ValueError:

@@ -15,6 +15,7 @@ import numpy as np
 from chil.control.tracking.track import TrackingConfig
 from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
+from chil.progress import task
 from chil.session import prepare
 
 __all__ = ["run_tracking", "plot_tracking"]
@@ -46,7 +47,16 @@ def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int =
             temps.append(float(np.asarray(c.delta_T_K())))
             return float(bit_precision(c.true_weights(), target, axis=None))
 
-    res = prep.track(target, duration_s=duration_s, compute=_busy, config=config, probe=probe)
+    with task(f"tracking (seed {seed}): % of the lab time", total=100) as t:
+        t0 = chip.counters.lab_time_s
+
+        def busy(c, seconds):
+            _busy(c, seconds)
+            done = min(100, int(100 * (c.counters.lab_time_s - t0) / duration_s))
+            if done > t.done:
+                t.advance(done - t.done, note=f"{c.counters.lab_time_s - t0:.0f} s of {duration_s:g} s")
+
+        res = prep.track(target, duration_s=duration_s, compute=busy, config=config, probe=probe)
     out = res.summary()
     out.update(
         {

@@ -139,25 +139,44 @@ PROFILE_HELP = (
 )
 
 
+def _number(raw: str, what: str, lo: float, hi: float, unit: str) -> float:
+    """``raw`` as a finite float in [lo, hi] (``what`` and ``unit`` named when it is not)."""
+    v = float(raw)
+    if not (np.isfinite(v) and lo <= v <= hi):
+        raise ValueError(f"{what} must be a finite number in [{lo:g}, {hi:g}] {unit}, got {raw!r}")
+    return v
+
+
 def parse_profile(text: str, *, rng: np.random.Generator | None = None, duration_s: float = 3600.0):
-    """Build a profile from its text form (see ``PROFILE_HELP``); ``rng`` seeds a random walk."""
+    """Build a profile from its text form (see ``PROFILE_HELP``); ``rng`` seeds a random walk. Every number is
+    checked: finite and within what a chip on a bench sees (offsets within 50 K, ramps within 10 K/min)."""
     kind, _, arg = text.strip().partition(":")
     try:
         if kind == "constant":
-            return ConstantTemperature(float(arg or 0.0))
+            return ConstantTemperature(_number(arg or "0", "the offset", -50.0, 50.0, "K"))
         if kind == "step":
             after, _, at = arg.partition("@")
-            return StepTemperature(after_K=float(after), at_s=float(at or 0.0))
+            return StepTemperature(
+                after_K=_number(after, "the step", -50.0, 50.0, "K"),
+                at_s=_number(at or "0", "the step time", 0.0, 1e7, "s"),
+            )
         if kind == "ramp":
             rate, _, start = arg.partition("@")
             if not rate.endswith("/min"):
                 raise ValueError("ramp rate must be given per minute, e.g. ramp:1/min")
-            return RampTemperature(rate_K_per_s=float(rate[:-4]) / 60.0, start_K=float(start or 0.0))
+            return RampTemperature(
+                rate_K_per_s=_number(rate[:-4], "the ramp rate", -10.0, 10.0, "K/min") / 60.0,
+                start_K=_number(start or "0", "the start offset", -50.0, 50.0, "K"),
+            )
         if kind == "walk":
             sigma, _, dur = arg.partition(":")
             if rng is None:
                 raise ValueError("a random walk needs a seeded generator")
-            return random_walk(rng, sigma_K_per_sqrt_s=float(sigma), duration_s=float(dur or duration_s))
+            return random_walk(
+                rng,
+                sigma_K_per_sqrt_s=_number(sigma, "the walk's sigma", 0.0, 1.0, "K/sqrt(s)"),
+                duration_s=_number(dur, "the walk's duration", 1e-3, 1e7, "s") if dur else duration_s,
+            )
     except ValueError as e:
         raise ValueError(f"temperature profile {text!r}: {e}. Allowed: {PROFILE_HELP}") from None
     raise ValueError(f"temperature profile {text!r}: unknown kind {kind!r}. Allowed: {PROFILE_HELP}")

@@ -24,13 +24,15 @@ STUDY_SCHEMA = "chil.study/1"
 
 @dataclass(frozen=True)
 class Study:
-    """A study: ``run(**options) -> records``; ``columns`` (key, header, format) make its table."""
+    """A study: ``run(**options) -> records``; ``columns`` (key, header, format) make its table; ``choices``:
+    the values a text option (or each item of a tuple option) may take."""
 
     name: str
     summary: str
     run: Callable[..., list]
     options: dict = field(default_factory=dict)
     columns: tuple = ()
+    choices: dict = field(default_factory=dict)
 
 
 #: name -> module under chil.experiments.studies that defines STUDY (imported on first use).
@@ -79,7 +81,36 @@ def parse_options(study: Study, pairs) -> dict:
                 out[key] = type(default)(raw)
         except ValueError:
             raise ValueError(f"--set {text!r}: {key} expects {type(default).__name__}, got {raw!r}") from None
+        _check_option(study, key, out[key], text)
     return out
+
+
+#: Integer options that count something (at least 1); every other number must be finite and >= 0.
+_COUNTS = ("targets", "iterations", "steps", "rows", "cols")
+
+
+def _check_option(study: Study, key: str, value, text: str) -> None:
+    """A ValueError naming ``--set KEY=VALUE`` when the value is not one the study can run with."""
+    import math
+
+    items = value if isinstance(value, tuple) else (value,)
+    if isinstance(value, tuple) and not value and study.options[key]:
+        raise ValueError(f"--set {text!r}: {key} needs at least one value")
+    choices = study.choices.get(key)
+    if choices is None and key in ("method", "methods"):
+        from chil.control import METHODS
+
+        choices = tuple(METHODS)
+    for v in items:
+        if isinstance(v, str):
+            if choices is not None and v not in choices:
+                raise ValueError(f"--set {text!r}: {key} {v!r} is not one of {', '.join(map(str, choices))}")
+            if key == "files" and not Path(v).is_file():
+                raise ValueError(f"--set {text!r}: {v} is not a file")
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            low = 1 if key in _COUNTS else 0
+            if not (math.isfinite(v) and low <= v <= 1e9):
+                raise ValueError(f"--set {text!r}: {key} must be a finite number in [{low}, 1e9], got {v!r}")
 
 
 def run_study(name: str, out_dir, *, command: str, **options) -> dict:

@@ -64,6 +64,7 @@ STUDY = Study(
     "iterations to 9 bits on Fig. 2i's statistic, with one suspect switched off at a time",
     run,
     options={"seed": 0, "targets": 100, "iterations": 30, "variants": tuple(VARIANTS)},
+    choices={"variants": tuple(VARIANTS)},
     columns=(
         ("twin", "twin", ""),
         ("method", "method", ""),
