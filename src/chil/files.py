@@ -8,6 +8,7 @@ the bench's run record.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from pathlib import Path
@@ -16,6 +17,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["atomic_write_text", "atomic_write_json", "atomic_write_npz", "to_jsonable"]
+
+_log = logging.getLogger("chil.files")
 
 
 def _atomic_write(path, write, *, binary: bool) -> None:
@@ -35,6 +38,7 @@ def _atomic_write(path, write, *, binary: bool) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+        _log.debug("wrote %s", path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)

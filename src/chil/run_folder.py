@@ -144,10 +144,10 @@ class RecordFolder:
         self._created = missing  # deepest first
         return p
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if exc is None:
             self._drop_aside()
-            return False
+            return
         if self.keep(exc) and (self.path / "run.json").is_file():
             self._mark_interrupted(exc)
             self._drop_aside()
@@ -155,11 +155,10 @@ class RecordFolder:
                 exc.add_note(f"partial record in {self.path}: continue it with `chil resume {self.path}`")
             else:
                 exc.add_note(f"partial record in {self.path}")
-            return False
+            return
         if not self.resume:
             self._remove_written()
             self._restore()
-        return False
 
     # ---------------------------------------------------------------------------------------------- helpers
     def _mark_interrupted(self, exc: BaseException) -> None:

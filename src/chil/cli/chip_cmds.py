@@ -213,7 +213,9 @@ def program_cmd(
     if resume and record_dir is None:
         raise click.UsageError("--resume needs --record DIR (the record to continue)")
     if prep_path is None and plan not in ("none", "auto", "fixed", "check") and not Path(plan).is_file():
-        raise ValueError(f"--plan {plan}: the plan file does not exist; give none, auto, fixed or a file written by `chil plan`")
+        raise ValueError(
+            f"--plan {plan}: the plan file does not exist; give none, auto, fixed or a file written by `chil plan`"
+        )
     model = _load_model(model_path)
     guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else None
     with (

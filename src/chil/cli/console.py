@@ -19,6 +19,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from typing import Any
 
 import click
 
@@ -39,8 +40,8 @@ class RichProgress(progress.Reporter):
 
         self.console = console if console is not None else Console(stderr=True)
         self.keep_after_s = keep_after_s
-        self._progress = None
-        self._ids: dict[int, int] = {}
+        self._progress: Any = None
+        self._ids: dict[int, Any] = {}
 
     def _bar(self):
         if self._progress is None:
@@ -91,10 +92,11 @@ class RichProgress(progress.Reporter):
 
 
 class _Formatter(logging.Formatter):
-    converter = time.gmtime
+    """Log lines with UTC timestamps."""
 
     def __init__(self):
         super().__init__("%(asctime)sZ %(levelname)-7s %(name)s: %(message)s", "%Y-%m-%dT%H:%M:%S")
+        self.converter = time.gmtime
 
 
 def setup(ctx: click.Context, *, verbose: int = 0, quiet: bool = False, log_file=None) -> None:

@@ -120,7 +120,7 @@ def program_targets(session, targets, *, folder, resume: bool, method: str, opti
     from chil.progress import task
     from chil.records import RunRecord, load_program, program_callback, record_program
 
-    out = []
+    out: list = []
     many = len(targets) > 1
     with task("programming", total=len(targets)) if many else _nothing() as t:
         for k, target in enumerate(targets):

@@ -13,6 +13,7 @@ from chil.control import DEFAULT_METHOD, get_method
 from chil.control.methods.lut import build_lut
 from chil.control.result import ProgramResult
 from chil.metrics import bit_precision
+from chil.progress import task
 from chil.session import Session
 from chil.twin import TwinChip
 
@@ -56,13 +57,15 @@ def run_trials(
     if spec.calibrate is not None and calibration_data is None:
         calibration_data = spec.calibrate(session.chip, session.model)
     chip = trial_chip(session, len(targets), seed=seed, ambient=ambient)
-    res = session.on(chip).program(
-        targets,
-        method=method,
-        calibration=None if spec.calibrate is not None else session.calibration,
-        calibration_data=calibration_data,
-        **options,
-    )
+    with task(f"{len(targets)} trials of {method}", total=1) as t:
+        res = session.on(chip).program(
+            targets,
+            method=method,
+            calibration=None if spec.calibrate is not None else session.calibration,
+            calibration_data=calibration_data,
+            **options,
+        )
+        t.advance(note=f"{res.bits:.2f} bit measured")
     return res, chip
 
 

@@ -20,12 +20,16 @@ through their instrument, so it sees every message):
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import NoReturn
 
 from chil.bench.errors import InstrumentError, LinkError
 
 __all__ = ["LinkMixin", "SYNC_TIMEOUT_S"]
+
+#: Every message and reply of every instrument, at DEBUG level (``chil -vv`` or ``--log-file`` with ``-vv``).
+_io = logging.getLogger("chil.bench.io")
 
 #: Longest wait for the reply to a resynchronisation query, s (heater sources answer in milliseconds).
 SYNC_TIMEOUT_S = 1.0
@@ -94,6 +98,7 @@ class LinkMixin:
         self.guard(command)
         if self._link_dirty and not self._link_syncing:
             self.resync()
+        _io.debug("%s> %s", self.name, command)
         try:
             super().write(command, **kwargs)  # type: ignore[misc]
         except BaseException as e:
@@ -122,16 +127,20 @@ class LinkMixin:
     def read(self, **kwargs) -> str:
         """One reply; a failure marks the link out of step."""
         try:
-            return super().read(**kwargs)  # type: ignore[misc]
+            reply = super().read(**kwargs)  # type: ignore[misc]
         except BaseException as e:
             self._raise(e, "reading a reply")
+        _io.debug("%s< %s", self.name, reply)
+        return reply
 
     def read_bytes(self, count: int, **kwargs) -> bytes:
         """``count`` bytes (-1: a whole reply); a failure marks the link out of step."""
         try:
-            return super().read_bytes(count, **kwargs)  # type: ignore[misc]
+            reply = super().read_bytes(count, **kwargs)  # type: ignore[misc]
         except BaseException as e:
             self._raise(e, "reading a reply")
+        _io.debug("%s< %d bytes", self.name, len(reply))
+        return reply
 
     def reset_link(self) -> None:
         """Forget that the link was unreachable (the next message resynchronises and tries again)."""

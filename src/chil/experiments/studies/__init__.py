@@ -127,10 +127,20 @@ def run_study(name: str, out_dir, *, command: str, **options) -> dict:
         "command": command,
         "options": opts,
         "versions": versions(),
-        "records": study.run(**opts),
+        "records": _run(study, opts),
     }
     atomic_write_json(Path(out_dir) / f"{name}.json", record)
     return record
+
+
+def _run(study: Study, opts: dict) -> list:
+    """The study's records, its run shown as one task (its programming runs as steps below it)."""
+    from chil.progress import task
+
+    with task(f"study {study.name}", total=1) as t:
+        records = study.run(**opts)
+        t.advance(note=f"{len(records)} records")
+    return records
 
 
 def _cell(value, fmt: str) -> str:
