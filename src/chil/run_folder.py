@@ -44,7 +44,7 @@ def _existing_ancestor(p: Path) -> Path:
 
 def _check_creatable(p: Path, option: str, what: str) -> None:
     """``p`` can be created: its first existing ancestor is a folder this process may write."""
-    a = _existing_ancestor(p.parent if not p.exists() else p)
+    a = _existing_ancestor(p if p.is_dir() else p.parent)
     if a.exists() and not a.is_dir():
         raise ValueError(f"{option} {p}: cannot create the {what}: {a} is a file, not a folder")
     if not os.access(a, os.W_OK | os.X_OK):

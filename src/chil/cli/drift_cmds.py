@@ -77,7 +77,8 @@ def figs3_cmd(out, force, seed, delta_T, target):
         atomic_write_json(folder / "figs3.json", rec)
     out = Path(out)
     click.echo(
-        f"status {rec['status']}, switched to the right branch: {rec['switched']}, target {target:.4f}, "
+        f"outcome {rec['outcome']} ({rec['stop_reason']}), switched to the right branch: {rec['switched']}, "
+        f"target {target:.4f}, "
         f"final measured weight {rec['final_weight']:.4f} after {rec['iterations']} iterations "
         f"-> {out / 'figs3.png'}, {out / 'figs3.json'}"
     )
