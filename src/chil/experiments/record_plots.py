@@ -212,11 +212,10 @@ def plot_plan(d: dict, path, *, source: str) -> Path:
     ax.set(xlabel="wavelength (nm)", ylabel="row", yticks=range(rows))
     ax.invert_yaxis()
     feasible = "every ring reachable" if bool(np.all(ok)) else f"{int(np.sum(~ok))} ring(s) ruled out (red)"
-    ax.set_title(
-        f"{source}: channel plan ({feasible}); dots: cold resonances, arrows: heated to the channel, "
-        "dotted: nominal channels",
-        fontsize=7,
-    )
+    import textwrap
+
+    title = f"{source}: channel plan ({feasible}); dots: cold resonances, arrows: heated to the channel, "
+    ax.set_title(textwrap.fill(title + "dotted: nominal channels", 110), fontsize=7)
     fig.tight_layout()
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
