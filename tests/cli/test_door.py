@@ -122,7 +122,8 @@ def plan_file(tmp_path_factory):
     return out
 
 
-def test_a_plan_wavelength_outside_the_lasers_range_exits_2_naming_file_and_field(tmp_path, plan_file):
+def test_a_plan_wavelength_outside_the_lasers_range_exits_2_naming_file_and_field(tmp_path, plan_file, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # a bench run would write its run log here
     d = json.loads(plan_file.read_text())
     d["wavelengths_nm"][0] = 1400.0  # the twin's lasers tune over 1480-1640 nm, the bench file's less
     bad = tmp_path / "bad-plan.json"
@@ -131,9 +132,11 @@ def test_a_plan_wavelength_outside_the_lasers_range_exits_2_naming_file_and_fiel
     refused(r, f"{bad}: wavelengths_nm[0] = 1400.0000 nm is outside laser 0's tuning range")
     r = invoke("program", "--bench", EXAMPLE, "--dry-run", "--plan", bad)
     refused(r, f"{bad}: wavelengths_nm[0]", "[1541.5000, 1542.6000] nm")  # the bench file's range (was exit 4)
+    assert not list(tmp_path.glob("bench-run*.json"))  # refused before anything was connected
 
 
-def test_an_instrument_that_does_not_answer_is_named_with_its_address(tmp_path):
+def test_an_instrument_that_does_not_answer_is_named_with_its_address(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the bench's run log of the failed connection goes here
     text = EXAMPLE.read_text().replace(
         'address = "TCPIP::192.168.1.20::INSTR"', 'address = "TCPIP::127.0.0.1::1::SOCKET"'
     )

@@ -217,6 +217,10 @@ def program_cmd(
             f"--plan {plan}: the plan file does not exist; give none, auto, fixed or a file written by `chil plan`"
         )
     model = _load_model(model_path)
+    door = _unconnected(bench_path, preset, rows, cols, seed, params)  # what is checked before any connection
+    if prep_path is None and Path(plan).is_file():
+        _check_plan_file(plan, door)
+    targets = load_targets(target, targets_path, (door.rows, door.cols), np.random.default_rng(seed + 1))
     guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else None
     with (
         guard if guard is not None else contextlib.nullcontext() as folder,
@@ -228,9 +232,6 @@ def program_cmd(
         config = {**cli_config(), "bench": bench_path, "preset": preset, "method": method, "plan": plan, **options}
         if folder is not None and not resume:
             start_record(folder, command="program", seed=seed)
-        if prep_path is None and Path(plan).is_file():
-            _check_plan_file(plan, chip)
-        targets = load_targets(target, targets_path, (chip.rows, chip.cols), np.random.default_rng(seed + 1))
         if check_wiring:
             _check_wiring(chip, bench_path)
         ident = identity(chip, bench_path=bench_path, preset=preset, rows=rows, cols=cols, seed=seed, params=params)
@@ -288,6 +289,26 @@ def _print(reports, runs, check, *, as_json: bool, err: bool) -> None:
             f"{out['programming']['lab_time_s']:7.2f} s lab time{where}",
             err=err,
         )
+
+
+def _unconnected(bench_path, preset, rows, cols, seed, params):
+    """The chip's shape, channels and laser tuning without connecting anything: the bench file's, or the twin's."""
+    import types
+
+    if bench_path is None:
+        from chil.cli.common import build_params
+        from chil.twin import make_twin
+
+        return make_twin(build_params(preset, rows, cols, params), seed=seed)
+    from chil.bench import load_bench
+
+    config = load_bench(bench_path)
+    return types.SimpleNamespace(
+        rows=config.rows,
+        cols=config.cols,
+        laser_tuning=config.laser_tuning(),
+        channel_wavelengths_nm=np.asarray(config.wavelengths_nm, dtype=float),
+    )
 
 
 def _check_plan_file(path, chip) -> None:
