@@ -160,3 +160,69 @@ def test_figs3_reports_its_outcome(tmp_path):
     r = invoke("reproduce", "figs3", "--out", tmp_path / "s3", "--delta-T", "-1")
     assert r.exit_code == 0, r.output
     assert "outcome " in r.output and (tmp_path / "s3" / "figs3.json").is_file()
+
+
+class _Seen(progress.Reporter):
+    def __init__(self):
+        self.started, self.steps = [], []
+
+    def start(self, t):
+        self.started.append(t.name)
+
+    def update(self, t, note):
+        self.steps.append((t.name, t.done, t.total, note))
+
+
+def test_every_long_command_reports_its_progress(tmp_path, monkeypatch):
+    """track, compare, sweep, study, faults and program report tasks with steps (a bar or a log line each);
+    they printed nothing until the end."""
+    import chil.experiments.fault_matrix as fm
+
+    def fake(prep, targets, name, cfg, stream):  # the record's mechanics, not the physics (tests/control)
+        meta = {"scenario": name, "injected": "", "outcome": "REACHED", "trial_outcome": {}, "bits": 9.0}
+        meta.update(bits_healthy=9.0, true_bits_healthy=9.0, flagged_rings={}, flag_reasons={}, common_mode_trials=0)
+        return {"x": np.zeros(1)}, meta
+
+    monkeypatch.setattr(fm, "_scenario", fake)
+    runs = {
+        "tracking (seed 0): % of the lab time": ["track", *TINY, "--duration", "2", "--out", tmp_path / "t"],
+        "compare 2 x 1": [
+            "compare",
+            "--out",
+            tmp_path / "c",
+            "--sizes",
+            "2",
+            "--methods",
+            "lut",
+            "--trials",
+            "1",
+            "--temperatures",
+            "",
+        ],
+        "sweep: chips": [
+            "sweep",
+            "--param",
+            "crosstalk_scale",
+            "--values",
+            "1",
+            "--chips",
+            "2",
+            "--trials",
+            "1",
+            "--scheduler",
+            "serial",
+            *TINY,
+            "--out",
+            tmp_path / "s",
+        ],
+        "study monitor-cost": ["study", "monitor-cost", "--set", "banks=2,2", "--set", "steps=2", "--out", tmp_path],
+        "fault matrix": ["faults", "--out", tmp_path / "f", "--targets", "1"],
+        "programming: iterations": ["program", *TINY],
+    }
+    for name, args in runs.items():
+        seen = _Seen()
+        with progress.use(seen):
+            r = invoke(*args)
+        assert r.exit_code == 0, (name, r.output[-2000:])
+        assert name in seen.started, (name, seen.started)
+        assert any(s[0] == name and s[1] >= 1 for s in seen.steps), (name, seen.steps)

@@ -273,3 +273,15 @@ def test_sigterm_keeps_the_partial_record_and_says_resume(tmp_path):
     assert proc.returncode == 130, out.decode()[-2000:]
     assert f"continue it with `chil resume {rec}`".encode() in out
     assert RunRecord.open(rec).meta["status"] == "interrupted" and (rec / "progress.npz").is_file()
+
+
+def test_study_defaults_outside_the_docs_and_never_overwrites_a_record(tmp_path):
+    from chil.cli.harness_cmds import study_cmd
+
+    default = next(p.default for p in study_cmd.params if p.name == "out_dir")
+    assert default == "chil-studies"  # was docs/data/studies: a run from the checkout overwrote tracked records
+    args = ["study", "monitor-cost", "--set", "banks=2,2", "--set", "steps=2", "--out", tmp_path]
+    assert invoke(*args).exit_code == 0
+    r = invoke(*args)
+    assert r.exit_code == 2 and f"{tmp_path / 'monitor-cost.json'}: already exists" in r.output
+    assert invoke(*args, "--force").exit_code == 0

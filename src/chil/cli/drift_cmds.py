@@ -33,6 +33,7 @@ def fig3_cmd(out, force, quick, seed, no_fault_detection):
     """Fig. 3: tuning curves, precision vs temperature (ChiL, LUT), +-5 degC sweep, recovery."""
     from chil.experiments.figures.fig3 import Fig3Config, run_fig3
     from chil.experiments.figures.fig3_plots import markdown_tables, plot_fig3
+    from chil.progress import task
     from chil.records import atomic_write_json, atomic_write_text
 
     opts = (("health", False),) if no_fault_detection else ()
@@ -43,8 +44,14 @@ def fig3_cmd(out, force, quick, seed, no_fault_detection):
         + f" --seed {seed}"
         + (" --no-fault-detection" if no_fault_detection else "")
     )
-    with record_folder(out, option="--out", force=force, resumable=False) as folder:
-        rec = run_fig3(cfg, log=click.echo)
+    steps = len(cfg.offsets_C) + len(cfg.wide_presets) * len(cfg.wide_offsets_C) + len(cfg.recovery_steps_C)
+    with record_folder(out, option="--out", force=force, resumable=False) as folder, task("Fig. 3", total=steps) as t:
+
+        def log(text: str) -> None:  # one line per step of the run, and the progress bar
+            click.echo(text)
+            t.advance(note=text[:60])
+
+        rec = run_fig3(cfg, log=log)
         rec["command"] = cmd
         paths = plot_fig3(rec, folder, command=cmd)
         atomic_write_json(folder / "fig3.json", rec)

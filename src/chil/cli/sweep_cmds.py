@@ -155,7 +155,7 @@ def sweep_cmd(
         )
         plot_yield(df, out / "yield.png", command=cmd)
         RunRecord.open(out).finish(status="complete", command_line=cmd)
-    click.echo(yield_table(df).to_string(index=False))
+    click.echo(yield_table(df).to_string(index=False, float_format=lambda v: f"{v:.2f}"))  # rounded for people
 
 
 def _check_values(name: str, values) -> None:
