@@ -226,3 +226,20 @@ def test_every_long_command_reports_its_progress(tmp_path, monkeypatch):
         assert r.exit_code == 0, (name, r.output[-2000:])
         assert name in seen.started, (name, seen.started)
         assert any(s[0] == name and s[1] >= 1 for s in seen.steps), (name, seen.steps)
+
+
+def test_fig2_reports_its_blocks(tmp_path, monkeypatch):
+    """`reproduce fig2` showed only a spinner, on a terminal only: it now reports every block (the blocks' physics
+    replaced by stand-ins here; tests/experiments/test_fig2.py runs the real ones)."""
+    import chil.experiments.figures.fig2 as f2
+    import chil.experiments.figures.fig2_plots as plots
+
+    monkeypatch.setattr(f2, "_program_block", lambda cfg, bank, model, targets, stream: ({"x": np.zeros(1)}, {}))
+    monkeypatch.setattr(f2, "_assemble", lambda cfg, model, blocks: {"blocks": sorted(blocks)})
+    monkeypatch.setattr(plots, "write_panels", lambda out, blocks, result: [])
+    seen = _Seen()
+    with progress.use(seen):
+        f2.run_fig2(tmp_path / "f2", config=f2.Fig2Config.quick())
+    steps = [s for s in seen.steps if s[0] == "Fig. 2 blocks"]
+    assert [s[3] for s in steps] == ["two-ring", "size-2x1", "size-2x2", "size-4x2", "size-4x4"]
+    assert steps[-1][1:3] == (5, 5)

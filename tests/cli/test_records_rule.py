@@ -285,3 +285,15 @@ def test_study_defaults_outside_the_docs_and_never_overwrites_a_record(tmp_path)
     r = invoke(*args)
     assert r.exit_code == 2 and f"{tmp_path / 'monitor-cost.json'}: already exists" in r.output
     assert invoke(*args, "--force").exit_code == 0
+
+
+def test_a_resumable_record_is_not_replaced_by_a_new_run(tmp_path):
+    """`--out DIR` replaced a resumable `chil reproduce fig2` record, which `chil resume` then refused."""
+    out = tmp_path / "fig2"
+    out.mkdir()
+    (out / "run.json").write_text(
+        json.dumps({"schema": "chil.run/1", "command": "reproduce fig2", "config": {}, "complete": False})
+    )
+    r = invoke("reproduce", "fig2", "--quick", "--out", out)
+    assert r.exit_code == 2 and f"`chil resume {out}` continues it" in r.output
+    assert json.loads((out / "run.json").read_text())["complete"] is False and len(list(out.iterdir())) == 1
