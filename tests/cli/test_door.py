@@ -96,6 +96,7 @@ def test_sweep_table_refuses_nan_and_a_corrupt_sweep_csv(tmp_path):
         (["plan", "--target-range", "0.9,0.1"], ["--target-range", "LOW < HIGH"]),
         (["plan", "--target-range", "nan,1"], ["--target-range"]),
         (["program", "--target-bits", "nan"], ["--target-bits", "finite"]),
+        (["calibrate", "--ring", "-1,3", "--out", "{tmp}/p.json"], ["--ring", "not on this 4 x 4 bank"]),
         (["program", "--max-lab-time", "inf"], ["--max-lab-time"]),
         (["virtual-bench", "--config", str(EXAMPLE), "--duration", "nan"], ["--duration"]),
         (["virtual-bench", "--config", str(EXAMPLE), "--fault", "open-heater:nosuch:3"], ["'nosuch'", "[instruments]"]),

@@ -106,6 +106,12 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, p
     with open_chip(
         bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
     ) as chip:
+        if ring is not None and not (0 <= ring[0] < chip.rows and 0 <= ring[1] < chip.cols):
+            raise click.BadParameter(
+                f"ring {ring} is not on this {chip.rows} x {chip.cols} bank (ROW in 0..{chip.rows - 1}, "
+                f"COL in 0..{chip.cols - 1})",
+                param_hint="--ring",
+            )
         model = None if ring is None else build_model(chip, ring=ring)
         prep = prepare(chip, model=model, **preparation_args(plan))
         ident = identity(chip, bench_path=bench_path, preset=preset, rows=rows, cols=cols, seed=seed, params=params)
