@@ -297,3 +297,11 @@ def test_a_resumable_record_is_not_replaced_by_a_new_run(tmp_path):
     r = invoke("reproduce", "fig2", "--quick", "--out", out)
     assert r.exit_code == 2 and f"`chil resume {out}` continues it" in r.output
     assert json.loads((out / "run.json").read_text())["complete"] is False and len(list(out.iterdir())) == 1
+
+
+def test_an_interrupted_run_without_a_record_says_how_to_keep_one(monkeypatch):
+    import chil.session
+
+    _interrupt_after(monkeypatch, chil.session.Session, "program", 1)
+    r = invoke("program", *TINY)
+    assert r.exit_code == 130 and "nothing was recorded (give --record DIR" in r.output

@@ -207,9 +207,18 @@ def program_cmd(
 ):
     """Program one target (or every one of --targets): one-ring model (unless given), initialisation from a cold
     chip (or --prep), then the method."""
-    import contextlib
 
-    from chil.cli.program_run import identity, load_targets, program_targets, save_preparation, session_for
+    from chil.cli.program_run import (
+        Unrecorded,
+        check_plan_file,
+        identity,
+        load_targets,
+        program_targets,
+        save_preparation,
+        session_for,
+        unconnected,
+        worst_outcome,
+    )
 
     options = stop_options(target_bits, patience, max_iterations, max_lab_time_s, n_average)
     if targets_path is not None and target != "random":
@@ -223,13 +232,13 @@ def program_cmd(
             f"--plan {plan}: the plan file does not exist; give none, auto, fixed or a file written by `chil plan`"
         )
     model = _load_model(model_path)
-    door = _unconnected(bench_path, preset, rows, cols, seed, params)  # what is checked before any connection
+    door = unconnected(bench_path, preset, rows, cols, seed, params)  # what is checked before any connection
     if prep_path is None and Path(plan).is_file():
-        _check_plan_file(plan, door)
+        check_plan_file(plan, door)
     targets = load_targets(target, targets_path, (door.rows, door.cols), np.random.default_rng(seed + 1))
-    guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else None
+    guard = record_folder(record_dir, option="--record", force=force, resume=resume) if record_dir else Unrecorded()
     with (
-        guard if guard is not None else contextlib.nullcontext() as folder,
+        guard as folder,
         open_chip(
             bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
         ) as chip,
@@ -255,18 +264,12 @@ def program_cmd(
         if hasattr(chip, "record_extra"):
             chip.record_extra["result"] = [res.summary() for res, _ in runs]
         if folder is not None and len(runs) > 1:
-            RunRecord(folder).finish(status=_worst(runs), targets=len(runs), check=check)
+            RunRecord(folder).finish(status=worst_outcome(runs), targets=len(runs), check=check)
     reports = [program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips) for res, _ in runs]
     _print(reports, runs, check, as_json=as_json, err=dry_run)
     code = max(exit_code_for(res) for res, _ in runs) if runs else 0
     if code:
         sys.exit(code)
-
-
-def _worst(runs) -> str:
-    """The outcome that decides the exit code of several targets (FAULT, then NOT_REACHED / INFEASIBLE)."""
-    names = [res.outcome.name for res, _ in runs]
-    return next((n for n in ("FAULT", "NOT_REACHED", "INFEASIBLE") if n in names), "REACHED")
 
 
 def _print(reports, runs, check, *, as_json: bool, err: bool) -> None:
@@ -294,55 +297,6 @@ def _print(reports, runs, check, *, as_json: bool, err: bool) -> None:
             f"target {k:3d}  {out['outcome']:11s} {out['bits']:6.2f} bit  {out['iterations']:3d} iterations  "
             f"{out['programming']['lab_time_s']:7.2f} s lab time{where}",
             err=err,
-        )
-
-
-def _unconnected(bench_path, preset, rows, cols, seed, params):
-    """The chip's shape, channels and laser tuning without connecting anything: the bench file's, or the twin's."""
-    import types
-
-    if bench_path is None:
-        from chil.cli.common import build_params
-        from chil.twin import make_twin
-
-        return make_twin(build_params(preset, rows, cols, params), seed=seed)
-    from chil.bench import load_bench
-
-    config = load_bench(bench_path)
-    return types.SimpleNamespace(
-        rows=config.rows,
-        cols=config.cols,
-        laser_tuning=config.laser_tuning(),
-        channel_wavelengths_nm=np.asarray(config.wavelengths_nm, dtype=float),
-    )
-
-
-def _check_plan_file(path, chip) -> None:
-    """A plan file's channels within the chip's laser tuning ranges (exit 2 naming the file and the field), before
-    anything is tuned."""
-    from chil.control.bringup.plan.channel_plan import ChannelPlan
-
-    p = Path(path)
-    plan = ChannelPlan.from_json(p.read_text(), source=str(p))
-    if tuple(plan.shape) != (chip.rows, chip.cols):
-        raise ValueError(
-            f"{p}: the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; this chip is {chip.rows} x {chip.cols}"
-        )
-    wl = np.asarray(plan.wavelengths_nm, dtype=float)
-    tuning = chip.laser_tuning
-    if tuning is None:
-        moved = np.flatnonzero(~np.isclose(wl, chip.channel_wavelengths_nm, atol=1e-6))
-        for j in moved[:1]:
-            raise ValueError(
-                f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm moves channel {j}, but this chip's lasers are fixed "
-                f"(at {chip.channel_wavelengths_nm[j]:.4f} nm)"
-            )
-        return
-    lo, hi = np.broadcast_to(tuning.min_nm, wl.shape), np.broadcast_to(tuning.max_nm, wl.shape)
-    for j in np.flatnonzero((wl < lo - 1e-9) | (wl > hi + 1e-9))[:1]:
-        raise ValueError(
-            f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm is outside laser {j}'s tuning range "
-            f"[{lo[j]:.4f}, {hi[j]:.4f}] nm"
         )
 
 

@@ -17,7 +17,17 @@ import numpy as np
 
 from chil.files import atomic_write_npz
 
-__all__ = ["identity", "load_targets", "session_for", "save_preparation", "program_targets"]
+__all__ = [
+    "identity",
+    "load_targets",
+    "session_for",
+    "save_preparation",
+    "program_targets",
+    "unconnected",
+    "check_plan_file",
+    "worst_outcome",
+    "Unrecorded",
+]
 
 
 def identity(chip, *, bench_path, preset, rows, cols, seed, params) -> dict:
@@ -173,3 +183,69 @@ class _nothing:
 
     def advance(self, steps: int = 1, *, note: str = "") -> None:
         """Nothing to show."""
+
+
+def unconnected(bench_path, preset, rows, cols, seed, params):
+    """The chip's shape, channels and laser tuning without connecting anything: the bench file's, or the twin's."""
+    import types
+
+    if bench_path is None:
+        from chil.cli.common import build_params
+        from chil.twin import make_twin
+
+        return make_twin(build_params(preset, rows, cols, params), seed=seed)
+    from chil.bench import load_bench
+
+    config = load_bench(bench_path)
+    return types.SimpleNamespace(
+        rows=config.rows,
+        cols=config.cols,
+        laser_tuning=config.laser_tuning(),
+        channel_wavelengths_nm=np.asarray(config.wavelengths_nm, dtype=float),
+    )
+
+
+def check_plan_file(path, chip) -> None:
+    """A plan file's channels within the chip's laser tuning ranges (exit 2 naming the file and the field), before
+    anything is tuned."""
+    from chil.control.bringup.plan.channel_plan import ChannelPlan
+
+    p = Path(path)
+    plan = ChannelPlan.from_json(p.read_text(), source=str(p))
+    if tuple(plan.shape) != (chip.rows, chip.cols):
+        raise ValueError(
+            f"{p}: the plan is for a {plan.shape[0]} x {plan.shape[1]} bank; this chip is {chip.rows} x {chip.cols}"
+        )
+    wl = np.asarray(plan.wavelengths_nm, dtype=float)
+    tuning = chip.laser_tuning
+    if tuning is None:
+        moved = np.flatnonzero(~np.isclose(wl, chip.channel_wavelengths_nm, atol=1e-6))
+        for j in moved[:1]:
+            raise ValueError(
+                f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm moves channel {j}, but this chip's lasers are fixed "
+                f"(at {chip.channel_wavelengths_nm[j]:.4f} nm)"
+            )
+        return
+    lo, hi = np.broadcast_to(tuning.min_nm, wl.shape), np.broadcast_to(tuning.max_nm, wl.shape)
+    for j in np.flatnonzero((wl < lo - 1e-9) | (wl > hi + 1e-9))[:1]:
+        raise ValueError(
+            f"{p}: wavelengths_nm[{j}] = {wl[j]:.4f} nm is outside laser {j}'s tuning range "
+            f"[{lo[j]:.4f}, {hi[j]:.4f}] nm"
+        )
+
+
+def worst_outcome(runs) -> str:
+    """The outcome that decides the exit code of several targets (FAULT, then NOT_REACHED / INFEASIBLE)."""
+    names = [res.outcome.name for res, _ in runs]
+    return next((n for n in ("FAULT", "NOT_REACHED", "INFEASIBLE") if n in names), "REACHED")
+
+
+class Unrecorded:
+    """No record asked for: an interrupt says that nothing was kept and how to keep it."""
+
+    def __enter__(self):
+        return None
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if isinstance(exc, KeyboardInterrupt):
+            exc.add_note("nothing was recorded (give --record DIR to keep an interrupted run and resume it)")
