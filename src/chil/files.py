@@ -8,6 +8,7 @@ the bench's run record.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 from pathlib import Path
@@ -23,6 +24,8 @@ __all__ = [
     "read_text_file",
     "parse_record",
 ]
+
+_log = logging.getLogger("chil.files")
 
 
 def _atomic_write(path, write, *, binary: bool) -> None:
@@ -42,6 +45,7 @@ def _atomic_write(path, write, *, binary: bool) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
+        _log.debug("wrote %s", path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
