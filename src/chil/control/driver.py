@@ -72,6 +72,7 @@ def drive(
     calibration: Counters | None = None,
     requested_bits: float = 9.0,
     ruled_out: frozenset = frozenset(),
+    hold=None,
 ) -> ProgramResult:
     """Run ``method`` on ``chip`` for ``problem`` (its target already checked, control shape) from ``p0_mA2``.
 
@@ -85,6 +86,8 @@ def drive(
     ``w0``: weights already measured at ``p0_mA2`` (e.g. a monitoring reading), used as the first
     iterate instead of a new reading. ``verify=False`` skips the verification reading (the final
     controls are still applied; the result reports the iterate they came from).
+    ``hold``: (rows, cols) rings kept at their ``p0_mA2`` whatever the method asks (a channel plan's rings left
+    unheated for the heater budget); None: none.
     """
     target = np.broadcast_to(np.asarray(problem.target, dtype=float), chip.control_shape)
     problem = dataclasses.replace(problem, target=target)
@@ -105,6 +108,8 @@ def drive(
         monitor_state=monitor.init(p0),
     )
     loop = _Loop(chip, method, problem, monitor, stop_rule, n_average, _ring_mask(ruled_out, target.shape[-2:]))
+    if hold is not None and np.any(hold):
+        loop.hold, loop.p0 = np.broadcast_to(np.asarray(hold, bool), p0.shape), p0
     timeout, final = None, None
     with safe_on_error(chip):
         try:
@@ -154,6 +159,8 @@ class _Loop:
         self.chip, self.method, self.problem, self.monitor = chip, method, problem, monitor
         self.stop_rule, self.n_average, self.excluded = stop_rule, n_average, excluded
         self.start = chip.counters.snapshot()
+        self.hold: np.ndarray | None = None  # rings kept at their start controls (drive's ``hold``)
+        self.p0: np.ndarray = np.zeros(0)
 
     def elapsed_s(self) -> float:
         """Lab time of the run so far (s)."""
@@ -170,9 +177,12 @@ class _Loop:
             ask = method.ask(self.problem, rs.method_state)
             act = rs.active[..., None, None]
             p = np.where(act, ask.p_mA2, rs.p_mA2)
+            if self.hold is not None:
+                p = np.where(self.hold, self.p0, p)
             if not ask.probe:  # the monitor's holds stay where they are; the other rings make room in the budget
                 held = np.where(act, self.monitor.controls(rs.monitor_state, p), rs.p_mA2)
-                p = chip.limits.clip(held, fixed=held != p)
+                fixed = held != p if self.hold is None else (held != p) | self.hold
+                p = chip.limits.clip(held, fixed=fixed)
             if pending_w0 is not None and not ask.probe:
                 w, p, pending_w0 = pending_w0, rs.p_mA2, None
             else:
