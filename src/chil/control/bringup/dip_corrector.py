@@ -5,7 +5,8 @@ Each round applies the controls, reads every row's spectrum, and looks for each 
 predicted to be: its last position plus its own heater's step and the measured share ``crosstalk`` of every
 other heater's (:func:`with_crosstalk`), times a common gain that is re-learned from the dips found (the
 heating of the whole die shifts every ring more than its own heater alone). The controls then move every ring
-a ``damping`` fraction of the way onto its laser. Rings that are not ``known`` stay at P = 0.
+a ``damping`` fraction of the way onto its laser. Rings that are not ``known`` stay at ``held_mA2`` (P = 0 unless
+given).
 """
 
 from __future__ import annotations
@@ -53,8 +54,8 @@ class DipCorrector:
     crosstalk : each ring's share of every other heater's heat (0: none); window_nm : how far from its
     prediction a ring's dip is looked for (one number or per ring); damping : fraction of the remaining
     detuning corrected per round; gain_range : bounds of the learned common gain; known : rings to correct
-    (the others stay at P = 0); tolerance_nm : stop once every known ring is this close to its laser (None:
-    every round).
+    (the others stay at ``held_mA2``, default P = 0); tolerance_nm : stop once every known ring is this close to
+    its laser (None: every round).
     """
 
     grid: np.ndarray
@@ -65,6 +66,7 @@ class DipCorrector:
     crosstalk: float | np.ndarray = 0.0
     known: np.ndarray | bool = True
     tolerance_nm: float | None = None
+    held_mA2: np.ndarray | float = 0.0
 
     def run(self, chip: Chip, p_mA2, lam0_nm, *, rounds: int) -> np.ndarray:
         """Up to ``rounds`` corrections from controls ``p_mA2`` (rows, cols) with the rings at ``lam0_nm``; the
@@ -92,5 +94,6 @@ class DipCorrector:
             if self.tolerance_nm is not None and np.max(np.abs(offset)) < self.tolerance_nm:
                 break
             step = self.damping * with_crosstalk(offset / (gain * slope), k)
-            p = chip.limits.clip(np.where(known, np.clip(p + step, 0.0, p_max), 0.0))  # the heater budget too
+            p = np.where(known, np.clip(p + step, 0.0, p_max), self.held_mA2)
+            p = chip.limits.clip(p, fixed=~known)  # the heater budget too; held rings stay where they are
         return p

@@ -216,9 +216,11 @@ def align_to_lasers(
     eta: float,
     patience: int,
     record_aligned: bool = True,
+    hold=None,
 ) -> InitResult:
     """Last step of every initialisation: the paper's ChiL with target W = 0 from ``p0_mA2``, then the
-    aligned spectra (Supplementary 5: the paper's rule, whatever method programs the chip later)."""
+    aligned spectra (Supplementary 5: the paper's rule, whatever method programs the chip later). ``hold``:
+    (rows, cols) rings kept at their ``p0_mA2`` (a plan's rings parked for the heater budget)."""
     problem = Problem(target=np.zeros(chip.control_shape), model=model, limits=chip.limits)
     align = drive(
         chip,
@@ -226,6 +228,7 @@ def align_to_lasers(
         problem,
         p0_mA2=p0_mA2,
         stop_rule=StopRule(max_iterations=max_iterations, patience=patience),
+        hold=hold,
     )
     if not np.array_equal(chip.controls(), align.p_mA2):
         chip.set_controls(align.p_mA2)
@@ -250,6 +253,7 @@ def initialise_tracked(
     window_nm: float = 0.3,
     max_iterations: int = 15,
     eta: float = 0.5,
+    cold=None,
 ) -> InitResult:
     """Initialisation for banks where crosstalk heating is large (big dies), through the chip interface.
 
@@ -258,11 +262,16 @@ def initialise_tracked(
     shift per unit P is learned from the tracked dips (the median over rings of observed shift /
     (gamma dP): self-heating plus the common-mode heating of all other heaters, which exceeds
     gamma by the crosstalk floor on large dies), and each ring's own dip is followed from its
-    predicted position instead of taking the dip nearest its laser.
+    predicted position instead of taking the dip nearest its laser. ``cold``: (grid, spectra) of every row at
+    zero current already taken, not measured again.
     """
     start = chip.counters.snapshot()
-    grid = _grid(chip)
-    lam0, cold = zero_current_resonances(chip, grid)
+    if cold is None:
+        grid = _grid(chip)
+        lam0, cold = zero_current_resonances(chip, grid)
+    else:
+        grid, cold = (np.asarray(a, dtype=float) for a in cold)
+        lam0 = np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
     gamma = model.gamma_nm_per_mA2
     p = chip.limits.clip(damping * (chip.channel_wavelengths_nm - lam0) / gamma)
     corrector = DipCorrector(
@@ -295,7 +304,8 @@ def initialise_planned(
        (within ``window_nm``, default two line widths); the shift per unit P is re-learned from the
        followed dips.
     4. ChiL with target W = 0, as every initialisation. Rings the plan found unreachable are left at
-       their limit; rings it could not identify stay at P = 0.
+       their limit; rings it could not identify stay at P = 0, rings it parked for the heater budget at their
+       parking controls.
     """
     if plan.shape != (chip.rows, chip.cols):
         raise ValueError(
@@ -318,7 +328,9 @@ def initialise_planned(
         else float(window_nm)
     )
     planned = np.asarray(plan.cold_nm, dtype=float)
-    known = np.isfinite(planned)
+    parked = plan.parked()
+    held = np.where(parked, np.nan_to_num(plan.parked_mA2 if plan.parked_mA2 is not None else 0.0), 0.0)
+    known = np.isfinite(planned) & ~parked
     lo = min(float(np.min(planned[known])) - 0.3 if np.any(known) else lasers[0], lasers[0] - 1.5)
     grid = np.arange(lo, lasers[-1] + 0.8, 0.002)
     chip.set_controls(np.zeros(chip.control_shape))
@@ -328,7 +340,7 @@ def initialise_planned(
     lam0 = planned + drift
     p_max = np.asarray(chip.limits.p_max_mA2, dtype=float)
     k = rmap.ring_crosstalk()
-    p = np.where(known, np.clip(with_crosstalk(np.nan_to_num((lasers - lam0) / slope), k), 0.0, p_max), 0.0)
+    p = np.where(known, np.clip(with_crosstalk(np.nan_to_num((lasers - lam0) / slope), k), 0.0, p_max), held)
     corrector = DipCorrector(
         grid=grid,
         slope_nm_per_mA2=slope,
@@ -337,9 +349,20 @@ def initialise_planned(
         gain_range=(0.5, 2.0),
         crosstalk=k,
         known=known,
+        held_mA2=held,
         tolerance_nm=tolerance_nm,
     )
     p = corrector.run(chip, chip.limits.clip(p), lam0, rounds=rounds)
     return align_to_lasers(
-        chip, model, p, lam0=lam0, grid=grid, cold=cold, start=start, max_iterations=max_iterations, eta=eta, patience=6
+        chip,
+        model,
+        p,
+        lam0=lam0,
+        grid=grid,
+        cold=cold,
+        start=start,
+        max_iterations=max_iterations,
+        eta=eta,
+        patience=6,
+        hold=parked,
     )

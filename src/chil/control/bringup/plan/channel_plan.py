@@ -25,6 +25,14 @@ PLAN_SCHEMA = "chil.channel-plan/1"
 TARGET_RANGE = (0.05, 0.90)
 
 
+def _parked(value) -> np.ndarray | None:
+    """A plan file's ``parked_mA2`` (controls >= 0, -1 where not parked) as the plan holds it (NaN where not)."""
+    if value is None:
+        return None
+    a = np.asarray(value, dtype=float)
+    return np.where(a >= 0, a, np.nan)
+
+
 @dataclass(frozen=True)
 class RingReach:
     """Feasibility of one ring under a plan: its resonance order, heating, margin and reachable weights."""
@@ -92,10 +100,15 @@ class ChannelPlan:
     tunable: bool
     options: dict = field(default_factory=dict)
     notes: tuple = ()
+    parked_mA2: np.ndarray | None = None  # rings ruled out for the heater budget: their held controls (NaN: not parked)
 
     @property
     def shape(self) -> tuple:
         return self.reachable.shape
+
+    def parked(self) -> np.ndarray:
+        """(rows, cols) bool: the rings the plan ruled out for the heater budget and holds at ``parked_mA2``."""
+        return np.zeros(self.shape, bool) if self.parked_mA2 is None else np.isfinite(self.parked_mA2)
 
     @property
     def feasible(self) -> bool:
@@ -136,7 +149,9 @@ class ChannelPlan:
 
         s = self.ring_map.ring_shift_nm_per_mA2()
         b = np.nan_to_num((self.wavelengths_nm[None, :] - self.cold_nm) / s, nan=0.0)
-        return np.clip(with_crosstalk(b, self.ring_map.ring_crosstalk()), 0.0, p_max_mA2)
+        held = self.parked()
+        p = np.clip(with_crosstalk(np.where(held, 0.0, b), self.ring_map.ring_crosstalk()), 0.0, p_max_mA2)
+        return p if self.parked_mA2 is None else np.where(held, np.nan_to_num(self.parked_mA2), p)
 
     # ------------------------------------------------------------------ report
     def report(self) -> str:
@@ -191,6 +206,7 @@ class ChannelPlan:
             "target_range": list(self.target_range),
             "tunable": self.tunable,
             "notes": list(self.notes),
+            "parked_mA2": None if self.parked_mA2 is None else np.where(self.parked(), self.parked_mA2, -1.0),
             "options": self.options,
             "ring_map": self.ring_map.as_dict(),
             "feasible": self.feasible,
@@ -236,11 +252,13 @@ class ChannelPlan:
                 tunable=bool(d.get("tunable", False)),
                 options=d.get("options", {}),
                 notes=tuple(d.get("notes", ())),
+                parked_mA2=_parked(d.get("parked_mA2")),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"{source}: malformed channel plan ({e})") from None
         rows, cols = plan.reachable.shape if plan.reachable.ndim == 2 else (0, 0)
-        if plan.wavelengths_nm.shape != (cols,) or plan.cold_nm.shape != (rows, cols) or rows == 0:
+        bad_unheated = plan.parked_mA2 is not None and plan.parked_mA2.shape != (rows, cols)
+        if plan.wavelengths_nm.shape != (cols,) or plan.cold_nm.shape != (rows, cols) or rows == 0 or bad_unheated:
             raise ValueError(
                 f"{source}: channel plan arrays disagree in shape (wavelengths "
                 f"{plan.wavelengths_nm.shape}, rings {plan.cold_nm.shape})"

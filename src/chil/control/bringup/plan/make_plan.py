@@ -30,6 +30,7 @@ import numpy as np
 
 from chil.chip import Chip, LimitError, check_wavelengths
 from chil.control.bringup.identify.identify import RingMap, identify
+from chil.control.bringup.plan.budget import fit_budget, reaches
 from chil.control.bringup.plan.channel_plan import PLAN_SCHEMA, TARGET_RANGE, ChannelPlan, PlanFeasibility, RingReach
 from chil.control.bringup.plan.search import (
     RingPhysics,
@@ -177,28 +178,30 @@ def make_plan(
             break
     assert lam is not None
     ev = evaluate(phys, lam, order, xt, (lo, hi), guard_nm=guard_linewidths * w, m0=margin_nm)
-    tol = 2e-3
-    reachable = (
-        phys.found
-        & (ev["usable"] >= 0)
-        & (ev["weight_min"] <= lo + tol)
-        & (ev["weight_max"] >= hi - tol)
-        & ~ev["collision"]
+    reachable = reaches(phys, ev, (lo, hi))
+    notes = []
+    fit = fit_budget(
+        phys,
+        lam,
+        order,
+        xt,
+        ev,
+        reachable,
+        (lo, hi),
+        guard_nm=guard_linewidths * w,
+        m0=margin_nm,
+        spacing_nm=spacing,
+        tuning=chip.laser_tuning if tune else None,
     )
-    reasons = _reasons(phys, lam, ev, reachable, (lo, hi), margin_nm)
+    lam, xt, ev, reachable, parked = fit.lam, fit.xt, fit.ev, fit.reachable, fit.parked_mA2
+    notes += list(fit.notes)
+    reasons = _reasons(phys, lam, ev, reachable, (lo, hi), margin_nm, parked=parked, budget_text=fit.why)
     if chip.laser_tuning is not None and tune:
         lam = check_wavelengths(lam, cols=chip.cols, tuning=chip.laser_tuning)
-    notes = []
     if not np.all(np.isfinite(rmap.ring_fsr_nm())):
         notes.append(
             "the FSR was not measured (no ring showed two resonance orders in the scan): only the "
             "identified orders are used and other orders are not checked against the channels"
-        )
-    power = float(np.sum(phys.heater_ohm * np.clip(ev["heat_lo"], 0, None) / phys.shift_per_mA2_nm) * 1e-3)
-    if power > phys.budget_mW:
-        notes.append(
-            f"all rings on their lasers need about {power:.0f} mW of heater power, above the budget of "
-            f"{phys.budget_mW:.0f} mW"
         )
     return ChannelPlan(
         wavelengths_nm=lam,
@@ -223,10 +226,11 @@ def make_plan(
             "delta_lo_nm": d_lo,
         },
         notes=tuple(notes),
+        parked_mA2=parked if np.any(np.isfinite(parked)) else None,
     )
 
 
-def _reasons(phys: RingPhysics, lam, ev, reachable, target_range, m0) -> tuple:
+def _reasons(phys: RingPhysics, lam, ev, reachable, target_range, m0, *, parked=None, budget_text="") -> tuple:
     lo, hi = target_range
     out = []
     for i in range(reachable.shape[0]):
@@ -236,7 +240,13 @@ def _reasons(phys: RingPhysics, lam, ev, reachable, target_range, m0) -> tuple:
                 row.append("")
                 continue
             heat, reach = float(ev["heat_lo"][i, j]), float(phys.reach_nm[i, j])
-            if not phys.found[i, j]:
+            if parked is not None and np.isfinite(parked[i, j]):
+                own = float(phys.heater_ohm[i, j] * max(heat, 0.0) / phys.shift_per_mA2_nm * 1e-3)
+                text = (
+                    f"ruled out for the heater budget and parked at P = {parked[i, j]:.1f} mA^2 between the channels "
+                    f"({budget_text}; on its laser it alone needs {own:.0f} mW)"
+                )
+            elif not phys.found[i, j]:
                 text = (
                     "not identified: no dip of its row moved with its heater (open heater, or no resonance in the scan)"
                 )
