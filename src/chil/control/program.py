@@ -103,7 +103,8 @@ def program(
         ``result.reached`` says whether it was met.
     plan : the :class:`chil.control.bringup.plan.make_plan.ChannelPlan` the chip was brought up with (already applied;
         see :func:`chil.prepare`); its report of the rings it ruled out becomes
-        ``result.plan`` and is named in the message.
+        ``result.plan`` and is named in the message; the rings it leaves unheated for the heater budget stay at
+        P = 0; a ring it could not identify keeps the health monitor's verdict (no dip moved: hardware).
     options : the method's own options (``chil.control.registry.METHODS[method].options``).
     """
     spec = get_method(method)
@@ -134,10 +135,18 @@ def program(
         verify=verify,
         calibration=cost,
         requested_bits=bits,
-        ruled_out=frozenset() if plan is None else frozenset(plan.unreachable_rings()),
+        ruled_out=frozenset() if plan is None else _ruled_out(plan),
+        hold=None if plan is None else plan.parked(),
     )
     res = dataclasses.replace(res, options={"method": method, **res.options})
     return res if plan is None else with_plan(res, plan)
+
+
+def _ruled_out(plan) -> frozenset:
+    """The rings the plan ruled out whose heater the identification saw move a dip: a ring it could not identify
+    (its heater moved no dip anywhere in the scan) is hardware evidence, and its flags stay faults."""
+    found = plan.ring_map.found
+    return frozenset(r for r in plan.unreachable_rings() if found[r])
 
 
 def _channels(model: OneRingModel, target) -> np.ndarray | None:
@@ -149,7 +158,8 @@ def _channels(model: OneRingModel, target) -> np.ndarray | None:
 
 
 def plan_report(plan) -> dict:
-    """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach."""
+    """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach, the
+    rings left unheated for the heater budget, and the plan's notes."""
     feas = plan.feasibility()
     return {
         "feasible": plan.feasible,
@@ -157,6 +167,8 @@ def plan_report(plan) -> dict:
         "tuned": bool(plan.tunable),
         "target_range": list(feas.target_range),
         "unreachable": [r.as_dict() for r in feas.unreachable],
+        "unheated": [[int(i), int(j)] for i, j in np.argwhere(plan.parked())],
+        "notes": list(plan.notes),
     }
 
 
