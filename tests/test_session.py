@@ -19,7 +19,7 @@ def test_prepare_then_program_reaches_9_bits_with_the_default_method(session):
     res = session.program(target)
     assert res.method == "chil-fast" and res.reached and res.bits >= 9.0
     assert res.calibration.spectra == session.calibration.spectra > 0  # the preparation's cost is reported
-    assert session.preparation == "fast" and session.plan is None
+    assert session.preparation == "check: fast" and session.plan is None  # the default checked: no bring-up needed
     assert set(session.cost) == {"model", "init", "model_counters", "init_counters"}
 
 

@@ -23,9 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from chil.chip import Chip, Counters
+from chil.control.bringup.findings import Finding, summary
 from chil.control.bringup.initialise import InitResult
 from chil.control.bringup.plan.channel_plan import ChannelPlan
-from chil.control.bringup.preparation import BRINGUPS, PREPARATIONS, prepare_steps
+from chil.control.bringup.preparation import BRINGUPS, DEFAULT_BRINGUP, PREPARATIONS, prepare_steps
 from chil.control.model.one_ring import OneRingModel
 from chil.control.program import program
 from chil.control.registry import DEFAULT_METHOD
@@ -44,9 +45,11 @@ class Session:
     chip : the chip (a twin or a lab bench) it was prepared on; model : the one-ring model;
     init : the initialisation (every ring on its laser); plan : the channel plan applied, or None;
     calibration : what the preparation cost (counters: readings, spectra, lab time); preparation : how it
-    was prepared ("fast", "paper", "bring-up auto", "bring-up fixed", "plan file", "loaded"); cost : per part of a
+    was prepared ("check: fast" / "check: bring-up auto" / "check: bring-up fixed" where the default decided,
+    "fast", "paper", "bring-up auto", "bring-up fixed", "plan file", "loaded", "failed"); cost : per part of a
     preparation without a plan, the CPU seconds of this process ("model", "init") and the chip's counters
-    ("model_counters", "init_counters").
+    ("model_counters", "init_counters"); findings : what the preparation checked, decided and found
+    (:class:`chil.control.bringup.findings.Finding`; the problems among them are named in every result's message).
     """
 
     chip: Chip
@@ -56,6 +59,7 @@ class Session:
     calibration: Counters
     preparation: str = "fast"
     cost: dict = field(default_factory=dict)
+    findings: tuple = ()
 
     def program(self, target, *, method: str = DEFAULT_METHOD, **options) -> ProgramResult:
         """Program ``target`` (…, rows, cols) from the initialisation with ``method``.
@@ -64,7 +68,9 @@ class Session:
         method's hyperparameters, ``callback``, ``n_average``, ``p0_mA2`` to start elsewhere, ...).
         """
         kwargs = {"p0_mA2": self.init.p_mA2, "calibration": self.calibration, "plan": self.plan, **options}
-        return program(self.chip, target, self.model, method=method, **kwargs)
+        res = program(self.chip, target, self.model, method=method, **kwargs)
+        told = summary(self.findings)
+        return dataclasses.replace(res, message=f"{res.message}; {told}") if told else res
 
     def track(self, target, *, duration_s: float, compute, **kwargs):
         """Keep ``target`` programmed for ``duration_s`` of lab time while ``compute(chip, seconds)`` uses the chip
@@ -91,6 +97,8 @@ class Session:
             f"{np.sqrt(np.max(self.init.p_mA2)):.2f} mA)",
             f"cost           {c.readings} readings, {c.spectra} spectra, {c.lab_time_s:.1f} s of lab time",
         ]
+        if self.findings:
+            lines.append("findings       " + "\n               ".join(f.text() for f in self.findings))
         if self.plan is not None:
             lines.append("channel plan   " + self.plan.report().replace("\n", "\n               "))
         return "\n".join(lines)
@@ -116,6 +124,7 @@ class Session:
             },
             "plan": None if self.plan is None else self.plan.as_dict(),
             "calibration": self.calibration.as_dict(),
+            "findings": [f.as_dict() for f in self.findings],
         }
 
     def save(self, path) -> None:
@@ -178,13 +187,16 @@ def _from_dict(d: dict, chip: Chip, *, source: str) -> Session:
         spectra_aligned=empty,
         counters=Counters(),
     )
-    return Session(chip=chip, model=model, init=init, plan=plan, calibration=counters, preparation="loaded")
+    findings = tuple(Finding.from_dict(f) for f in d.get("findings", ()))
+    return Session(
+        chip=chip, model=model, init=init, plan=plan, calibration=counters, preparation="loaded", findings=findings
+    )
 
 
 def prepare(
     chip: Chip,
     *,
-    bringup: str = "none",
+    bringup: str = DEFAULT_BRINGUP,
     plan: ChannelPlan | str | Path | None = None,
     model: OneRingModel | None = None,
     preparation: str = "fast",
@@ -192,9 +204,13 @@ def prepare(
 ) -> Session:
     """Get a cold ``chip`` ready to program, through its interface only: what ``chil program`` runs first.
 
-    bringup : "none" (initialise at the present channels, rings assigned to dips by the paper's procedure);
-        "auto" (identify every ring, choose a channel plan and tune the lasers to it); "fixed" (identify and
-        plan at the present lasers).
+    bringup : "check" (the default: decide from the cold spectra, the one-ring model and the initialisation
+        whether the chip needs ring identification and a channel plan, and bring it up where it does, with the
+        lasers tuned where they are tunable; :mod:`chil.control.bringup.cold_check`); "none" (initialise at the
+        present channels, rings assigned to dips by the paper's procedure: the paper's reproductions); "auto"
+        (always identify every ring, choose a channel plan and tune the lasers to it); "fixed" (identify and plan
+        at the present lasers). No measurement of the chip raises: what went wrong is in ``session.findings``
+        and in the message of every result.
     plan : a :class:`ChannelPlan` or the path of a plan file written by ``chil plan``, applied to the lasers;
         every ring is then initialised from its identified resonance.
     model : a one-ring model to use instead of characterising one ring.
@@ -214,4 +230,5 @@ def prepare(
         calibration=chip.counters.since(start),
         preparation=steps.how,
         cost=steps.cost,
+        findings=steps.findings,
     )

@@ -73,8 +73,11 @@ def test_program_with_plan_auto_brings_up_and_reports_the_plan():
     d = json.loads(r.output)
     assert d["reached"] and d["true_bits"] >= 9
     assert d["plan"]["feasible"] and d["plan"]["tuned"] and d["plan"]["unreachable"] == []
-    plain = json.loads(CliRunner().invoke(cli, ["program", *SPREAD, "--json"]).output)
+    plain = json.loads(CliRunner().invoke(cli, ["program", *SPREAD, "--plan", "none", "--json"]).output)
     assert plain["plan"] is None and plain["true_bits"] < 6  # the same chip without bring-up
+    assert plain["preparation"] == "fast" and any(f["level"] == "problem" for f in plain["findings"])
+    default = json.loads(CliRunner().invoke(cli, ["program", *SPREAD, "--json"]).output)
+    assert default["preparation"] == "check: bring-up auto" and default["true_bits"] >= 9  # the default decides
 
 
 def test_program_with_a_plan_file_applies_it(tmp_path):

@@ -22,6 +22,7 @@ from chil.cli.common import (
     handle_errors,
     load_target,
     method_option,
+    plan_option,
     preparation_args,
 )
 
@@ -47,17 +48,44 @@ def _load_model(path):
 @click.command("calibrate")
 @chip_options
 @bench_options
-@click.option("--ring", default=None, metavar="ROW,COL", help="ring to characterise (default: a last-column ring)")
+@click.option(
+    "--ring",
+    default=None,
+    metavar="ROW,COL",
+    help="ring to characterise, as given (default: the preparation's, cross-checked against the chip)",
+)
+@plan_option
 @click.option("--out", type=click.Path(dir_okay=False), default="model.json", show_default=True)
+@click.option(
+    "--session",
+    "session_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="also write the whole preparation (model, initialisation, plan, findings) here (chil.Session.save)",
+)
 @handle_errors
-def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, out):
-    """Build the one-ring model (Supplementary 4) and save it as JSON."""
-    from chil.control.model.build import build_model
+def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, plan, out, session_path):
+    """Build the one-ring model (Supplementary 4) and save it as JSON.
 
+    Without --ring the chip is prepared as `chil program` prepares it (--plan: by default the preparation
+    decides whether the rings need identifying and the channels a plan) and the model it trusts is saved.
+    """
+    from chil.control.model.build import build_model
+    from chil.session import prepare
+
+    if ring is not None and session_path is not None:
+        raise click.UsageError("--session saves a whole preparation; it cannot be combined with --ring")
     with open_chip(
         bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=seed, params=params
     ) as chip:
-        model = build_model(chip, ring=_ring(ring))
+        prep = None
+        if ring is not None:
+            model = build_model(chip, ring=_ring(ring))
+        else:
+            prep = prepare(chip, **preparation_args(plan))
+            model = prep.model
+            if session_path is not None:
+                prep.save(session_path)
         model.save(out)
     click.echo(
         f"model of ring {model.ring}: gamma = {model.gamma_nm_per_mA2:.5f} nm/mA^2, "
@@ -65,6 +93,10 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
         f"({chip.counters.measurements} measurements, {chip.counters.lab_time_s:.1f} s lab time)",
         err=dry_run,
     )
+    if prep is not None:
+        click.echo(f"preparation    {prep.preparation}", err=dry_run)
+        for f in prep.findings:
+            click.echo(f"{f.level:14s} {f.text()}", err=dry_run)
 
 
 @click.command("program")
@@ -100,16 +132,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, o
     default=None,
     help="write a run record (run.json + result.npz with the full history) to this folder",
 )
-@click.option(
-    "--plan",
-    "plan",
-    default="none",
-    show_default=True,
-    metavar="none|auto|fixed|FILE",
-    help="bring-up before programming: 'auto' identifies every ring and sets the lasers to a channel "
-    "plan, 'fixed' plans at the present lasers, FILE applies a plan written by `chil plan`; the "
-    "rings a plan rules out are reported in the result ('plan')",
-)
+@plan_option
 @click.option(
     "--check-wiring",
     is_flag=True,
@@ -153,7 +176,7 @@ def program_cmd(
         res = prep.program(t, method=method, **options)
         if hasattr(chip, "record_extra"):
             chip.record_extra["result"] = res.summary()
-    out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips)
+    out = program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips, session=prep)
     if record_dir is not None:
         from chil.records import record_program
 
@@ -182,6 +205,7 @@ def program_cmd(
     else:
         for k in ("method", "status", "reached", "bits", "true_bits", "iterations", "measurements", "lab_time_s"):
             click.echo(f"{k:14s} {out[k]}", err=dry_run)
+        click.echo(f"{'preparation':14s} {prep.preparation}", err=dry_run)
         click.echo(f"{'message':14s} {out['message']}", err=dry_run)
     code = exit_code_for(res)
     if code:
@@ -212,9 +236,10 @@ def _check_wiring(chip, bench_path) -> None:
     help="folder for the figure and the JSON record",
 )
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
+@plan_option
 @bench_options
 @handle_errors
-def demo_cmd(seed, out, params, bench_path, dry_run):
+def demo_cmd(seed, out, params, plan, bench_path, dry_run):
     """The main job: the default method, the paper's rule and the LUT on the paper's 4x4 bank, from a cold chip."""
     from chil.experiments.demo import run_demo
 
@@ -226,7 +251,7 @@ def demo_cmd(seed, out, params, bench_path, dry_run):
         seed=seed,
         params=params,
     ) as chip:
-        run_demo(chip, seed=seed, out=out, quiet=dry_run)
+        run_demo(chip, seed=seed, out=out, quiet=dry_run, preparation=preparation_args(plan))
 
 
 #: The commands this module adds to ``chil``.

@@ -37,6 +37,8 @@ REPORT_KEYS = (
     "flagged_rings",
     "infeasible_rings",
     "plan",
+    "preparation",
+    "findings",
     "common_mode",
     "scpi_round_trips",
     "p_mA2",
@@ -82,8 +84,9 @@ def _round_trips(chip):
     return None if stats is None else stats()["total"]["queries"]
 
 
-def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> dict:
-    """The JSON report of one programming run (``REPORT_KEYS``), the same on twin and bench."""
+def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None, session=None) -> dict:
+    """The JSON report of one programming run (``REPORT_KEYS``), the same on twin and bench; ``session``: the
+    :class:`chil.Session` it was prepared in (how, and what the preparation found)."""
     out = res.summary()
     trips = _round_trips(chip)
     out.update(
@@ -95,6 +98,8 @@ def program_report(chip, res, *, cpu_time_s: float, round_trips_before=None) -> 
         cols=chip.cols,
         p_mA2=res.p_mA2,
         scpi_round_trips=None if trips is None else trips - (round_trips_before or 0),
+        preparation=None if session is None else session.preparation,
+        findings=[] if session is None else [f.as_dict() for f in session.findings],
     )
     return {k: out.get(k) for k in REPORT_KEYS}
 

@@ -164,10 +164,25 @@ def echo_json(obj) -> None:
 
 
 def preparation_args(plan: str) -> dict:
-    """``chil.prepare``'s arguments for ``--plan none|auto|fixed|FILE``: a bring-up by name, or a plan file."""
+    """``chil.prepare``'s arguments for ``--plan check|none|auto|fixed|FILE``: a bring-up by name, or a plan file."""
     from chil.control.bringup.preparation import BRINGUPS
 
     return {"bringup": plan} if plan in BRINGUPS else {"plan": plan}
+
+
+#: ``--plan`` of the commands that prepare a chip: the bring-up (``chil.prepare``'s ``bringup``) or a plan file.
+plan_option = click.option(
+    "--plan",
+    "plan",
+    default="check",
+    show_default=True,
+    metavar="check|none|auto|fixed|FILE",
+    help="bring-up before programming: 'check' (the default) decides from the cold spectra and the "
+    "initialisation whether the rings need identifying and the channels a plan, and does it where they do "
+    "(lasers tuned where they are tunable); 'auto' always identifies every ring and sets the lasers to a "
+    "channel plan, 'fixed' plans at the present lasers, 'none' never (the paper's procedure), FILE applies a "
+    "plan written by `chil plan`; the rings a plan rules out are reported in the result ('plan')",
+)
 
 
 def load_target(spec: str, shape, rng: np.random.Generator) -> np.ndarray:

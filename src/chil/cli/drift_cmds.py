@@ -8,7 +8,7 @@ import click
 import numpy as np
 
 from chil.cli.chips import open_chip
-from chil.cli.common import bench_options, chip_options, handle_errors, method_option
+from chil.cli.common import bench_options, chip_options, handle_errors, method_option, plan_option, preparation_args
 
 
 @click.command("fig3", short_help="Fig. 3: precision vs temperature offset, recovery, +-5 degC sweep.")
@@ -95,6 +95,7 @@ def figs3_cmd(out, seed, delta_T, target):
     "--seeds", type=click.IntRange(1, 100), default=1, show_default=True, help="twin only: chips (seed, seed+1, ...)"
 )
 @click.option("--out", type=click.Path(file_okay=False), default="chil-track", show_default=True)
+@plan_option
 @handle_errors
 def track_cmd(
     preset,
@@ -113,6 +114,7 @@ def track_cmd(
     method,
     seeds,
     out,
+    plan,
 ):
     """Keep a programmed bank on target while its temperature drifts; plot precision (and, on the twin,
     the true precision and temperature) against lab time."""
@@ -137,7 +139,9 @@ def track_cmd(
         with open_chip(
             bench_path=bench_path, dry_run=dry_run, preset=preset, rows=rows, cols=cols, seed=s, params=params
         ) as chip:
-            run = run_tracking(chip, profile=prof, duration_s=duration_s, config=cfg, seed=s)
+            run = run_tracking(
+                chip, profile=prof, duration_s=duration_s, config=cfg, seed=s, preparation=preparation_args(plan)
+            )
         runs.append(run)
         m = run["summary"]
         truth = (

@@ -17,16 +17,24 @@ from chil.session import prepare
 DEMO_METHODS = ((DEFAULT_METHOD, f"{DEFAULT_METHOD} (default)"), ("chil", "chil (paper's rule)"), ("lut", "LUT (k=50)"))
 
 
-def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool = False) -> dict:
-    """Run the demo on ``chip`` (any :class:`chil.chip.Chip`); write demo.png and demo.json to ``out``."""
+def run_demo(
+    chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool = False, preparation: dict | None = None
+) -> dict:
+    """Run the demo on ``chip`` (any :class:`chil.chip.Chip`); write demo.png and demo.json to ``out``.
+
+    ``preparation``: :func:`chil.prepare`'s arguments (default: its defaults, which decide whether the chip needs a
+    bring-up)."""
     from rich.console import Console
     from rich.table import Table
 
     console = Console(stderr=quiet)
     twin = hasattr(chip, "true_weights")
-    with console.status("characterising one ring and initialising the cold chip ..."):
-        prep = prepare(chip)
+    with console.status("preparing the cold chip (one-ring model, bring-up where it needs one, initialisation) ..."):
+        prep = prepare(chip, **(preparation or {}))
     m = prep.model
+    console.print(f"preparation: {prep.preparation}")
+    for f in prep.findings:
+        console.print(f"  {f.level}: {f.text()}", markup=False)
     truth = f" (twin: {chip.bank.gamma_nm_per_mA2[m.ring]:.4f})" if twin else ""
     console.print(
         f"one-ring model from ring {m.ring}: gamma = {m.gamma_nm_per_mA2:.4f} nm/mA^2{truth}, |dW/dP| in "
@@ -73,7 +81,15 @@ def run_demo(chip, *, seed: int = 0, out: Path = Path("chil-demo"), quiet: bool 
     fig_path = out / "demo.png"
     _figure(target, results, fig_path)
     atomic_write_json(
-        out / "demo.json", {"seed": seed, "chip": "twin" if twin else "bench", "records": rows, "model": m.to_json()}
+        out / "demo.json",
+        {
+            "seed": seed,
+            "chip": "twin" if twin else "bench",
+            "preparation": prep.preparation,
+            "findings": [f.as_dict() for f in prep.findings],
+            "records": rows,
+            "model": m.to_json(),
+        },
     )
     console.print(f"figure: {fig_path}   record: {out / 'demo.json'}")
     return {"records": rows}

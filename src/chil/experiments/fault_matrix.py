@@ -178,7 +178,7 @@ def run_fault_matrix(out, *, config: FaultMatrixConfig | None = None, resume: bo
         run = RunRecord.create(out, command=COMMAND, config=asdict(cfg), seed=cfg.seed)
     ckpt = Checkpoint(out / "blocks")
     params = paper_4x4(**dict(parse_param(p) for p in cfg.params))
-    prep = prepare(make_twin(params, seed=cfg.seed), preparation="paper")
+    prep = prepare(make_twin(params, seed=cfg.seed), bringup="none", preparation="paper")
     targets = random_targets(np.random.default_rng([cfg.seed, 1]), (cfg.n_targets, 4, 4))
     rows = []
     for stream, name in enumerate(SCENARIOS):

@@ -24,16 +24,18 @@ def _busy(chip, seconds):
     chip.wait(seconds)
 
 
-def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int = 0, profile=None) -> dict:
+def run_tracking(
+    chip, *, duration_s: float, config: TrackingConfig, seed: int = 0, profile=None, preparation: dict | None = None
+) -> dict:
     """Prepare ``chip``, program a random target, then track it for ``duration_s`` of lab time.
 
     ``profile`` (twin only): the temperature profile of lab time after programming (held at its
-    t = 0 value before).
+    t = 0 value before). ``preparation``: :func:`chil.prepare`'s arguments (default: its defaults).
     """
     twin = hasattr(chip, "true_weights")
     if profile is not None and not twin:
         raise ValueError("a temperature profile can only be imposed on the twin; on a bench the drift is real")
-    prep = prepare(chip)
+    prep = prepare(chip, **(preparation or {}))
     target = random_targets(np.random.default_rng([seed, 11]), (chip.rows, chip.cols))
     prog = prep.program(target, method=config.method)
     temps = []
@@ -51,6 +53,7 @@ def run_tracking(chip, *, duration_s: float, config: TrackingConfig, seed: int =
     out.update(
         {
             "seed": seed,
+            "preparation": prep.preparation,
             "rows": chip.rows,
             "cols": chip.cols,
             "method": config.method,

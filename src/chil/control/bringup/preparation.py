@@ -1,5 +1,18 @@
-"""The steps of :func:`chil.prepare`: the one-ring model, the bring-up when a plan is asked for, and the
+"""The steps of :func:`chil.prepare`: the one-ring model, the bring-up where the chip needs it, and the
 initialisation, in as few spectra as the chip needs.
+
+The bring-up (:data:`BRINGUPS`): ``"check"`` (the default of :func:`chil.prepare` and of ``--plan`` on the command
+line) decides from what the preparation measures anyway whether the chip needs ring identification and a channel
+plan (:mod:`chil.control.bringup.cold_check`: the cold spectra and the one-ring model before anything is heated,
+the initialisation after it) and brings it up where it does -- with the lasers tuned to the plan where they are
+tunable, at their present channels otherwise (the plan then names the rings they cannot reach); ``"none"``
+never does (the paper's procedure, which its reproductions use), ``"auto"`` / ``"fixed"`` always do.
+
+Nothing a chip does escapes as an exception: a model that cannot be made, a ring that cannot be reached, an
+identification or a plan that fails become :class:`chil.control.bringup.findings.Finding` s of the steps
+(``Steps.findings``), and the preparation goes on with what is left (another model, the preparation without a
+plan, or -- when nothing could be measured -- the paper's design values at zero current). Instrument errors of a
+bench (an open heater its source reports, a timeout) are hardware and propagate.
 
 Two preparations, both through the chip interface only:
 
@@ -22,23 +35,33 @@ precision reached is the same.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
-from chil.chip import Chip
+import numpy as np
+
+from chil import progress
+from chil.chip import Chip, Counters
+from chil.control.bringup.cold_check import check_alignment, check_cold
+from chil.control.bringup.dip_corrector import row_spectra
+from chil.control.bringup.findings import PROBLEM, Finding, as_reasons
 from chil.control.bringup.initialise import InitResult, _grid, initialise, initialise_tracked, zero_current_resonances
 from chil.control.bringup.plan.channel_plan import ChannelPlan
 from chil.control.model.build import build_model
 from chil.control.model.one_ring import OneRingModel
 
-__all__ = ["PREPARATIONS", "BRINGUPS", "Steps", "prepare_steps", "uses_tracked_initialisation"]
+__all__ = ["PREPARATIONS", "BRINGUPS", "DEFAULT_BRINGUP", "Steps", "prepare_steps", "uses_tracked_initialisation"]
 
 #: The preparations without a plan.
 PREPARATIONS = ("fast", "paper")
 
-#: The bring-ups :func:`prepare_steps` knows: none, identification and a plan at the present lasers, or with
-#: the lasers tuned to the plan.
-BRINGUPS = ("none", "fixed", "auto")
+#: The bring-ups :func:`prepare_steps` knows: decide from the chip (the default), none, identification and a plan
+#: at the present lasers, or with the lasers tuned to the plan.
+BRINGUPS = ("check", "none", "fixed", "auto")
+
+#: What :func:`chil.prepare` and ``--plan`` do unless told otherwise.
+DEFAULT_BRINGUP = "check"
 
 #: Banks with more rings than this use the tracked initialisation in the fast preparation: below it the
 #: initialisation with the reading check is as fast and holds up better under fabrication spread (the
@@ -54,69 +77,283 @@ def uses_tracked_initialisation(chip: Chip) -> bool:
 @dataclass(frozen=True)
 class Steps:
     """What the preparation's steps produced: the model, the initialisation, the plan (or None), how it was
-    prepared, and per part the CPU seconds of this process and the chip's counters (``cost``: "model",
-    "init", "model_counters", "init_counters"; only for a preparation without a plan)."""
+    prepared, per part the CPU seconds of this process and the chip's counters (``cost``: "model", "init",
+    "model_counters", "init_counters"; only for a preparation without a plan), and the findings (what was
+    checked, decided and went wrong, :class:`chil.control.bringup.findings.Finding`)."""
 
     model: OneRingModel
     init: InitResult
     plan: ChannelPlan | None
     how: str
     cost: dict = field(default_factory=dict)
+    findings: tuple = ()
+
+
+def measurement_error(e: BaseException) -> bool:
+    """Whether ``e`` is something a chip's measurement led to (a ring that cannot be characterised, a plan that
+    does not exist, a write a limit refused), which the preparation turns into a finding -- not an instrument's
+    error (a bench's, PyVISA's, pymeasure's), which is hardware and propagates."""
+    if not isinstance(e, (RuntimeError, ValueError)):
+        return False
+    return not any(
+        c.__module__.startswith(("chil.bench", "pyvisa", "pymeasure")) for c in type(e).__mro__ if c is not type(e)
+    ) and not type(e).__module__.startswith(("chil.bench", "pyvisa", "pymeasure"))
 
 
 def prepare_steps(
-    chip: Chip, *, bringup="none", plan=None, model=None, preparation="fast", spectral_rounds: int = 4
+    chip: Chip, *, bringup=DEFAULT_BRINGUP, plan=None, model=None, preparation="fast", spectral_rounds: int = 4
 ) -> Steps:
     """The steps of :func:`chil.prepare` (see it for the arguments)."""
     if preparation not in PREPARATIONS:
         raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
     if bringup not in BRINGUPS:
         raise ValueError(f"unknown bring-up {bringup!r}; allowed: {', '.join(BRINGUPS)}")
-    if plan is not None and bringup != "none":
+    if plan is not None and bringup not in ("check", "none"):
         raise ValueError(f"give a channel plan or a bring-up ({bringup!r}) that makes one, not both")
-    if bringup != "none":
-        from chil.control.bringup.bring_up import bring_up
+    if plan is not None:
+        return _with_plan_file(chip, plan, model=model, spectral_rounds=spectral_rounds)
+    if bringup in ("fixed", "auto"):
+        return _bring_up(chip, model=model, prior=None, tune=bringup == "auto", findings=[], how=f"bring-up {bringup}")
+    if bringup == "none":
+        try:
+            return _unchecked(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+        except (RuntimeError, ValueError) as e:
+            if not measurement_error(e):
+                raise
+            failed = _failed("preparation without a plan", e, advice="use --plan check or auto (bringup='auto')")
+        return _last_resort(chip, model, [failed])
+    return _checked(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
 
-        up = bring_up(chip, model=model, tune=bringup == "auto")
-        return Steps(model=up.model, init=up.init, plan=up.plan, how=f"bring-up {bringup}")
-    if plan is None:
-        return _without_plan(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
-    if not isinstance(plan, ChannelPlan):
-        plan = ChannelPlan.load(plan)
+
+def _failed(step: str, e: BaseException, *, advice: str = "") -> Finding:
+    return Finding(step, f"failed: {e}", advice=advice, level=PROBLEM)
+
+
+def _with_plan_file(chip: Chip, plan, *, model, spectral_rounds: int) -> Steps:
+    """The plan (a :class:`ChannelPlan` or its file) applied, the model cross-checked, the planned initialisation."""
     from chil.control.bringup.bring_up import model_for_plan
     from chil.control.bringup.plan.make_plan import apply_plan
 
+    if not isinstance(plan, ChannelPlan):
+        plan = ChannelPlan.load(plan)
     apply_plan(chip, plan)
     model = model_for_plan(chip, plan)[0] if model is None else model
     init = initialise(chip, model, spectral_rounds=spectral_rounds, plan=plan)
     return Steps(model=model, init=init, plan=plan, how="plan file")
 
 
-def _without_plan(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
-    """The one-ring model (unless given) and the initialisation at the present channels."""
-    c0 = chip.counters.snapshot()
-    t0 = time.process_time()
+def _try_model(chip: Chip, grid, cold, findings: list) -> OneRingModel | None:
+    """The one-ring model from the cold spectra already taken, or None (with a finding) when its ring cannot be
+    characterised."""
+    try:
+        return build_model(chip, spectra=cold, grid=grid)
+    except (RuntimeError, ValueError) as e:
+        if not measurement_error(e):
+            raise
+        findings.append(_failed("model", e, advice="the rings are identified and the model made on one they confirm"))
+        return None
+
+
+def _cold_and_model(chip: Chip, model, findings: list):
+    """One cold sweep of every row, the one-ring model from it (unless given) and :func:`check_cold`; returns
+    (grid, cold spectra, model or None, the check, (CPU s, counters) at the start and after the model)."""
+    t0, c0 = time.process_time(), chip.counters.snapshot()
+    grid = _grid(chip)
+    chip.set_controls(np.zeros(chip.control_shape))
+    cold = row_spectra(chip, grid)
+    measured = model if model is not None else _try_model(chip, grid, cold, findings)
+    since = (t0, c0, time.process_time(), chip.counters.snapshot())
+    return grid, cold, measured, check_cold(chip, grid, cold, measured), since
+
+
+def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
+    """Decide from the cold spectra and the initialisation whether ``chip`` needs a bring-up, and do it where it does
+    (see the module docstring)."""
+    findings: list = []
+    with progress.task("preparation", total=3) as t:
+        grid, cold, measured, check, since = _cold_and_model(chip, model, findings)
+        findings += check.unfixable
+        reasons = list(check.findings)
+        t.advance(note="cold spectra and one-ring model: " + ("bring-up needed" if check.needs_bringup else "checked"))
+        if not check.needs_bringup and measured is not None:
+            try:
+                steps = _without_plan(
+                    chip,
+                    model=measured,
+                    preparation=preparation,
+                    spectral_rounds=spectral_rounds,
+                    cold=(grid, cold),
+                    since=since,
+                )
+            except (RuntimeError, ValueError) as e:
+                if not measurement_error(e):
+                    raise
+                reasons.append(_failed("initialisation", e))
+                steps = None
+            t.advance(note="initialisation")
+            if steps is not None:
+                problems = _alignment_problems(chip, steps.init, check.depth, grid, cold, findings)
+                if not problems:
+                    return dataclasses.replace(steps, how=f"check: {preparation}", findings=tuple(reasons + findings))
+                reasons += problems
+        tune = chip.laser_tuning is not None
+        findings = list(as_reasons(reasons, "bring-up")) + findings
+        findings.append(
+            Finding(
+                "bring-up",
+                "rings identified and channels planned "
+                + ("with the lasers tuned to the plan" if tune else "at the present lasers (they are not tunable)"),
+            )
+        )
+        t.advance(note="bring-up")
+    return _bring_up(
+        chip,
+        model=model,
+        prior=measured,
+        tune=tune,
+        findings=findings,
+        how=f"check: bring-up {'auto' if tune else 'fixed'}",
+        fallback=(measured, preparation, spectral_rounds),
+        cold=(grid, cold),
+    )
+
+
+def _unchecked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
+    """``bringup="none"``: the preparation without a plan whatever the chip; the fast preparation also says what the
+    checks of :func:`_checked` see (nothing more is measured), as problems, for the user to decide."""
+    findings: list = []
+    if preparation != "fast":
+        return _without_plan(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+    grid, cold, measured, check, since = _cold_and_model(chip, model, findings)
+    if measured is None:
+        return _last_resort(chip, None, findings + list(check.unfixable))
+    steps = _without_plan(
+        chip, model=measured, preparation=preparation, spectral_rounds=spectral_rounds, cold=(grid, cold), since=since
+    )
+    told = [f for f in check.findings if f.problem] + list(check_alignment(steps.init, check.depth))
+    told = [dataclasses.replace(f, advice="use --plan check or auto (bringup='check' or 'auto')") for f in told]
+    return dataclasses.replace(steps, findings=tuple(findings) + tuple(check.unfixable) + tuple(told))
+
+
+def _alignment_problems(chip: Chip, init: InitResult, depth: float, grid, cold, findings: list) -> list:
+    """The initialisation's problems that call for a bring-up (:func:`check_alignment`); rings whose heater moves no
+    dip of their row at all are hardware (a finding of their own, and no bring-up for them)."""
+    from chil.control.bringup.heater_check import heaters_move_dips
+
+    problems = list(check_alignment(init, depth))
+    suspects = sorted({r for f in problems for r in f.rings})
+    if not suspects:
+        return []
+    moved = heaters_move_dips(chip, suspects, grid=grid, cold=cold)
+    dead = tuple(r for r, ok in moved.items() if not ok)
+    if dead:
+        findings.append(
+            Finding(
+                "initialisation",
+                "its heater moved no dip of its row anywhere in the scan (open or stuck heater): a hardware fault",
+                rings=dead,
+                advice="check the heater's wiring and its source",
+                level=PROBLEM,
+            )
+        )
+    left = [dataclasses.replace(f, rings=tuple(r for r in f.rings if r not in dead)) for f in problems]
+    left = [f for f in left if f.rings]
+    if not left and dead:
+        chip.set_controls(np.broadcast_to(init.p_mA2, chip.control_shape))  # back where the initialisation left it
+    return left
+
+
+def _bring_up(chip: Chip, *, model, prior, tune: bool, findings: list, how: str, fallback=None, cold=None) -> Steps:
+    """The bring-up (:func:`chil.control.bringup.bring_up.bring_up`); where it fails, the preparation without a
+    plan, and where that fails too, :func:`_last_resort`."""
+    from chil.control.bringup.bring_up import bring_up
+
+    try:
+        up = bring_up(chip, model=model, prior=prior, tune=tune, cold=cold)
+        return Steps(model=up.model, init=up.init, plan=up.plan, how=how, findings=tuple(findings) + tuple(up.findings))
+    except (RuntimeError, ValueError) as e:
+        if not measurement_error(e):
+            raise
+        findings.append(_failed("bring-up", e, advice="the chip is prepared without a plan"))
+    measured, preparation, rounds = fallback if fallback is not None else (model, "fast", 4)
+    try:
+        steps = _without_plan(
+            chip, model=model if model is not None else measured, preparation=preparation, spectral_rounds=rounds
+        )
+        return dataclasses.replace(steps, how=how + " failed: " + steps.how, findings=tuple(findings))
+    except (RuntimeError, ValueError) as e:
+        if not measurement_error(e):
+            raise
+        findings.append(_failed("preparation without a plan", e))
+    return _last_resort(chip, model if model is not None else measured, findings)
+
+
+def _last_resort(chip: Chip, model, findings: list) -> Steps:
+    """Nothing could be measured well enough: the given model (else the paper's design values) and every heater at
+    0, so that programming runs and its result names what went wrong."""
+    if model is None:
+        model = OneRingModel.paper()
+        findings.append(
+            Finding("model", "no ring could be characterised: the paper's design values are used", level=PROBLEM)
+        )
+    chip.set_controls(np.zeros(chip.control_shape))
+    empty = np.empty((0, 0))
+    init = InitResult(
+        p_mA2=np.zeros((chip.rows, chip.cols)),
+        lambda0_nm=np.full((chip.rows, chip.cols), np.nan),
+        chil=None,
+        wavelength_nm=np.empty(0),
+        spectra_cold=empty,
+        spectra_aligned=empty,
+        counters=Counters(),
+    )
+    findings.append(
+        Finding(
+            "initialisation",
+            "not initialised: every heater at 0",
+            advice="use --plan auto (bringup='auto'); check the light and the heaters",
+            level=PROBLEM,
+        )
+    )
+    return Steps(model=model, init=init, plan=None, how="failed", findings=tuple(findings))
+
+
+def _without_plan(chip: Chip, *, model, preparation: str, spectral_rounds: int, cold=None, since=None) -> Steps:
+    """The one-ring model (unless given) and the initialisation at the present channels.
+
+    cold : (grid, spectra) of every row at zero current already taken (the fast and the tracked initialisation
+    use them); since : (CPU seconds, counters) when the preparation began, if the model and the cold spectra were
+    measured before this call (their cost is then counted from there).
+    """
+    c0, t0 = (chip.counters.snapshot(), time.process_time()) if since is None else (since[1], since[0])
     if preparation == "paper":
         model = build_model(chip) if model is None else model
         t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise(chip, model, spectral_rounds=spectral_rounds)
     elif uses_tracked_initialisation(chip):
-        model = build_model(chip) if model is None else model
+        model = (
+            build_model(chip, spectra=None if cold is None else cold[1], grid=None if cold is None else cold[0])
+            if model is None
+            else model
+        )
         t1, c1 = time.process_time(), chip.counters.snapshot()
-        init = initialise_tracked(chip, model, rounds=spectral_rounds)
+        init = initialise_tracked(chip, model, rounds=spectral_rounds, cold=cold)
     else:
-        grid = _grid(chip)
-        _, cold = zero_current_resonances(chip, grid)
-        model = build_model(chip, spectra=cold, grid=grid) if model is None else model
+        grid, spectra = (_grid(chip), None) if cold is None else cold
+        if spectra is None:
+            _, spectra = zero_current_resonances(chip, grid)
+        model = build_model(chip, spectra=spectra, grid=grid) if model is None else model
         t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise(
             chip,
             model,
             spectral_rounds=spectral_rounds,
-            cold=(grid, cold),
+            cold=(grid, spectra),
             record_aligned=False,
             check_by_reading=True,
         )
+    if since is not None and len(since) > 2:  # the model was measured before this call
+        t1, c1 = since[2], since[3]
     cost = {
         "model": t1 - t0,
         "init": time.process_time() - t1,

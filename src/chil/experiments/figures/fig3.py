@@ -204,7 +204,7 @@ def recovery(
     while len(out["seeds"]) < n_seeds and s < first_seed + 3 * n_seeds:
         s += 1
         try:
-            prep = prepare(make_twin(params, seed=int(s)), preparation="paper")
+            prep = prepare(make_twin(params, seed=int(s)), bringup="none", preparation="paper")
         except RuntimeError as e:
             out["skipped_seeds"][int(s)] = str(e)
             continue
@@ -266,8 +266,8 @@ def recovery(
 def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
     """Every Fig. 3 experiment; returns the JSON-ready record (figures drawn by the caller)."""
     rng = np.random.default_rng([cfg.seed, 33])
-    prep = prepare(make_twin(paper_4x4(), seed=cfg.seed), preparation="paper")
-    prep_lut = prepare(make_twin(LUT_2X1(), seed=cfg.seed), preparation="paper")
+    prep = prepare(make_twin(paper_4x4(), seed=cfg.seed), bringup="none", preparation="paper")
+    prep_lut = prepare(make_twin(LUT_2X1(), seed=cfg.seed), bringup="none", preparation="paper")
     lut = build_lut(prep_lut.chip, prep_lut.model, k=50)
     t44 = np.tile(random_targets(rng, (cfg.n_targets, 4, 4)), (cfg.repeats, 1, 1))
     t21 = np.tile(random_targets(rng, (cfg.n_targets, 2, 1)), (cfg.repeats, 1, 1))
@@ -287,7 +287,7 @@ def run_fig3(cfg: Fig3Config, *, log=print) -> dict:
         log(f"offset {dT:+.1f} degC: " + ", ".join(f"{r['method']} {r['bits']:.2f} bit" for r in records[-3:]))
     for name, n in cfg.wide_presets:
         p = preset(name)
-        wp = prep if name == "paper-4x4" else prepare(make_twin(p, seed=cfg.seed), preparation="paper")
+        wp = prep if name == "paper-4x4" else prepare(make_twin(p, seed=cfg.seed), bringup="none", preparation="paper")
         targets = random_targets(rng, (n, p.rows, p.cols))
         for k, dT in enumerate(cfg.wide_offsets_C):
             for method in CHIL_METHODS:

@@ -306,7 +306,7 @@ def run_fig4(
 
     params = paper_4x4() if params is None else params
     sizes = (QUICK_SIZES if quick else FULL_SIZES) if sizes is None else sizes
-    prep = prepare(make_twin(params, seed=seed), preparation="paper")
+    prep = prepare(make_twin(params, seed=seed), bringup="none", preparation="paper")
     t_range = measure_range(
         trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2, n_average=n_average, method=method
     )

@@ -75,7 +75,7 @@ def run_fig4_limits(
     for name, (options, overrides) in variants.items():
         key = tuple(sorted(overrides.items()))
         if key not in preps:
-            prep = prepare(make_twin(paper_4x4(**overrides), seed=seed), preparation="paper")
+            prep = prepare(make_twin(paper_4x4(**overrides), seed=seed), bringup="none", preparation="paper")
             t_range = measure_range(
                 trial_chip(prep, 1, seed=seed + 1),
                 prep.model,

@@ -232,7 +232,7 @@ def run_fig5(
     head = NetworkHead.from_net(net)
 
     params = paper_4x4() if params is None else params
-    prep = prepare(make_twin(params, seed=seed), preparation="paper")
+    prep = prepare(make_twin(params, seed=seed), bringup="none", preparation="paper")
     t_range = measure_range(
         trial_chip(prep, 1, seed=seed + 1), prep.model, p0_mA2=prep.init.p_mA2, n_average=program_average, method=method
     )

@@ -56,7 +56,7 @@ def run_figs3(
 ) -> dict:
     """Program one ring to ``target`` at ``delta_T_C``; start at ``start_fraction`` x its 22 degC W = 0 current."""
     params = ONE_RING() if params is None else params
-    prep = prepare(make_twin(params, seed=seed), preparation="paper")
+    prep = prepare(make_twin(params, seed=seed), bringup="none", preparation="paper")
     chip = trial_chip(prep, 1, seed=seed, ambient=ConstantTemperature(float(delta_T_C)))
     p0 = start_fraction * np.asarray(prep.init.p_mA2)[None]
     res = program(chip, np.full((1, 1, 1), target), prep.model, method="chil", p0_mA2=p0, max_iterations=max_iterations)

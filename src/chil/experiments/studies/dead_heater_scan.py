@@ -21,7 +21,7 @@ from chil.twin import faults, make_twin, paper_4x4
 
 def run(*, seed: int, targets: int, method: str) -> list:
     """The study's rows (one dict each) for these options; the harness writes them to its record."""
-    prep = prepare(make_twin(paper_4x4(), seed=seed), preparation="paper")
+    prep = prepare(make_twin(paper_4x4(), seed=seed), bringup="none", preparation="paper")
     t = random_targets(np.random.default_rng([seed, 1]), (targets, 4, 4))
     out = []
     for ring in np.ndindex(4, 4):

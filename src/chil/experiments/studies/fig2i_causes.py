@@ -42,7 +42,7 @@ def run(*, seed: int, targets: int, iterations: int, variants: tuple) -> list:
     t = random_targets(np.random.default_rng([seed, 50]), (targets, 4, 4))
     out = []
     for name in variants:
-        prep = prepare(make_twin(paper_4x4(**VARIANTS[name]), seed=seed), preparation="paper")
+        prep = prepare(make_twin(paper_4x4(**VARIANTS[name]), seed=seed), bringup="none", preparation="paper")
         for method, opts in RUNS:
             res, chip = run_trials(
                 prep, t, method=method, seed=seed + 1, max_iterations=iterations, patience=iterations, **opts

@@ -13,7 +13,7 @@ from chil.twin import make_twin, paper_4x4
 
 def run(*, seed: int, targets: int, draws: tuple, methods: tuple) -> list:
     """The study's rows (one dict each) for these options; the harness writes them to its record."""
-    prep = prepare(make_twin(paper_4x4(), seed=seed), preparation="paper")
+    prep = prepare(make_twin(paper_4x4(), seed=seed), bringup="none", preparation="paper")
     out = []
     for method in methods:
         for draw in draws:
