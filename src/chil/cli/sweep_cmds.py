@@ -28,11 +28,12 @@ def _fixed(pairs) -> dict:
 @click.option(
     "--plan",
     "plan",
-    type=click.Choice(["none", "fixed", "auto"]),
+    type=click.Choice(["none", "fixed", "auto", "check"]),
     default="none",
     show_default=True,
     help="bring-up: none (dips assigned by order, lasers as they are), fixed (rings identified, plan "
-    "evaluated at the present lasers), auto (rings identified, lasers tuned to the channel plan)",
+    "evaluated at the present lasers), auto (rings identified, lasers tuned to the channel plan), check "
+    "(what chil program does by default: decided per chip)",
 )
 @click.option(
     "--set",

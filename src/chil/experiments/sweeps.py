@@ -48,8 +48,9 @@ SWEEPABLE = {
     "total_power_budget_mW": "total heater power budget (mW)",
 }
 
-#: How a chip is brought up before programming (see the module docstring).
-PLANS = ("none", "fixed", "auto")
+#: How a chip is brought up before programming (see the module docstring; "check": the default of
+#: :func:`chil.prepare`, which decides per chip, :mod:`chil.control.bringup.cold_check`).
+PLANS = ("none", "fixed", "auto", "check")
 
 
 def sweep_tasks(
