@@ -63,7 +63,7 @@ def build_crosstalk_lut(
         raise ValueError("calibrate on an unbatched chip (batch_shape == ()); trials share the calibration")
     start = chip.counters.snapshot()
     lut = build_lut(chip, model, k=k)
-    bias = lut.controls_for(np.full((chip.rows, chip.cols), bias_weight))
+    bias = chip.limits.clip(lut.controls_for(np.full((chip.rows, chip.cols), bias_weight)))  # within the budget
     slope = _slope_at(lut, bias)
     slope = np.sign(slope) * np.maximum(np.abs(slope), model.g_min_per_mA2)
     chip.set_controls(bias)
