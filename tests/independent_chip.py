@@ -10,8 +10,12 @@ It implements :class:`chil.chip.Chip` from scratch and differs from :mod:`chil.t
 * **thermal crosstalk**: a 1 / d^2 kernel a / (1 + (d / l)^2), not an exponential plus a floor;
 * **noise**: multiplicative laser noise plus a shot-like term that grows as sqrt(signal), plus a floor;
   spectra carry a smooth grating-coupler envelope and additive noise;
-* **fabrication**: a per-row offset (one bus waveguide's width) plus a per-ring spread, its own
-  channel spacing (0.8 nm) and ring resonance spacing (0.74 nm), Q and depth spread;
+* **fabrication**: a per-row offset (one bus waveguide's width) plus a per-ring spread of the resonances
+  (``sigma_nm``), its own channel spacing (0.8 nm) and ring resonance spacing (0.74 nm), Q and depth spread,
+  a per-ring spread of the heaters' tuning efficiency (``gamma_spread_rel``) and resistance
+  (``heater_ohm_spread_rel``);
+* **limits**: a per-ring current limit and a total heater budget (``total_power_mW``, or
+  ``power_budget_per_ring_mW`` per ring), refused before anything is written;
 * **bench**: every row of a spectrum comes from one laser sweep (one count per call of
   ``read_spectra``), its own clock constants; the lasers are tunable only if asked.
 
@@ -66,7 +70,9 @@ class IndependentParams:
     spectrum_noise: float = 1.5e-3
     i_max_mA: float = 10.0
     heater_ohm: float = 400.0
+    heater_ohm_spread_rel: float = 0.0  # per-ring spread of heater resistance (the budget counts R I^2 per ring)
     power_budget_per_ring_mW: float = 50.0
+    total_power_mW: float | None = None  # the bank's total heater budget; None: power_budget_per_ring_mW x rings
     tunable: bool = False
     laser_min_nm: float = 1500.0
     laser_max_nm: float = 1600.0
@@ -101,6 +107,7 @@ class _Fab:
     depth: np.ndarray
     gamma: np.ndarray
     xt: np.ndarray
+    heater_ohm: np.ndarray
 
     @classmethod
     def draw(cls, p: IndependentParams, rng: np.random.Generator) -> _Fab:
@@ -118,7 +125,10 @@ class _Fab:
         d = np.sqrt(np.sum((pos[:, None] - pos[None]) ** 2, -1))
         xt = _kernel(d, p.crosstalk_a, p.crosstalk_length_um)
         np.fill_diagonal(xt, 1.0)
-        return cls(lam0, np.full((m, n), fsr), nu0 / q, depth, gamma, xt)
+        ohm = p.heater_ohm * np.ones((m, n))
+        if p.heater_ohm_spread_rel > 0:  # drawn last: chips of the default parameters stay the same
+            ohm = ohm * (1 + p.heater_ohm_spread_rel * rng.standard_normal((m, n)))
+        return cls(lam0, np.full((m, n), fsr), nu0 / q, depth, gamma, xt, ohm)
 
 
 class IndependentChip(Chip):
@@ -144,8 +154,8 @@ class IndependentChip(Chip):
         n = p.rows * p.cols
         self.limits = ChipLimits(
             p_max_mA2=np.full((p.rows, p.cols), p.i_max_mA**2),
-            heater_resistance_ohm=np.full((p.rows, p.cols), p.heater_ohm),
-            total_power_mW=p.power_budget_per_ring_mW * n,
+            heater_resistance_ohm=self.fab.heater_ohm.copy(),
+            total_power_mW=p.power_budget_per_ring_mW * n if p.total_power_mW is None else float(p.total_power_mW),
         )
         self.counters = Counters()
         self._p = np.zeros(self.control_shape)

@@ -41,3 +41,32 @@ def test_the_default_reporter_logs_one_line_per_step(caplog):
     lines = [r.getMessage() for r in caplog.records]
     assert lines[0] == "plan: started (2 steps)" and lines[1].startswith("plan: 1/2, about")
     assert lines[2] == "plan: 2/2" and lines[3].startswith("plan: finished in")
+
+
+def test_the_terminal_reporter_updates_one_line_per_task():
+    import io
+
+    from chil.cli.common import TerminalProgress
+
+    out = io.StringIO()
+    with progress.use(TerminalProgress(out)):
+        with progress.task("identification", total=2) as t:
+            t.advance(note="cold sweep")
+            t.advance()
+    text = out.getvalue()
+    assert text.count("\n") == 1 and text.endswith("\n")  # one line, rewritten in place, kept at the end
+    assert "identification: 1/2" in text and "(cold sweep)" in text and "identification: done in" in text
+
+
+def test_bring_up_reports_its_steps():
+    """A chip brought up by the default preparation reports the preparation's and the bring-up's steps."""
+    import catalogue
+    from chil import prepare
+
+    seen = _Collect()
+    with progress.use(seen):
+        prepare(catalogue.make("paper-spread"))
+    names = [e[1] for e in seen.events if e[0] == "start"]
+    assert names == ["preparation", "bring-up"]
+    notes = [e[2] for e in seen.events if e[0] == "update"]
+    assert any(n.startswith("identification:") for n in notes) and any(n.startswith("plan:") for n in notes)

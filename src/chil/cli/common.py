@@ -9,6 +9,7 @@ import sys
 import click
 import numpy as np
 
+from chil import progress
 from chil.records import to_jsonable
 
 #: Documented exit codes of every chil command.
@@ -199,3 +200,40 @@ def load_target(spec: str, shape, rng: np.random.Generator) -> np.ndarray:
         raise ValueError(
             f"target file {spec}: {e}; expected a {shape[0]} x {shape[1]} array of numbers in [0, 1]"
         ) from None
+
+
+class TerminalProgress(progress.Reporter):
+    """A :class:`chil.progress.Reporter` for a terminal: one line on stderr per task, updated in place as it
+    advances (what was done, the estimate of the time left, the last step's note), kept when it finishes."""
+
+    def __init__(self, stream=None):
+        self.stream = sys.stderr if stream is None else stream
+
+    def _line(self, t, text: str, end: str = "") -> None:
+        self.stream.write(f"\r\033[K{t.name}: {text}{end}")
+        self.stream.flush()
+
+    def start(self, t) -> None:
+        """Show the task."""
+        self._line(t, "started" + ("" if t.total is None else f" (0/{t.total})"))
+
+    def update(self, t, note: str) -> None:
+        """Show the steps done, the time left where the size is known, and the note."""
+        left = (
+            f", about {t.elapsed_s / t.done * (t.total - t.done):.0f} s left"
+            if t.total and 0 < t.done < t.total
+            else ""
+        )
+        of = "" if t.total is None else f"/{t.total}"
+        self._line(t, f"{t.done}{of}{left}" + (f" ({note})" if note else ""))
+
+    def finish(self, t) -> None:
+        """Keep the task's last line, with its wall time."""
+        self._line(t, f"done in {t.elapsed_s:.1f} s", end="\n")
+
+
+def install_progress(ctx: click.Context) -> None:
+    """Show chil's progress (:mod:`chil.progress`) on stderr for the rest of the command when stderr is a terminal
+    (elsewhere the default reporter logs one line per step on the ``chil.progress`` logger)."""
+    if sys.stderr.isatty():
+        ctx.with_resource(progress.use(TerminalProgress()))

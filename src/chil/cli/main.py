@@ -51,8 +51,10 @@ EXIT_CODES = common.EXIT_CODES
     epilog="Exit codes: " + "; ".join(f"{k} {v}" for k, v in common.EXIT_CODES.items()),
 )
 @click.version_option(package_name="chil")
-def cli():
+@click.pass_context
+def cli(ctx):
     """chil: program microring weight banks by chip-in-the-loop optimisation."""
+    common.install_progress(ctx)
 
 
 @cli.group()

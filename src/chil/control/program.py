@@ -167,7 +167,7 @@ def plan_report(plan) -> dict:
         "tuned": bool(plan.tunable),
         "target_range": list(feas.target_range),
         "unreachable": [r.as_dict() for r in feas.unreachable],
-        "unheated": [[int(i), int(j)] for i, j in np.argwhere(plan.parked())],
+        "parked": [[int(i), int(j)] for i, j in np.argwhere(plan.parked())],
         "notes": list(plan.notes),
     }
 

@@ -207,7 +207,7 @@ def _reach_findings(chip: Chip, lam0, model: OneRingModel, width_nm: float, find
                 "cold spectra",
                 f"every ring's resonance (assigned by order) sits {float(np.nanmin(det)):.2f}-"
                 f"{float(np.nanmax(det)):.2f} nm blue of its laser, within its heater's reach, and the bank on its "
-                f"lasers needs about {power:.0f} mW of {budget:.0f} mW: no identification needed",
+                f"lasers needs about {power:.0f} mW of {budget:.0f} mW: the cold spectra call for no identification",
             )
         )
     return need

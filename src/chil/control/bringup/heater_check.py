@@ -4,8 +4,8 @@ A ring whose weight does not change while its heater is driven is either broken 
 no heat, so no dip of its row moves, its own or, through crosstalk, any other) or aligned to the wrong dip
 (its heater works but moves a dip away from the laser it was meant for). :func:`heaters_move_dips` tells them
 apart with one multi-row sweep per ring of the most affected row: each ring heated alone, the spectrum of its
-row compared with the cold one over the whole scan. :func:`die_shift_per_mA2` measures how far one sweep with every
-heater on moves the spectra: a die-wide tuning efficiency that needs no ring's own model.
+row compared with one at zero current over the whole scan. :func:`die_shift_per_mA2` measures how far one sweep
+with every heater on moves the spectra: a die-wide tuning efficiency that needs no ring's own model.
 """
 
 from __future__ import annotations
@@ -18,20 +18,23 @@ from chil.control.bringup.dip_corrector import row_spectra
 __all__ = ["heaters_move_dips", "die_shift_per_mA2"]
 
 
-def heaters_move_dips(chip: Chip, rings, *, grid, cold, probe_fraction: float = 0.5) -> dict:
+def heaters_move_dips(chip: Chip, rings, *, grid, probe_fraction: float = 0.5) -> dict:
     """(row, col) -> True where heating that ring alone to ``probe_fraction`` of its limit changed its row's
     spectrum (any dip moved), False where nothing changed beyond the noise (the heater gives no heat).
 
-    grid (nm), cold (rows, L): the cold spectra of every row on that grid, at zero current. One sweep checks
-    one ring of every row; leaves every heater at 0.
+    grid (nm): the scan. One sweep at zero current (a reference taken now: the chip's temperature may have moved
+    since its cold spectra were read), then one sweep per ring of the row with the most rings to check (one ring
+    of every row each); leaves every heater at 0.
     """
     rings = sorted({(int(i), int(j)) for i, j in rings})
     if not rings:
         return {}
-    cold = np.asarray(cold, dtype=float)
+    chip.set_controls(np.zeros(chip.control_shape))
+    cold = row_spectra(chip, grid)
+    grid = np.asarray(grid, dtype=float)
     queue = {i: [j for r, j in rings if r == i] for i in {r for r, _ in rings}}
     out = {}
-    kernel = np.ones(5) / 5
+    step = float(grid[1] - grid[0])
     while any(queue.values()):
         batch = {i: js.pop(0) for i, js in queue.items() if js}
         p = np.zeros((chip.rows, chip.cols))
@@ -40,11 +43,27 @@ def heaters_move_dips(chip: Chip, rings, *, grid, cold, probe_fraction: float = 
         chip.set_controls(chip.limits.clip(np.broadcast_to(p, chip.control_shape)))
         heated = row_spectra(chip, grid)
         for i, j in batch.items():
-            diff = np.convolve(heated[i] - cold[i], kernel, mode="same")
-            noise = 1.4826 * float(np.median(np.abs(diff - np.median(diff))))
-            out[(i, j)] = bool(np.max(np.abs(diff)) > max(0.05, 10.0 * noise))
+            out[(i, j)] = _own_dip_moved(grid, cold[i], heated[i], step)
     chip.set_controls(np.zeros(chip.control_shape))
     return out
+
+
+def _own_dip_moved(grid, cold, heated, step: float) -> bool:
+    """Whether a dip of the row moved beyond the common shift every dip of the row feels from the heat of the other
+    rows' probes (crosstalk): the heated spectrum against the cold one shifted by that common shift (the peak of
+    their cross-correlation within 0.5 nm), the largest change above a quarter of the row's deepest dip and ten
+    times the reading noise (from sample-to-sample differences)."""
+    a = -np.log(np.clip(cold, 1e-3, None))
+    b = -np.log(np.clip(heated, 1e-3, None))
+    a, b = a - np.median(a), b - np.median(b)
+    k_max = max(1, int(round(0.5 / step)))
+    lags = np.arange(-k_max, k_max + 1)
+    xc = np.array([np.dot(b[max(k, 0) : len(b) + min(k, 0)], a[max(-k, 0) : len(a) - max(k, 0)]) for k in lags])
+    shift = float(lags[int(np.argmax(xc))]) * step
+    residual = np.convolve(heated - np.interp(grid - shift, grid, cold), np.ones(5) / 5, mode="same")[5:-5]
+    noise = 1.4826 * float(np.median(np.abs(np.diff(heated - cold)))) / np.sqrt(2 * 5)
+    depth = float(1.0 - np.min(cold))
+    return bool(np.max(np.abs(residual)) > max(0.25 * depth, 10.0 * noise))
 
 
 def die_shift_per_mA2(chip: Chip, *, grid, cold, p_fraction: float = 0.25) -> float:

@@ -142,11 +142,11 @@ def _with_plan_file(chip: Chip, plan, *, model, spectral_rounds: int) -> Steps:
     return Steps(model=model, init=init, plan=plan, how="plan file")
 
 
-def _try_model(chip: Chip, grid, cold, findings: list) -> OneRingModel | None:
-    """The one-ring model from the cold spectra already taken, or None (with a finding) when its ring cannot be
-    characterised."""
+def _try_model(chip: Chip, grid, cold, findings: list, *, ring=None) -> OneRingModel | None:
+    """The one-ring model (of ``ring``, default: the default ring) from the cold spectra already taken, or None (with
+    a finding) when its ring cannot be characterised."""
     try:
-        return build_model(chip, spectra=cold, grid=grid)
+        return build_model(chip, spectra=cold, grid=grid, ring=ring)
     except (RuntimeError, ValueError) as e:
         if not measurement_error(e):
             raise
@@ -220,19 +220,47 @@ def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> St
 
 def _unchecked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
     """``bringup="none"``: the preparation without a plan whatever the chip; the fast preparation also says what the
-    checks of :func:`_checked` see (nothing more is measured), as problems, for the user to decide."""
+    checks of :func:`_checked` see (nothing more is measured), as problems, for the user to decide. Where the
+    default ring cannot be characterised, up to three other rings are tried before the paper's design values."""
     findings: list = []
     if preparation != "fast":
         return _without_plan(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
     grid, cold, measured, check, since = _cold_and_model(chip, model, findings)
+    for ring in _other_model_rings(chip, grid, cold) if measured is None else ():
+        measured = _try_model(chip, grid, cold, findings, ring=ring)
+        if measured is not None:
+            findings.append(Finding("model", f"made on ring {ring} instead", rings=(ring,)))
+            check = check_cold(chip, grid, cold, measured)
+            break
+    advice = "use --plan check or auto (bringup='check' or 'auto')"
+    findings = [dataclasses.replace(f, advice=advice) if f.problem else f for f in findings]
     if measured is None:
         return _last_resort(chip, None, findings + list(check.unfixable))
     steps = _without_plan(
         chip, model=measured, preparation=preparation, spectral_rounds=spectral_rounds, cold=(grid, cold), since=since
     )
     told = [f for f in check.findings if f.problem] + list(check_alignment(steps.init, check.depth))
-    told = [dataclasses.replace(f, advice="use --plan check or auto (bringup='check' or 'auto')") for f in told]
+    told = [dataclasses.replace(f, advice=advice) for f in told]
     return dataclasses.replace(steps, findings=tuple(findings) + tuple(check.unfixable) + tuple(told))
+
+
+def _other_model_rings(chip: Chip, grid, cold, n: int = 3) -> list:
+    """Rings to characterise when the default one cannot be: of every row, the ring whose laser has the most room
+    to the reddest dip blue of it (a ring whose resonance is far from its laser cannot reach it), best first."""
+    from chil.control.model.spectra import find_dips
+
+    lasers = np.asarray(chip.channel_wavelengths_nm, dtype=float)
+    out = []
+    for i, s in enumerate(np.asarray(cold)):
+        dips = np.sort(find_dips(grid, s))
+        for j in range(chip.cols - 1, -1, -1):
+            blue = dips[dips < lasers[j]]
+            if blue.size:
+                out.append((float(lasers[j] - blue[-1]), (i, j)))
+                break
+    gamma_reach = 0.5 * float(np.min(chip.limits.p_max_mA2)) * OneRingModel.paper().gamma_nm_per_mA2
+    ok = sorted((abs(d - 0.5 * gamma_reach), r) for d, r in out if 0.05 < d)
+    return [r for _, r in ok[:n]]
 
 
 def _alignment_problems(chip: Chip, init: InitResult, depth: float, grid, cold, findings: list) -> list:
@@ -244,7 +272,7 @@ def _alignment_problems(chip: Chip, init: InitResult, depth: float, grid, cold, 
     suspects = sorted({r for f in problems for r in f.rings})
     if not suspects:
         return []
-    moved = heaters_move_dips(chip, suspects, grid=grid, cold=cold)
+    moved = heaters_move_dips(chip, suspects, grid=grid)
     dead = tuple(r for r, ok in moved.items() if not ok)
     if dead:
         findings.append(
