@@ -184,4 +184,16 @@ def with_plan(res: ProgramResult, plan) -> ProgramResult:
     if not plan.feasible:
         rings = ", ".join(f"({r['ring'][0]},{r['ring'][1]})" for r in report["unreachable"])
         message += f"; the channel plan ruled out ring(s) {rings} before programming (see result.plan)"
+        reached = [tuple(r["ring"]) for r in report["unreachable"] if not _missed(res, tuple(r["ring"]))]
+        report["reached_anyway"] = [list(r) for r in reached]
+        if reached:  # the plan's estimate of their reach was too cautious (issue 23, "Why" 5)
+            message += (
+                f"; of these, {', '.join(f'({i},{j})' for i, j in reached)} reached their targets in every trial "
+                "all the same"
+            )
     return dataclasses.replace(res, plan=report, message=message)
+
+
+def _missed(res: ProgramResult, ring: tuple) -> bool:
+    """Whether ``ring`` (row, col) is flagged in any trial of ``res`` (missed its target, held, faulty)."""
+    return any(tuple(k[-2:]) == ring for k in res.flagged_rings)

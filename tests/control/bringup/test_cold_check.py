@@ -161,3 +161,17 @@ def test_rings_misidentified_by_the_order_assignment_are_identified_or_named(edi
     assert checked.preparation == "check: bring-up auto"
     assert _misplaced(checked.plan, chip) == 0
     assert _true_bits(chip, checked)[1] >= 9
+
+
+@pytest.mark.slow
+def test_a_ring_the_plan_ruled_out_that_reaches_its_targets_is_reported_so():
+    """Issue 23, "Why" 5 (the report's side): the plan rules out a ring of this 0.8 nm chip that then reaches its
+    targets. The run is not INFEASIBLE, reaches 9 bits, and its report says the ring was ruled out and reached
+    them all the same."""
+    chip = make_twin(compare_params(4, 4).with_overrides(fab_resonance_sigma_nm=0.8), seed=22)
+    session = prepare(chip)
+    out = session.plan.unreachable_rings()
+    assert out
+    res, bits = _true_bits(chip, session, seed=0)
+    assert res.reached and res.status.name != "INFEASIBLE" and bits >= 9
+    assert [tuple(r) for r in res.plan["reached_anyway"]] == out and "all the same" in res.message
