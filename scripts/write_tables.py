@@ -97,6 +97,66 @@ def recovery_table(record: dict) -> str:
     return "\n".join(rows) + "\n"
 
 
+def presets_table(record: dict) -> str:
+    """Every built-in preset as ``chil program --preset NAME`` programs it (``benchmarks/presets.py``'s record)."""
+    rows = [
+        f"`{record['command']}`",
+        "",
+        "| preset | rings | exit | status | true bits | measured bits | preparation | spectra | lab time | CPU time "
+        "| rings ruled out |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in record["presets"]:
+        rows.append(
+            f"| {r['preset']} | {r['rings']:,} | {r['exit_code']} | {r['status']} | {r['true_bits']:.2f} | "
+            f"{r['bits']:.2f} | {r['preparation']} | {r['calibration_spectra']:,} | {r['lab_time_s']:.0f} s | "
+            f"{r['cpu_time_s']:.0f} s | {len(r['ruled_out'])} |"
+        )
+    why = [f"* {r['preset']}: " + "; ".join(r["why"]) for r in record["presets"] if r["why"]]
+    if why:
+        rows += ["", "Why the default preparation brought these presets up:", "", *why]
+    return "\n".join(rows) + "\n"
+
+
+RENDERERS["chil.presets/1"] = presets_table
+
+
+def default_bringup_table(record: dict) -> str:
+    """Per bank and spread: yield never / by default / always brought up, how often the default brings chips up,
+    and the spectra of the preparation (``benchmarks/default_bringup.py``'s record)."""
+    by = {(r["bank"], r["sigma_nm"], r["mode"]): r for r in record["summary"]}
+    rows = [f"`{record['command']}`", ""]
+    for bank in sorted({r["bank"] for r in record["summary"]}):
+        rows += [
+            f"**{bank}**",
+            "",
+            "| spread (nm) | chips | yield none | yield default (check) | yield auto | brought up by default | "
+            "spectra none | spectra default (all chips / brought up) | spectra auto |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for sigma in sorted({k[1] for k in by if k[0] == bank}):
+            n, c, a = (by.get((bank, sigma, m)) for m in ("none", "check", "auto"))
+            if c is None:
+                continue
+
+            def pct(r, key="yield"):
+                return "-" if r is None else f"{r[key]:.0%}"
+
+            def spectra(r):
+                return "-" if r is None else f"{r['median_spectra']:.0f}"
+
+            up = c["median_spectra_brought_up"]
+            rows.append(
+                f"| {sigma:g} | {c['chips']} | {pct(n)} | {pct(c)} | {pct(a)} | {pct(c, 'brought_up')} | "
+                f"{spectra(n)} | {c['median_spectra']:.0f} / {'-' if up is None else f'{up:.0f}'} | {spectra(a)} |"
+            )
+        rows.append("")
+    return "\n".join(rows)
+
+
+RENDERERS["chil.default-bringup/1"] = default_bringup_table
+
+
 def render(path: str) -> str:
     if path == "registry:methods":
         return methods_table()

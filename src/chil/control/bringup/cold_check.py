@@ -225,7 +225,9 @@ def check_alignment(init, depth: float) -> tuple:
     w = w if w.ndim == 2 else w.reshape(-1, *w.shape[-2:])[0]
     limit = 1.0 - ALIGNED_DEPTH * (depth if np.isfinite(depth) else 0.9)
     off = [tuple(int(v) for v in ij) for ij in np.argwhere(~(w <= limit))]
-    flagged = sorted({tuple(int(v) for v in k[-2:]) for k in res.flagged_rings})
+    groups: dict = {}
+    for k, reason in res.flagged_rings.items():
+        groups.setdefault(reason.split(":")[0].split(";")[0], set()).add(tuple(int(v) for v in k[-2:]))
     out = []
     if off:
         out.append(
@@ -238,12 +240,12 @@ def check_alignment(init, depth: float) -> tuple:
                 level=PROBLEM,
             )
         )
-    if flagged:
+    for reason, rings in groups.items():
         out.append(
             Finding(
                 "initialisation",
-                "flagged during the alignment: " + res.flagged_rings[next(iter(res.flagged_rings))].split(";")[0],
-                rings=tuple(flagged),
+                f"flagged during the alignment: {reason}",
+                rings=tuple(sorted(rings)),
                 advice="identify the rings (a heater that moves no dip at its laser is most often a ring aligned to "
                 "another ring's dip)",
                 level=PROBLEM,
