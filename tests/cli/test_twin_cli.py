@@ -69,3 +69,19 @@ def test_demo_writes_figure_and_record(tmp_path):
     assert fast["bits"] > 9 and chil["bits"] > 8.5 > 3 > lut["bits"]
     assert fast["iterations_to_9bit"] < chil["iterations_to_9bit"]
     assert (tmp_path / "demo.png").stat().st_size > 10_000
+
+
+def test_calibrate_brings_up_a_chip_whose_model_ring_cannot_be_characterised(tmp_path):
+    """On this chip the default ring's resonance never reaches its laser (`chil calibrate` raised): the preparation
+    brings the chip up and saves the model it trusts, and the whole preparation with --session."""
+    from chil import Session
+    from chil.twin import make_twin, paper_4x4
+
+    out, session = tmp_path / "m.json", tmp_path / "s.json"
+    args = ("--param", "fab_resonance_sigma_nm=0.6", "--seed", "7")
+    r = run("calibrate", *args, "--out", str(out), "--session", str(session))
+    assert r.exit_code == 0, r.output
+    assert "check: bring-up auto" in r.output and "did not reach its laser" in r.output
+    loaded = Session.load(session, make_twin(paper_4x4(fab_resonance_sigma_nm=0.6), seed=7))
+    assert loaded.plan is not None and loaded.findings and loaded.model.to_json() == out.read_text()
+    assert run("calibrate", "--ring", "1,3", "--session", str(session)).exit_code == 2  # --ring saves a model only

@@ -14,12 +14,12 @@ from chil.cli.common import build_params, chip_options, handle_errors
 @handle_errors
 def params_cmd(presets, markdown, preset, rows, cols, seed, params):
     """List every physical parameter: name, value, unit, source."""
-    from chil.twin.params import PRESETS, param_table
+    from chil.twin.params import PRESET_NOTES, PRESETS, param_table
 
     if presets:
         for name in PRESETS:
             p = PRESETS[name]()
-            click.echo(f"{name:12s} {p.rows} x {p.cols} rings")
+            click.echo(f"{name:12s} {p.rows} x {p.cols} rings  {PRESET_NOTES.get(name, '')}".rstrip())
         return
     table = param_table(build_params(preset, rows, cols, params))
     if markdown:

@@ -35,6 +35,7 @@ from chil.experiments.targets import random_targets
 from chil.session import Session, prepare
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
+from chil.twin.params import LARGE_DIE as _LARGE_DIE
 
 __all__ = [
     "compare_params",
@@ -44,16 +45,8 @@ __all__ = [
     "RATIO_KEYS",
 ]
 
-#: Generator overrides for dies of hundreds of rings and more (see docs/performance.md,
-#: "Large dies"): a shorter long-range floor (a heat-sunk substrate), and a channel plan with
-#: room for the fabrication spread plus the neighbours' heating (1 nm channels, resonances
-#: 0.8 nm blue of their lasers at zero current).
-LARGE_DIE = {
-    "crosstalk_floor_length_um": 200.0,
-    "design_detuning_nm": -0.8,
-    "fsr_guard_nm": 2.0,
-    "channel_spacing_nm": 1.0,
-}
+#: Generator overrides for dies of hundreds of rings and more (:data:`chil.twin.params.LARGE_DIE`).
+LARGE_DIE = _LARGE_DIE
 
 #: Ring counts of the comparison and their banks.
 SIZES = {2: (2, 1), 16: (4, 4), 64: (8, 8), 1024: (64, 16)}

@@ -24,6 +24,7 @@ steps report their progress through :mod:`chil.progress`.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -203,8 +204,8 @@ def _plan_findings(plan: ChannelPlan, tune: bool, tunable: bool) -> list:
     """What the plan found: every group of rings it ruled out (one finding per reason), and its notes."""
     out = [Finding("plan", note, level=PROBLEM if "budget" in note else NOTE) for note in plan.notes]
     groups: dict = {}
-    for r in plan.feasibility().unreachable:
-        key = r.reason.split(":")[0].split(";")[0]
+    for r in plan.feasibility().unreachable:  # one finding per kind of reason, its numbers aside
+        key = re.sub(r"[-+]?\d+(\.\d+)?", "#", r.reason.split(";")[0])
         groups.setdefault(key, []).append(r)
     for rings in groups.values():
         advice = (
@@ -212,7 +213,8 @@ def _plan_findings(plan: ChannelPlan, tune: bool, tunable: bool) -> list:
             if not tune and tunable
             else "left out of the stop rule; result.plan gives the weights each can still reach"
         )
-        out.append(Finding("plan", rings[0].reason, rings=tuple(r.ring for r in rings), advice=advice, level=PROBLEM))
+        cause = rings[0].reason if len(rings) == 1 else f"{rings[0].reason} (ring {rings[0].ring}; the others alike)"
+        out.append(Finding("plan", cause, rings=tuple(r.ring for r in rings), advice=advice, level=PROBLEM))
     if not groups:
         lasers = "tuned to the plan" if tune and tunable else "at their present channels"
         out.append(
