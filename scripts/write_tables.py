@@ -102,15 +102,15 @@ def presets_table(record: dict) -> str:
     rows = [
         f"`{record['command']}`",
         "",
-        "| preset | rings | exit | status | true bits | measured bits | preparation | spectra | lab time | CPU time "
+        "| preset | rings | exit | status | true bits | measured bits | preparation | spectra of the preparation | lab time "
         "| rings ruled out |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in record["presets"]:
         rows.append(
             f"| {r['preset']} | {r['rings']:,} | {r['exit_code']} | {r['status']} | {r['true_bits']:.2f} | "
             f"{r['bits']:.2f} | {r['preparation']} | {r['calibration_spectra']:,} | {r['lab_time_s']:.0f} s | "
-            f"{r['cpu_time_s']:.0f} s | {len(r['ruled_out'])} |"
+            f"{len(r['ruled_out'])} |"
         )
     why = [f"* {r['preset']}: " + "; ".join(r["why"]) for r in record["presets"] if r["why"]]
     if why:

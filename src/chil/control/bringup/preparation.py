@@ -170,10 +170,11 @@ def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> St
     """Decide from the cold spectra and the initialisation whether ``chip`` needs a bring-up, and do it where it does
     (see the module docstring)."""
     findings: list = []
+    reasons: list = []  # what calls for a bring-up: problems where none follows, its reasons where one does
     with progress.task("preparation", total=3) as t:
-        grid, cold, measured, check, since = _cold_and_model(chip, model, findings)
+        grid, cold, measured, check, since = _cold_and_model(chip, model, reasons)
         findings += check.unfixable
-        reasons = list(check.findings)
+        reasons += check.findings
         t.advance(note="cold spectra and one-ring model: " + ("bring-up needed" if check.needs_bringup else "checked"))
         if not check.needs_bringup and measured is not None:
             try:
