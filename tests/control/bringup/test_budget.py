@@ -17,7 +17,8 @@ from independent_chip import make_independent
 
 def _budget_chip(budget_mW=1000.0, seed=3):
     """8 x 8 at 0.5 nm of spread: every ring on its laser needs about 1 300 mW."""
-    return make_twin(generated_bank(rows=8, cols=8, fab_resonance_sigma_nm=0.5, total_power_budget_mW=budget_mW), seed=seed)
+    params = generated_bank(rows=8, cols=8, fab_resonance_sigma_nm=0.5, total_power_budget_mW=budget_mW)
+    return make_twin(params, seed=seed)
 
 
 def _watch(chip) -> list:

@@ -57,8 +57,9 @@ def _own_dip_moved(grid, cold, heated, step: float) -> bool:
     b = -np.log(np.clip(heated, 1e-3, None))
     a, b = a - np.median(a), b - np.median(b)
     k_max = max(1, int(round(0.5 / step)))
-    lags = np.arange(-k_max, k_max + 1)
-    xc = np.array([np.dot(b[max(k, 0) : len(b) + min(k, 0)], a[max(-k, 0) : len(a) - max(k, 0)]) for k in lags])
+    lags = list(range(-k_max, k_max + 1))
+    n = len(a)
+    xc = [float(np.dot(b[max(k, 0) : n + min(k, 0)], a[max(-k, 0) : n - max(k, 0)])) for k in lags]
     shift = float(lags[int(np.argmax(xc))]) * step
     residual = np.convolve(heated - np.interp(grid - shift, grid, cold), np.ones(5) / 5, mode="same")[5:-5]
     noise = 1.4826 * float(np.median(np.abs(np.diff(heated - cold)))) / np.sqrt(2 * 5)
