@@ -73,6 +73,7 @@ def drive(
     requested_bits: float = 9.0,
     ruled_out: frozenset = frozenset(),
     hold=None,
+    responsive: frozenset = frozenset(),
 ) -> ProgramResult:
     """Run ``method`` on ``chip`` for ``problem`` (its target already checked, control shape) from ``p0_mA2``.
 
@@ -87,7 +88,8 @@ def drive(
     iterate instead of a new reading. ``verify=False`` skips the verification reading (the final
     controls are still applied; the result reports the iterate they came from).
     ``hold``: (rows, cols) rings kept at their ``p0_mA2`` whatever the method asks (a channel plan's rings left
-    unheated for the heater budget); None: none.
+    parked for the heater budget); None: none. ``responsive``: (row, col) of rings whose heater was seen to move
+    a dip before the run (a bring-up's identification): their "no response" is a ring off its laser, not hardware.
     """
     target = np.broadcast_to(np.asarray(problem.target, dtype=float), chip.control_shape)
     problem = dataclasses.replace(problem, target=target)
@@ -137,6 +139,7 @@ def drive(
         stop_rule=stop_rule,
         ruled_out=ruled_out,
         timeout=timeout,
+        responsive=responsive,
     )
 
 

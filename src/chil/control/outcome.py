@@ -13,7 +13,7 @@ import dataclasses
 import numpy as np
 
 from chil.chip import Counters
-from chil.control import stop
+from chil.control import health, stop
 from chil.control.feasibility import diagnose
 from chil.control.messages import compose_message
 from chil.control.monitor import HealthMonitor
@@ -37,8 +37,13 @@ def run_result(
     stop_rule,
     ruled_out: frozenset = frozenset(),
     timeout: Exception | None = None,
+    responsive: frozenset = frozenset(),
 ) -> ProgramResult:
-    """Statuses (decided by :func:`chil.control.stop.final`), flags, diagnosis and message of a finished run."""
+    """Statuses (decided by :func:`chil.control.stop.final`), flags, diagnosis and message of a finished run.
+
+    ``responsive``: (row, col) of rings whose heater was seen to move a dip before the run (the bring-up's
+    identification); a "no response" of one of them is not hardware evidence but a ring off its laser -- it counts
+    as out of reach (INFEASIBLE, not FAULT) and its flag says so."""
     if not rs.trace:
         raise ValueError("no iteration has been measured yet")
     hist = rs.trace.history()
@@ -47,6 +52,12 @@ def run_result(
         last = np.all(rs.p_mA2 == hist.p_mA2[-1], axis=(-2, -1))[..., None, None]
         final = np.where(last | ~np.isfinite(rs.best.w), hist.weights[-1], rs.best.w)
     flagged = monitor.flagged(ms)
+    wrong_dip = {r for r in flagged if ms.fault[r] == health.NO_RESPONSE and tuple(r[-2:]) in responsive}
+    for r in wrong_dip:
+        flagged[r] += (
+            "; but its heater moved a dip in the bring-up's identification: the ring is off its laser (a bring-up "
+            "finding, not a broken heater)"
+        )
     healthy = monitor.counted(ms)
     res = ProgramResult(
         method=method.name,
@@ -74,8 +85,9 @@ def run_result(
             flagged[d.index] = f"{d.reason.value}; {d.detail}"
         for d in infeasible:
             healthy[d.index] = False
+    hardware = {r: v for r, v in monitor.flagged(ms).items() if r not in wrong_dip}
     facts = _end_facts(
-        res, rs.status, monitor, hardware=monitor.flagged(ms), infeasible=infeasible, ruled_out=ruled_out
+        res, rs.status, monitor, hardware=hardware, infeasible=infeasible, ruled_out=ruled_out, off_laser=wrong_dip
     )
     missed_ruled_out = _flag_ruled_out(res, flagged, healthy, ruled_out, monitor.config.unreached_error)
     status = stop.final(
@@ -97,13 +109,18 @@ def run_result(
     return dataclasses.replace(res, message=message)
 
 
-def _end_facts(res: ProgramResult, status, monitor, *, hardware: dict, infeasible: tuple, ruled_out) -> stop.EndFacts:
+def _end_facts(
+    res: ProgramResult, status, monitor, *, hardware: dict, infeasible: tuple, ruled_out, off_laser=frozenset()
+) -> stop.EndFacts:
     """Per trial: rings with hardware evidence, rings out of reach (a flagged ring the channel plan ruled out
-    counts as out of reach: it was expected not to respond), and whether a failing trial (flagged rings,
-    or none left to count) has half of its rings or more off target (a common-mode cause)."""
+    counts as out of reach: it was expected not to respond; so does ``off_laser``, a ring that did not respond
+    although its heater moved a dip before the run), and whether a failing trial (flagged rings, or none left to
+    count) has half of its rings or more off target (a common-mode cause)."""
     n_hw, n_inf = np.zeros(status.shape, int), np.zeros(status.shape, int)
     for ring in hardware:
         (n_inf if tuple(ring[-2:]) in ruled_out else n_hw)[ring[:-2]] += 1
+    for ring in off_laser:
+        n_inf[ring[:-2]] += 1
     for d in infeasible:
         n_inf[d.index[:-2]] += 1
     n_rings = int(np.prod(res.target.shape[-2:]))

@@ -104,7 +104,8 @@ def program(
     plan : the :class:`chil.control.bringup.plan.make_plan.ChannelPlan` the chip was brought up with (already applied;
         see :func:`chil.prepare`); its report of the rings it ruled out becomes
         ``result.plan`` and is named in the message; the rings it leaves unheated for the heater budget stay at
-        P = 0; a ring it could not identify keeps the health monitor's verdict (no dip moved: hardware).
+        P = 0; a ring it could not identify keeps the health monitor's verdict (no dip moved: hardware), one it
+        identified does not (its heater moved a dip: "no response" is then a ring off its laser, INFEASIBLE).
     options : the method's own options (``chil.control.registry.METHODS[method].options``).
     """
     spec = get_method(method)
@@ -137,6 +138,7 @@ def program(
         requested_bits=bits,
         ruled_out=frozenset() if plan is None else _ruled_out(plan),
         hold=None if plan is None else plan.parked(),
+        responsive=frozenset() if plan is None else frozenset(map(tuple, np.argwhere(plan.ring_map.found).tolist())),
     )
     res = dataclasses.replace(res, options={"method": method, **res.options})
     return res if plan is None else with_plan(res, plan)

@@ -310,6 +310,7 @@ def bring_up(
         findings += _model_findings(prior, chosen, rmap, given)
         findings += _plan_findings(plan, tune, chip.laser_tuning is not None)
         init = initialise(chip, chosen, plan=plan)
+        rmap, plan, init = _aligned(chip, rmap, plan, init, chosen, probe_model, tune, findings, plan_options)
         t.advance(note="initialisation")
     return BringUp(
         model=chosen,
@@ -342,3 +343,31 @@ def _verified(chip, rmap, plan, model, tune, findings, plan_options):
         )
     )
     return (checked, again) if better else (rmap, plan)
+
+
+def _aligned(chip, rmap, plan, init, model, probe_model, tune, findings, plan_options):
+    """Rings the plan reaches that the initialisation did not put on their lasers (misplaced by the identification)
+    heated alone and looked for over the whole scan; where one is found elsewhere, the plan is made and the chip
+    initialised again. Returns (ring map, plan, initialisation)."""
+    from chil.control.bringup.cold_check import check_alignment
+    from chil.control.bringup.identify.verify import verify_rings
+
+    depth = float(np.nanmedian(rmap.depth)) if np.any(np.isfinite(rmap.depth)) else 0.9
+    off = sorted({r for f in check_alignment(init, depth) for r in f.rings if plan.reachable[r]})
+    if not off:
+        return rmap, plan, init
+    checked = verify_rings(chip, rmap, off, anywhere=off)
+    moved = [r for r in off if not abs(checked.lambda0_nm[r] - rmap.lambda0_nm[r]) < 0.05]
+    findings.append(
+        Finding(
+            "initialisation",
+            "not on its laser after the planned initialisation: heated alone and looked for over the whole scan"
+            + (f"; found elsewhere: {', '.join(map(str, moved))}, planned and initialised again" if moved else ""),
+            rings=tuple(off),
+        )
+    )
+    if not moved:
+        return rmap, plan, init
+    again = make_plan(chip, probe_model, ring_map=checked, tune=tune, **plan_options)
+    apply_plan(chip, again)
+    return checked, again, initialise(chip, model, plan=again)
