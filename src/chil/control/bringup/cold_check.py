@@ -13,8 +13,8 @@ more heater power than its budget. Two checks tell, at no extra measurement:
    or too wide in P). Merged dips alone are noted, not acted on: on chil's twin (0.05-0.8 nm of spread,
    ``benchmarks/default_bringup.py``) most chips with merged dips initialise correctly, and those that do
    not are caught by the second check.
-2. :func:`check_alignment` -- after the initialisation: every ring ended on its laser (its weight below half
-   its dip's depth after the W = 0 alignment) and none was flagged by the health monitor. A ring aligned to
+2. :func:`check_alignment` -- after the initialisation: every ring ended on its laser (its weight below a fifth
+   of the way up from its dip's bottom after the W = 0 alignment) and none was flagged by the health monitor. A ring aligned to
    the wrong dip (reordered rings, a dip shared by two heaters, a wrong tuning efficiency) ends off its laser
    or does not respond to its heater.
 
@@ -41,8 +41,13 @@ __all__ = ["ColdCheck", "check_cold", "check_alignment", "model_width_ratio", "M
 MODEL_WIDTH_RANGE = (0.8, 1.25)
 
 #: After the W = 0 alignment a ring is on its laser when its weight is below 1 - ALIGNED_DEPTH x its dip depth
-#: (within half a line width of its laser).
-ALIGNED_DEPTH = 0.5
+#: (within a quarter of a line width of its laser; aligned rings read 0.005-0.05 on the twin and the independent
+#: model, a ring of a swapped pair 0.44).
+ALIGNED_DEPTH = 0.8
+
+#: Flags of the W = 0 alignment that say nothing about the ring's dip: a ring a little short of W = 0 (a dip that is
+#: not quite full, 1 - A above the monitor's 0.03 tolerance on the independent chip model) is on its laser.
+ALIGNMENT_FLAGS_IGNORED = ("missed its target",)
 
 #: Share of the total heater budget the bank on its lasers may use before the preparation plans for it.
 BUDGET_SHARE = 0.95
@@ -216,8 +221,8 @@ def _reach_findings(chip: Chip, lam0, model: OneRingModel, width_nm: float, find
 def check_alignment(init, depth: float) -> tuple:
     """Findings (empty when the initialisation is trusted) on an initialisation without a plan: rings whose weight
     after the W = 0 alignment is above 1 - ALIGNED_DEPTH x ``depth`` (not on their laser), and rings the health
-    monitor flagged during it (a heater that moves no dip at the laser: most often a ring aligned to another
-    ring's dip)."""
+    monitor or the feasibility diagnosis flagged during it (a heater that moves no dip at the laser, a resonance
+    that cannot reach it: most often a ring aligned to another ring's dip; ``ALIGNMENT_FLAGS_IGNORED`` aside)."""
     res = init.chil
     if res is None:
         return ()
@@ -227,7 +232,10 @@ def check_alignment(init, depth: float) -> tuple:
     off = [tuple(int(v) for v in ij) for ij in np.argwhere(~(w <= limit))]
     groups: dict = {}
     for k, reason in res.flagged_rings.items():
-        groups.setdefault(reason.split(":")[0].split(";")[0], set()).add(tuple(int(v) for v in k[-2:]))
+        kind = reason.split(":")[0].split(";")[0]
+        if kind in ALIGNMENT_FLAGS_IGNORED:  # the weight above says whether such a ring is on its laser
+            continue
+        groups.setdefault(kind, set()).add(tuple(int(v) for v in k[-2:]))
     out = []
     if off:
         out.append(
