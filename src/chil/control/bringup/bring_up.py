@@ -352,8 +352,8 @@ def _aligned(chip, rmap, plan, init, model, probe_model, tune, findings, plan_op
     from chil.control.bringup.cold_check import check_alignment
     from chil.control.bringup.identify.verify import verify_rings
 
-    depth = float(np.nanmedian(rmap.depth)) if np.any(np.isfinite(rmap.depth)) else 0.9
-    off = sorted({r for f in check_alignment(init, depth) for r in f.rings if plan.reachable[r]})
+    floor = np.clip(1.0 - np.asarray(rmap.depth, dtype=float), 0.0, 1.0)  # each ring's own dip bottom
+    off = sorted({r for f in check_alignment(init, floor) for r in f.rings if plan.reachable[r]})
     if not off:
         return rmap, plan, init
     checked = verify_rings(chip, rmap, off, anywhere=off)

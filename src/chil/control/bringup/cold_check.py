@@ -13,8 +13,9 @@ more heater power than its budget. Two checks tell, at no extra measurement:
    or too wide in P). Merged dips alone are noted, not acted on: on chil's twin (0.05-0.8 nm of spread,
    ``benchmarks/default_bringup.py``) most chips with merged dips initialise correctly, and those that do
    not are caught by the second check.
-2. :func:`check_alignment` -- after the initialisation: every ring ended on its laser (its weight below a fifth
-   of the way up from its dip's bottom after the W = 0 alignment) and none was flagged by the health monitor. A ring aligned to
+2. :func:`check_alignment` -- after the initialisation: every ring ended on its laser (after the W = 0 alignment
+   its weight is within ``ALIGNED_TOLERANCE`` of the bottom of its own cold dip) and none was flagged as not
+   responding or out of reach. A ring aligned to
    the wrong dip (reordered rings, a dip shared by two heaters, a wrong tuning efficiency) ends off its laser
    or does not respond to its heater.
 
@@ -34,19 +35,20 @@ from chil.control.model.lineshape import LineShape
 from chil.control.model.one_ring import OneRingModel
 from chil.control.model.spectra import dip_widths_nm, find_dips
 
-__all__ = ["ColdCheck", "check_cold", "check_alignment", "model_width_ratio", "MODEL_WIDTH_RANGE", "ALIGNED_DEPTH"]
+__all__ = ["ColdCheck", "check_cold", "check_alignment", "model_width_ratio", "MODEL_WIDTH_RANGE", "ALIGNED_TOLERANCE"]
 
 #: The one-ring model is trusted when its dip, at its own tuning efficiency, is this many times the chip's
 #: single-dip line width (a good model reads 0.93-0.99 on chil's twin; one fitted to a neighbour's dip 0.1-0.7).
 MODEL_WIDTH_RANGE = (0.8, 1.25)
 
-#: After the W = 0 alignment a ring is on its laser when its weight is below 1 - ALIGNED_DEPTH x its dip depth
-#: (within a quarter of a line width of its laser; aligned rings read 0.005-0.05 on the twin and the independent
-#: model, a ring of a swapped pair 0.44).
-ALIGNED_DEPTH = 0.8
+#: After the W = 0 alignment a ring is on its laser when its weight is at most this far, or twice its floor, above
+#: the bottom of its own cold dip (its "floor": 1 - its depth, times the tails of its row). Aligned rings read about
+#: their floor (0.002 on chil's twin; the independent model's shallower dips, 0.005-0.045, a little above it where
+#: the alignment stopped short); a ring aligned to the wrong dip reads a few hundredths to several tenths above it.
+ALIGNED_TOLERANCE = 0.02
 
-#: Flags of the W = 0 alignment that say nothing about the ring's dip: a ring a little short of W = 0 (a dip that is
-#: not quite full, 1 - A above the monitor's 0.03 tolerance on the independent chip model) is on its laser.
+#: Flags of the W = 0 alignment that say nothing about the ring's dip: the monitor's "missed its target" measures
+#: the weight against W = 0, not against the ring's floor (the weight test does that).
 ALIGNMENT_FLAGS_IGNORED = ("missed its target",)
 
 #: Share of the total heater budget the bank on its lasers may use before the preparation plans for it.
@@ -58,14 +60,15 @@ class ColdCheck:
     """The verdict of :func:`check_cold`: whether the chip needs a bring-up, the findings (the reasons for a
     bring-up are problems: they stay problems where none follows), the problems a bring-up does not cure
     (``unfixable``: rows without light), and what was measured (``lambda0_nm``: the resonances assigned by order,
-    (rows, cols); ``linewidth_nm``: the chip's single-dip line width; ``depth``: the median dip depth)."""
+    (rows, cols); ``linewidth_nm``: the chip's single-dip line width; ``floor``: (rows, cols) the transmission at
+    the bottom of each ring's assigned dip)."""
 
     needs_bringup: bool
     findings: tuple
     unfixable: tuple
     lambda0_nm: np.ndarray
     linewidth_nm: float
-    depth: float
+    floor: np.ndarray
 
 
 def model_width_ratio(model: OneRingModel, linewidth_nm: float) -> float:
@@ -77,14 +80,16 @@ def model_width_ratio(model: OneRingModel, linewidth_nm: float) -> float:
 
 
 def _row_dips(grid, spectrum, lasers):
-    """(assigned resonances, dips found, dip depths) of one row, as the initialisation assigns them."""
+    """(assigned resonances, dips found, the transmission at the bottom of each assigned dip) of one row, as the
+    initialisation assigns them."""
     from chil.control.bringup.initialise import assign_resonances
 
     dips = find_dips(grid, spectrum)
     if len(dips) == 0:
         return np.full(len(lasers), np.nan), dips, np.empty(0)
-    depth = 1.0 - np.interp(dips, grid, spectrum)
-    return assign_resonances(dips, lasers, dip_widths_nm(grid, spectrum, dips)), dips, depth
+    assigned = assign_resonances(dips, lasers, dip_widths_nm(grid, spectrum, dips))
+    smooth = np.convolve(spectrum, np.ones(5) / 5, mode="same")
+    return assigned, dips, np.clip(np.interp(assigned, grid, smooth), 0.0, 1.0)
 
 
 def check_cold(chip: Chip, grid, spectra, model: OneRingModel | None) -> ColdCheck:
@@ -100,8 +105,7 @@ def check_cold(chip: Chip, grid, spectra, model: OneRingModel | None) -> ColdChe
     grid, spectra = np.asarray(grid, dtype=float), np.asarray(spectra, dtype=float)
     rows = [_row_dips(grid, s, lasers) for s in spectra]
     lam0 = np.stack([r[0] for r in rows])
-    depths = np.concatenate([r[2] for r in rows]) if rows else np.empty(0)
-    depth = float(np.clip(np.median(depths), 0.05, 1.0)) if depths.size else float("nan")
+    floor = np.stack([r[2] if len(r[2]) == chip.cols else np.full(chip.cols, np.nan) for r in rows])
     width = float(single_dip_linewidth_nm(grid, spectra))
     findings: list[Finding] = []
     unfixable: list[Finding] = []
@@ -153,7 +157,7 @@ def check_cold(chip: Chip, grid, spectra, model: OneRingModel | None) -> ColdChe
         unfixable=tuple(unfixable),
         lambda0_nm=lam0,
         linewidth_nm=width,
-        depth=depth,
+        floor=floor,
     )
 
 
@@ -218,17 +222,20 @@ def _reach_findings(chip: Chip, lam0, model: OneRingModel, width_nm: float, find
     return need
 
 
-def check_alignment(init, depth: float) -> tuple:
-    """Findings (empty when the initialisation is trusted) on an initialisation without a plan: rings whose weight
-    after the W = 0 alignment is above 1 - ALIGNED_DEPTH x ``depth`` (not on their laser), and rings the health
-    monitor or the feasibility diagnosis flagged during it (a heater that moves no dip at the laser, a resonance
-    that cannot reach it: most often a ring aligned to another ring's dip; ``ALIGNMENT_FLAGS_IGNORED`` aside)."""
+def check_alignment(init, floor) -> tuple:
+    """Findings (empty when the initialisation is trusted) on an initialisation: rings whose weight after the W = 0
+    alignment is more than ``ALIGNED_TOLERANCE`` (or twice the floor) above ``floor`` (each ring's own dip bottom,
+    (rows, cols) or one number; NaN: 0.1) -- not on their laser -- and rings the health monitor or the feasibility
+    diagnosis flagged
+    during it (a heater that moves no dip at the laser, a resonance that cannot reach it: most often a ring aligned
+    to another ring's dip; ``ALIGNMENT_FLAGS_IGNORED`` aside)."""
     res = init.chil
     if res is None:
         return ()
     w = np.asarray(res.weights, dtype=float)
     w = w if w.ndim == 2 else w.reshape(-1, *w.shape[-2:])[0]
-    limit = 1.0 - ALIGNED_DEPTH * (depth if np.isfinite(depth) else 0.9)
+    bottom = np.nan_to_num(np.broadcast_to(np.asarray(floor, dtype=float), w.shape), nan=0.1)
+    limit = bottom + np.maximum(ALIGNED_TOLERANCE, 2.0 * bottom)
     off = [tuple(int(v) for v in ij) for ij in np.argwhere(~(w <= limit))]
     groups: dict = {}
     for k, reason in res.flagged_rings.items():
@@ -241,8 +248,9 @@ def check_alignment(init, depth: float) -> tuple:
         out.append(
             Finding(
                 "initialisation",
-                f"not on its laser after the alignment (weight {float(np.nanmax(w)):.2f} > {limit:.2f}): its "
-                "resonance was probably assigned another ring's dip",
+                f"not on its laser after the alignment (weight up to {float(np.max(w[tuple(np.array(off).T)])):.3f}, "
+                f"well above its dip's bottom): its resonance was probably assigned "
+                "another ring's dip",
                 rings=tuple(off),
                 advice="identify the rings and plan the channels",
                 level=PROBLEM,

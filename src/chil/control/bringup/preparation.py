@@ -193,7 +193,7 @@ def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> St
                 steps = None
             t.advance(note="initialisation")
             if steps is not None:
-                problems = _alignment_problems(chip, steps.init, check.depth, grid, cold, findings)
+                problems = _alignment_problems(chip, steps.init, check.floor, grid, cold, findings)
                 if not problems:
                     return dataclasses.replace(steps, how=f"check: {preparation}", findings=tuple(reasons + findings))
                 reasons += problems
@@ -240,7 +240,7 @@ def _unchecked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> 
     steps = _without_plan(
         chip, model=measured, preparation=preparation, spectral_rounds=spectral_rounds, cold=(grid, cold), since=since
     )
-    told = [f for f in check.findings if f.problem] + list(check_alignment(steps.init, check.depth))
+    told = [f for f in check.findings if f.problem] + list(check_alignment(steps.init, check.floor))
     told = [dataclasses.replace(f, advice=advice) for f in told]
     return dataclasses.replace(steps, findings=tuple(findings) + tuple(check.unfixable) + tuple(told))
 
@@ -264,12 +264,12 @@ def _other_model_rings(chip: Chip, grid, cold, n: int = 3) -> list:
     return [r for _, r in ok[:n]]
 
 
-def _alignment_problems(chip: Chip, init: InitResult, depth: float, grid, cold, findings: list) -> list:
+def _alignment_problems(chip: Chip, init: InitResult, floor, grid, cold, findings: list) -> list:
     """The initialisation's problems that call for a bring-up (:func:`check_alignment`); rings whose heater moves no
     dip of their row at all are hardware (a finding of their own, and no bring-up for them)."""
     from chil.control.bringup.heater_check import heaters_move_dips
 
-    problems = list(check_alignment(init, depth))
+    problems = list(check_alignment(init, floor))
     suspects = sorted({r for f in problems for r in f.rings})
     if not suspects:
         return []
