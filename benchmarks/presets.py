@@ -19,7 +19,7 @@ from click.testing import CliRunner
 
 from chil.cli.main import cli
 from chil.files import atomic_write_text
-from chil.twin.params import PRESETS
+from chil.twin.presets import PRESETS
 
 SCHEMA = "chil.presets/1"
 

@@ -41,7 +41,8 @@ __all__ = ["VirtualBench", "virtual_twin"]
 def virtual_twin(config: BenchConfig, *, seed: int | None = None):
     """The twin named by the bench file's ``[virtual]`` table (preset, seed, params)."""
     from chil.twin import make_twin
-    from chil.twin.params import parse_param, preset
+    from chil.twin.params import parse_param
+    from chil.twin.presets import preset
 
     v = config.virtual
     overrides = dict(parse_param(p) for p in v.get("params", []))

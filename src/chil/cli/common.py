@@ -73,7 +73,7 @@ def method_option(f):
 def build_params(preset: str, rows, cols, params):
     """BankParams from a preset, or a generated bank when --rows/--cols are given, plus --param overrides."""
     from chil.twin.params import generated_bank, parse_param
-    from chil.twin.params import preset as get_preset
+    from chil.twin.presets import preset as get_preset
 
     overrides: dict = dict(parse_param(p) for p in params)
     if rows is not None or cols is not None:

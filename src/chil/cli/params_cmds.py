@@ -14,7 +14,8 @@ from chil.cli.common import build_params, chip_options, handle_errors
 @handle_errors
 def params_cmd(presets, markdown, preset, rows, cols, seed, params):
     """List every physical parameter: name, value, unit, source."""
-    from chil.twin.params import PRESET_NOTES, PRESETS, param_table
+    from chil.twin.params import param_table
+    from chil.twin.presets import PRESET_NOTES, PRESETS
 
     if presets:
         for name in PRESETS:

@@ -35,7 +35,7 @@ from chil.experiments.targets import random_targets
 from chil.session import Session, prepare
 from chil.twin import generated_bank, make_twin, paper_4x4
 from chil.twin.ambient import ConstantTemperature
-from chil.twin.params import LARGE_DIE as _LARGE_DIE
+from chil.twin.presets import LARGE_DIE as _LARGE_DIE
 
 __all__ = [
     "compare_params",
@@ -45,7 +45,7 @@ __all__ = [
     "RATIO_KEYS",
 ]
 
-#: Generator overrides for dies of hundreds of rings and more (:data:`chil.twin.params.LARGE_DIE`).
+#: Generator overrides for dies of hundreds of rings and more (:data:`chil.twin.presets.LARGE_DIE`).
 LARGE_DIE = _LARGE_DIE
 
 #: Ring counts of the comparison and their banks.

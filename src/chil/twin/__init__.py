@@ -2,7 +2,8 @@
 
 from chil.twin.ambient import ConstantTemperature
 from chil.twin.bank import WeightBank
-from chil.twin.params import PRESETS, BankParams, generated_bank, paper_4x4, parse_param, preset
+from chil.twin.params import BankParams, generated_bank, paper_4x4, parse_param
+from chil.twin.presets import PRESETS, preset
 from chil.twin.twin_chip import TwinChip, make_twin
 
 __all__ = [

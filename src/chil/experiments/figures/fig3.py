@@ -31,7 +31,8 @@ from chil.metrics import bit_precision
 from chil.session import Session, prepare
 from chil.twin import TwinChip, make_twin
 from chil.twin.ambient import ConstantTemperature, StepTemperature
-from chil.twin.params import paper_4x4, preset
+from chil.twin.params import paper_4x4
+from chil.twin.presets import preset
 
 __all__ = [
     "Fig3Config",
