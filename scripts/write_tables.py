@@ -125,14 +125,19 @@ def default_bringup_table(record: dict) -> str:
     """Per bank and spread: yield never / by default / always brought up, how often the default brings chips up,
     and the spectra of the preparation (``benchmarks/default_bringup.py``'s record)."""
     by = {(r["bank"], r["sigma_nm"], r["mode"]): r for r in record["summary"]}
+    left = {}  # chips the default did not bring up that missed 9 true bits (a wrong decision)
+    for c in record["chips"]:
+        if c["mode"] == "check" and not c["brought_up"]:
+            key = (c["bank"], c["sigma_nm"])
+            left[key] = left.get(key, 0) + int(not (c["true_bits"] >= 9.0))
     rows = [f"`{record['command']}`", ""]
     for bank in sorted({r["bank"] for r in record["summary"]}):
         rows += [
             f"**{bank}**",
             "",
             "| spread (nm) | chips | yield none | yield default (check) | yield auto | brought up by default | "
-            "spectra none | spectra default (all chips / brought up) | spectra auto |",
-            "|---|---|---|---|---|---|---|---|---|",
+            "left alone and below 9 bits | spectra none | spectra default (all chips / brought up) | spectra auto |",
+            "|---|---|---|---|---|---|---|---|---|---|",
         ]
         for sigma in sorted({k[1] for k in by if k[0] == bank}):
             n, c, a = (by.get((bank, sigma, m)) for m in ("none", "check", "auto"))
@@ -148,7 +153,8 @@ def default_bringup_table(record: dict) -> str:
             up = c["median_spectra_brought_up"]
             rows.append(
                 f"| {sigma:g} | {c['chips']} | {pct(n)} | {pct(c)} | {pct(a)} | {pct(c, 'brought_up')} | "
-                f"{spectra(n)} | {c['median_spectra']:.0f} / {'-' if up is None else f'{up:.0f}'} | {spectra(a)} |"
+                f"{left.get((bank, sigma), 0)} | {spectra(n)} | {c['median_spectra']:.0f} / "
+                f"{'-' if up is None else f'{up:.0f}'} | {spectra(a)} |"
             )
         rows.append("")
     return "\n".join(rows)
