@@ -23,6 +23,7 @@ from chil.cli.common import (
     force_option,
     handle_errors,
     method_option,
+    plan_option,
     preparation_args,
     record_folder,
     resume_option,
@@ -66,15 +67,13 @@ def _load_model(path):
 @click.command("calibrate")
 @chip_options
 @bench_options
-@click.option("--ring", default=None, metavar="ROW,COL", help="ring to characterise (default: a last-column ring)")
 @click.option(
-    "--plan",
-    "plan",
-    default="none",
-    show_default=True,
-    metavar="none|auto|fixed|FILE",
-    help="bring-up of the preparation, as `chil program --plan`",
+    "--ring",
+    default=None,
+    metavar="ROW,COL",
+    help="ring to characterise, as given (default: the preparation's, cross-checked against the chip)",
 )
+@plan_option
 @click.option(
     "--out",
     type=click.Path(dir_okay=False),
@@ -163,16 +162,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, p
 )
 @force_option
 @resume_option
-@click.option(
-    "--plan",
-    "plan",
-    default="none",
-    show_default=True,
-    metavar="none|auto|fixed|FILE",
-    help="bring-up before programming: 'auto' identifies every ring and sets the lasers to a channel "
-    "plan, 'fixed' plans at the present lasers, FILE applies a plan written by `chil plan`; the "
-    "rings a plan rules out are reported in the result ('plan')",
-)
+@plan_option
 @click.option(
     "--check-wiring",
     is_flag=True,
@@ -223,7 +213,8 @@ def program_cmd(
     options = stop_options(target_bits, patience, max_iterations, max_lab_time_s, n_average)
     if targets_path is not None and target != "random":
         raise click.UsageError("give --target or --targets, not both")
-    if prep_path is not None and (model_path is not None or plan != "none"):
+    plan_given = click.get_current_context().get_parameter_source("plan") != click.core.ParameterSource.DEFAULT
+    if prep_path is not None and (model_path is not None or plan_given):
         raise click.UsageError("--prep holds the model and the plan; it cannot be combined with --model or --plan")
     if resume and record_dir is None:
         raise click.UsageError("--resume needs --record DIR (the record to continue)")
@@ -265,7 +256,9 @@ def program_cmd(
             chip.record_extra["result"] = [res.summary() for res, _ in runs]
         if folder is not None and len(runs) > 1:
             RunRecord(folder).finish(status=worst_outcome(runs), targets=len(runs), check=check)
-    reports = [program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips) for res, _ in runs]
+    reports = [
+        program_report(chip, res, cpu_time_s=cpu.seconds, round_trips_before=trips, session=prep) for res, _ in runs
+    ]
     _print(reports, runs, check, as_json=as_json, err=dry_run)
     code = max(exit_code_for(res) for res, _ in runs) if runs else 0
     if code:
@@ -325,9 +318,10 @@ def _check_wiring(chip, bench_path) -> None:
 )
 @force_option
 @click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
+@plan_option
 @bench_options
 @handle_errors
-def demo_cmd(seed, out, force, params, bench_path, dry_run):
+def demo_cmd(seed, out, force, params, plan, bench_path, dry_run):
     """The main job: the default method, the paper's rule and the LUT on the paper's 4x4 bank, from a cold chip."""
     from chil.cli.common import build_params
     from chil.experiments.demo import run_demo
@@ -343,7 +337,7 @@ def demo_cmd(seed, out, force, params, bench_path, dry_run):
             params=params,
         ) as chip,
     ):
-        run_demo(chip, seed=seed, out=folder, quiet=dry_run)
+        run_demo(chip, seed=seed, out=folder, quiet=dry_run, preparation=preparation_args(plan))
 
 
 #: The commands this module adds to ``chil``.

@@ -15,6 +15,8 @@ from chil.cli.common import (
     force_option,
     handle_errors,
     method_option,
+    plan_option,
+    preparation_args,
     record_folder,
     resume_option,
     start_record,
@@ -137,6 +139,7 @@ def figs3_cmd(out, force, seed, delta_T, target):
 @click.option("--out", type=click.Path(file_okay=False), default="chil-track", show_default=True)
 @force_option
 @resume_option
+@plan_option
 @handle_errors
 def track_cmd(
     preset,
@@ -157,6 +160,7 @@ def track_cmd(
     out,
     force,
     resume,
+    plan,
 ):
     """Keep a programmed bank on target while its temperature drifts; plot precision (and, on the twin,
     the true precision and temperature) against lab time."""
@@ -195,7 +199,14 @@ def track_cmd(
                         seed=s,
                         params=params,
                     ) as chip:
-                        run = run_tracking(chip, profile=profs[s], duration_s=duration_s, config=cfg, seed=s)
+                        run = run_tracking(
+                            chip,
+                            profile=profs[s],
+                            duration_s=duration_s,
+                            config=cfg,
+                            seed=s,
+                            preparation=preparation_args(plan),
+                        )
                     blocks.save(key, {k: np.asarray(v) for k, v in run["series"].items()}, run["summary"])
                 arrays, summary = blocks.load(key)
                 runs.append({"summary": summary, "series": arrays})

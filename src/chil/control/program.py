@@ -103,7 +103,9 @@ def program(
         ``result.reached`` says whether it was met.
     plan : the :class:`chil.control.bringup.plan.make_plan.ChannelPlan` the chip was brought up with (already applied;
         see :func:`chil.prepare`); its report of the rings it ruled out becomes
-        ``result.plan`` and is named in the message.
+        ``result.plan`` and is named in the message; the rings it leaves unheated for the heater budget stay at
+        P = 0; a ring it could not identify keeps the health monitor's verdict (no dip moved: hardware), one it
+        identified does not (its heater moved a dip: "no response" is then a ring off its laser, INFEASIBLE).
     options : the method's own options (``chil.control.registry.METHODS[method].options``).
     """
     spec = get_method(method)
@@ -134,10 +136,19 @@ def program(
         verify=verify,
         calibration=cost,
         requested_bits=bits,
-        ruled_out=frozenset() if plan is None else frozenset(plan.unreachable_rings()),
+        ruled_out=frozenset() if plan is None else _ruled_out(plan),
+        hold=None if plan is None else plan.parked(),
+        responsive=frozenset() if plan is None else frozenset(map(tuple, np.argwhere(plan.ring_map.found).tolist())),
     )
     res = dataclasses.replace(res, options={"method": method, **res.options})
     return res if plan is None else with_plan(res, plan)
+
+
+def _ruled_out(plan) -> frozenset:
+    """The rings the plan ruled out whose heater the identification saw move a dip: a ring it could not identify
+    (its heater moved no dip anywhere in the scan) is hardware evidence, and its flags stay faults."""
+    found = plan.ring_map.found
+    return frozenset(r for r in plan.unreachable_rings() if found[r])
 
 
 def _channels(chip: Chip, target) -> np.ndarray | None:
@@ -150,7 +161,8 @@ def _channels(chip: Chip, target) -> np.ndarray | None:
 
 
 def plan_report(plan) -> dict:
-    """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach."""
+    """What a run reports of its channel plan: feasible, the channels, the rings ruled out and their reach, the
+    rings left unheated for the heater budget, and the plan's notes."""
     feas = plan.feasibility()
     return {
         "feasible": plan.feasible,
@@ -158,6 +170,8 @@ def plan_report(plan) -> dict:
         "tuned": bool(plan.tunable),
         "target_range": list(feas.target_range),
         "unreachable": [r.as_dict() for r in feas.unreachable],
+        "parked": [[int(i), int(j)] for i, j in np.argwhere(plan.parked())],
+        "notes": list(plan.notes),
     }
 
 
@@ -173,4 +187,16 @@ def with_plan(res: ProgramResult, plan) -> ProgramResult:
     if not plan.feasible:
         rings = ", ".join(f"({r['ring'][0]},{r['ring'][1]})" for r in report["unreachable"])
         message += f"; the channel plan ruled out ring(s) {rings} before programming (see result.plan)"
+        reached = [tuple(r["ring"]) for r in report["unreachable"] if not _missed(res, tuple(r["ring"]))]
+        report["reached_anyway"] = [list(r) for r in reached]
+        if reached:  # the plan's estimate of their reach was too cautious (issue 23, "Why" 5)
+            message += (
+                f"; of these, {', '.join(f'({i},{j})' for i, j in reached)} reached their targets in every trial "
+                "all the same"
+            )
     return dataclasses.replace(res, plan=report, message=message)
+
+
+def _missed(res: ProgramResult, ring: tuple) -> bool:
+    """Whether ``ring`` (row, col) is flagged in any trial of ``res`` (missed its target, held, faulty)."""
+    return any(tuple(k[-2:]) == ring for k in res.flagged_rings)
