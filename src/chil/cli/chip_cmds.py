@@ -22,7 +22,10 @@ from chil.cli.common import (
     exit_code_for,
     force_option,
     handle_errors,
+    json_option,
     method_option,
+    model_option,
+    param_option,
     plan_option,
     preparation_args,
     record_folder,
@@ -136,13 +139,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, p
     "one record per target (DIR/target-000, ...)",
 )
 @method_option
-@click.option(
-    "--model",
-    "model_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="one-ring model JSON, or a preparation file's model (default: characterise one ring first)",
-)
+@model_option
 @click.option(
     "--prep",
     "prep_path",
@@ -152,7 +149,7 @@ def calibrate_cmd(preset, rows, cols, seed, params, bench_path, dry_run, ring, p
     "the file says; only the rings that moved are re-aligned",
 )
 @stop_rule_options
-@click.option("--json", "as_json", is_flag=True, help="print one JSON object")
+@json_option("one JSON object")
 @click.option(
     "--record",
     "record_dir",
@@ -317,7 +314,7 @@ def _check_wiring(chip, bench_path) -> None:
     help="folder for the figure and the JSON record",
 )
 @force_option
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
+@param_option
 @plan_option
 @bench_options
 @handle_errors

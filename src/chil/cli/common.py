@@ -23,15 +23,44 @@ EXIT_CODES = {
 EXIT_BAD_INPUT, EXIT_NOT_CONVERGED, EXIT_HARDWARE, EXIT_INTERRUPTED = 2, 3, 4, 130
 
 
+#: ``--param NAME=VALUE`` (repeatable): a physical parameter of the twin overridden (``chil params`` lists them).
+param_option = click.option(
+    "--param",
+    "params",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="override a physical parameter (repeatable); `chil params` lists them",
+)
+
+#: ``--model FILE``: the one-ring model to use instead of characterising one ring first.
+model_option = click.option(
+    "--model",
+    "model_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="one-ring model JSON, or a preparation file's model (default: characterise one ring first)",
+)
+
+
+def json_option(what: str):
+    """``--json``: print ``what`` as one JSON object instead of the report for people."""
+    return click.option("--json", "as_json", is_flag=True, help=f"print {what}")
+
+
+def paper_method_option(what: str):
+    """``--method chil|chil-fast`` of a reproduction: the programming method of ``what`` (default the paper's rule)."""
+    return click.option(
+        "--method",
+        type=click.Choice(["chil", "chil-fast"]),
+        default="chil",
+        show_default=True,
+        help=f"programming method of {what} (chil: the paper's rule)",
+    )
+
+
 def chip_options(f):
     """--preset/--rows/--cols/--seed/--param options shared by commands that build a twin."""
-    f = click.option(
-        "--param",
-        "params",
-        multiple=True,
-        metavar="NAME=VALUE",
-        help="override a physical parameter (repeatable); `chil params` lists them",
-    )(f)
+    f = param_option(f)
     f = click.option("--seed", type=SEED, default=0, show_default=True, help="fabrication and noise seed")(f)
     f = click.option("--cols", type=click.IntRange(1, 4096), default=None, help="columns of a generated bank")(f)
     f = click.option("--rows", type=click.IntRange(1, 4096), default=None, help="rows of a generated bank")(f)

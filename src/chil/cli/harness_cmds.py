@@ -14,7 +14,9 @@ from chil.cli.common import (
     echo_json,
     force_option,
     handle_errors,
+    json_option,
     method_option,
+    param_option,
     record_folder,
     resume_option,
     start_record,
@@ -233,9 +235,9 @@ def study_cmd(name, out_dir, settings, table, force, resume):
 )
 @resume_option
 @force_option
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
+@param_option
 @method_option
-@click.option("--json", "as_json", is_flag=True, help="print fault_matrix.json")
+@json_option("fault_matrix.json")
 @handle_errors
 def faults_cmd(out, seed, n_targets, resume, force, params, method, as_json):
     """Inject every twin fault into a programming run on paper-4x4 and tabulate what it did."""

@@ -7,7 +7,16 @@ from pathlib import Path
 
 import click
 
-from chil.cli.common import EXIT_NOT_CONVERGED, bench_options, chip_options, echo_json, force_option, handle_errors
+from chil.cli.common import (
+    EXIT_NOT_CONVERGED,
+    bench_options,
+    chip_options,
+    echo_json,
+    force_option,
+    handle_errors,
+    json_option,
+    model_option,
+)
 from chil.cli.values import FloatPair
 
 
@@ -33,13 +42,7 @@ def _model(chip, model_path):
 @click.command("plan")
 @chip_options
 @bench_options
-@click.option(
-    "--model",
-    "model_path",
-    type=click.Path(dir_okay=False),
-    default=None,
-    help="one-ring model JSON (default: characterise one ring first)",
-)
+@model_option
 @click.option("--fixed-lasers", is_flag=True, help="keep the present channel wavelengths; only identify and evaluate")
 @click.option(
     "--target-range",
@@ -70,7 +73,7 @@ def _model(chip, model_path):
     default=None,
     help="also write the readable report to this file",
 )
-@click.option("--json", "as_json", is_flag=True, help="print one JSON object instead of the report")
+@json_option("one JSON object instead of the report")
 @force_option
 @handle_errors
 def plan_cmd(

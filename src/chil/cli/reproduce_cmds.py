@@ -13,6 +13,9 @@ from chil.cli.common import (
     echo_json,
     force_option,
     handle_errors,
+    json_option,
+    paper_method_option,
+    param_option,
     record_folder,
     resume_option,
 )
@@ -33,8 +36,8 @@ def _command_line() -> str:
 @click.option("--seed", type=SEED, default=0, show_default=True)
 @resume_option
 @force_option
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE")
-@click.option("--json", "as_json", is_flag=True, help="print fig2.json")
+@param_option
+@json_option("fig2.json")
 @handle_errors
 def fig2_cmd(out, quick, seed, resume, force, params, as_json):
     """Fig. 2: ChiL vs LUT precision for 2 to 16 rings, convergence histories."""
@@ -125,14 +128,8 @@ def fig2_cmd(out, quick, seed, resume, force, params, as_json):
     default=None,
     help="eigenpairs per matrix (default all; the decomposition error needs all)",
 )
-@click.option(
-    "--method",
-    type=click.Choice(["chil", "chil-fast"]),
-    default="chil",
-    show_default=True,
-    help="programming method of every (deflated) matrix (chil: the paper's rule)",
-)
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE", help="override a twin parameter")
+@paper_method_option("every (deflated) matrix")
+@param_option
 @handle_errors
 def fig4_cmd(
     out,
@@ -285,14 +282,8 @@ def fig4_limits_cmd(out, force, matrices, seed, method):
     default=None,
     help="readings averaged per patch product (default: the twin's n_average, 1)",
 )
-@click.option(
-    "--method",
-    type=click.Choice(["chil", "chil-fast"]),
-    default="chil",
-    show_default=True,
-    help="programming method of the kernels (chil: the paper's rule)",
-)
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE", help="override a twin parameter")
+@paper_method_option("the kernels")
+@param_option
 @handle_errors
 def fig5_cmd(
     out,
