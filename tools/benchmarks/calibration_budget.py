@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 from pathlib import Path
 
@@ -59,6 +58,7 @@ from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.records import atomic_write_json
 from chil.twin import make_twin, paper_4x4
+from tools.benchmarks import command_line
 
 
 def _resonances(grid, spectra, lasers) -> np.ndarray:
@@ -243,7 +243,7 @@ if __name__ == "__main__":
             {
                 "schema": "chil.calibration-budget/1",
                 "targets": args.targets,
-                "command": "python " + " ".join(sys.argv),
+                "command": command_line("tools.benchmarks.calibration_budget"),
                 "records": records,
             },
         )

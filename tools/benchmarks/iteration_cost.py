@@ -12,11 +12,11 @@ more. docs/performance.md is written from the JSON by tools/pages/write_performa
 
 import argparse
 import json
-import sys
 
 from chil.control import DEFAULT_METHOD
 from chil.experiments.scale import SCALE_BANKS, iteration_cost
 from chil.records import atomic_write_json
+from tools.benchmarks import command_line
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
@@ -34,8 +34,10 @@ if __name__ == "__main__":
                 atomic_write_json(
                     args.out,
                     {
-                        "command": "OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 "
-                        "python " + " ".join(sys.argv),
+                        "command": command_line(
+                            "tools.benchmarks.iteration_cost",
+                            env="OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1",
+                        ),
                         "records": rows,
                     },
                 )

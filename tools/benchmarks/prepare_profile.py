@@ -21,11 +21,11 @@ import argparse
 import cProfile
 import json
 import pstats
-import sys
 import time
 
 from chil.experiments.scale import SCALE_BANKS
 from chil.records import atomic_write_json
+from tools.benchmarks import command_line
 
 #: (label, file suffix, function name) of the calls whose cumulative time is reported.
 PARTS = (
@@ -132,5 +132,9 @@ if __name__ == "__main__":
             records.append(rec)
             if args.out:
                 atomic_write_json(
-                    args.out, {"command": "OMP_NUM_THREADS=1 python " + " ".join(sys.argv), "records": records}
+                    args.out,
+                    {
+                        "command": command_line("tools.benchmarks.prepare_profile", env="OMP_NUM_THREADS=1"),
+                        "records": records,
+                    },
                 )

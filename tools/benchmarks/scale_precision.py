@@ -18,10 +18,10 @@ The 65 536-ring run takes several minutes of CPU (most of it the preparation).
 
 import argparse
 import json
-import sys
 
 from chil.experiments.scale import SCALE_BANKS, scale_precision, scale_precision_planned
 from chil.records import atomic_write_json
+from tools.benchmarks import command_line
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
@@ -38,4 +38,4 @@ if __name__ == "__main__":
         print(json.dumps(rec), flush=True)
         rows.append(rec)
         if args.out:
-            atomic_write_json(args.out, {"command": "python " + " ".join(sys.argv), "records": rows})
+            atomic_write_json(args.out, {"command": command_line("tools.benchmarks.scale_precision"), "records": rows})

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 
 import numpy as np
@@ -41,6 +40,7 @@ from chil.experiments.targets import random_targets
 from chil.metrics import bit_precision
 from chil.records import atomic_write_json
 from chil.twin import make_twin
+from tools.benchmarks import command_line
 
 METHODS = ("chil", "chil-lineshape", "chil-fast")
 VARIANTS = {
@@ -142,7 +142,7 @@ if __name__ == "__main__":
                     {
                         "schema": "chil.speed-variants/1",
                         "preparation": args.preparation,
-                        "command": "python " + " ".join(sys.argv),
+                        "command": command_line("tools.benchmarks.speed_variants"),
                         "methods": list(METHODS),
                         "variants": {k: v for k, v in VARIANTS.items()},
                         "records": records,

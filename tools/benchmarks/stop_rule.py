@@ -23,6 +23,7 @@ from chil.cli.common import load_target
 from chil.metrics import bit_precision
 from chil.records import atomic_write_json
 from chil.twin import make_twin, paper_4x4
+from tools.benchmarks import command_line
 
 #: (name, method, program options) of every variant measured; the first four are what users get.
 VARIANTS: tuple[tuple[str, str, dict], ...] = (
@@ -87,7 +88,7 @@ if __name__ == "__main__":
         a.out,
         {
             "schema": "chil.stop-rule/1",
-            "command": "python " + " ".join(sys.argv),
+            "command": command_line("tools.benchmarks.stop_rule"),
             "chip": a.chip,
             "cpu_s": time.process_time() - t0,
             "rows": rows,
