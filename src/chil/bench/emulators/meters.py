@@ -25,6 +25,8 @@ makes a careless driver fail:
 
 from __future__ import annotations
 
+import abc
+
 import numpy as np
 from pyvisa.util import to_ieee_block
 
@@ -43,7 +45,7 @@ class MeterChannel:
         self.log_points, self.log_atime, self.busy_until = 100, 1e-4, -np.inf
 
 
-class _MeterBase(ScpiEmulator):
+class _MeterBase(ScpiEmulator, abc.ABC):
     """Shared per-channel commands; subclasses map header suffixes to channel ids with ``_id``."""
 
     shared_logging = False
@@ -86,10 +88,10 @@ class _MeterBase(ScpiEmulator):
     def reset(self) -> None:
         self.ch = {i: MeterChannel() for i in self.ids}
 
+    @abc.abstractmethod
     def _id(self, sfx) -> str:
         """The channel a command's numeric suffix addresses (``sfx``: the suffix groups of the header).
         Every meter family addresses its channels differently, so each subclass defines it."""
-        raise NotImplementedError(f"{type(self).__name__} must define how a SCPI suffix names a channel")
 
     def _c(self, sfx) -> MeterChannel:
         key = self._id(sfx)
