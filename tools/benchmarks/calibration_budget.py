@@ -164,9 +164,12 @@ def _run_default(chip, targets, true_weights) -> dict:
     """What ``chil program`` runs: :func:`chil.prepare` (the fast preparation)."""
     session = prepare(chip)
     model, init, cost = session.model, session.init, session.cost
+    if "model_counters" not in cost:  # brought up: identification, plan and initialisation are one part
+        cost = {"model_counters": Counters(), "init_counters": session.calibration}
     prog = _program_targets(chip, model, init.p_mA2, targets, true_weights)
     out = {
         "pipeline": "default",
+        "preparation": session.preparation,
         "model": _part(cost["model_counters"]),
         "init": _part(cost["init_counters"]),
         "init_bits": float(init.bits),
