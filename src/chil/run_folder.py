@@ -20,6 +20,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -84,7 +85,28 @@ def check_folder(path, *, option: str, force: bool = False, resume: bool = False
             f"{option} {p}: already holds a record, which is never overwritten; {hint}--force replaces it, "
             "or give another folder"
         )
+    if is_record(p):
+        _check_replaceable(p, option)
     return p
+
+
+#: Subfolders a run writes into its own record (checkpoint blocks, one record per target of ``--targets``).
+_OWN_SUBFOLDER = re.compile(r"blocks|target-\d+|\.[\w.-]+")
+
+
+def _check_replaceable(p: Path, option: str) -> None:
+    """``--force`` replaces one run's record, never a folder of other things: not the working folder or one above
+    it, not a folder with other records or folders in it (e.g. ``docs/figures``, which holds one per figure)."""
+    here, there = Path.cwd().resolve(), p.resolve()
+    if there == here or there in here.parents:
+        raise ValueError(f"{option} {p}: is the working folder or holds it; --force replaces a record folder only")
+    others = sorted(e.name for e in p.iterdir() if e.is_dir() and not _OWN_SUBFOLDER.fullmatch(e.name))
+    if others:
+        shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+        raise ValueError(
+            f"{option} {p}: holds other folders ({shown}), so it is not one run's record; --force replaces a "
+            "record folder only: give a folder of its own (e.g. a new subfolder)"
+        )
 
 
 def check_file(path, *, option: str, force: bool = False) -> Path:

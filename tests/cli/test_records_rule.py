@@ -305,3 +305,18 @@ def test_an_interrupted_run_without_a_record_says_how_to_keep_one(monkeypatch):
     _interrupt_after(monkeypatch, chil.session.Session, "program", 1)
     r = invoke("program", *TINY)
     assert r.exit_code == 130 and "nothing was recorded (give --record DIR" in r.output
+
+
+def test_force_replaces_one_record_never_a_folder_of_records_or_the_working_folder(tmp_path, monkeypatch):
+    """`--force` on a folder of several records (docs/figures holds one per figure) or on the working folder is
+    refused before anything runs, and everything there is kept."""
+    shared = tmp_path / "figures"
+    (shared / "fig2").mkdir(parents=True)
+    (shared / "fig2" / "fig2.json").write_text("{}")
+    (shared / "notes.txt").write_text("mine")
+    r = invoke("demo", "--out", shared, "--force")
+    assert r.exit_code == 2 and "holds other folders (fig2)" in r.output
+    assert (shared / "fig2" / "fig2.json").is_file() and (shared / "notes.txt").read_text() == "mine"
+    monkeypatch.chdir(shared / "fig2")
+    r = invoke("demo", "--out", ".", "--force")
+    assert r.exit_code == 2 and "working folder" in r.output and (shared / "fig2" / "fig2.json").is_file()

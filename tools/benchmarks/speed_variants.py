@@ -1,6 +1,6 @@
 """Iterations to 9 bits, side by side, on the project's twin and on other physics: nothing tuned to one twin.
 
-Run:  python -m tools.benchmarks.speed_variants --out docs/data/compare/variants.json
+Run:  python -m tools.benchmarks.speed_variants --out docs/data/variants/variants.json
       (--sizes 16,64,1024 --variants twin,xt-shape,xt-2x,noise-2x,independent --trials 8 are the defaults)
 
 Methods: the paper's rule (``chil``), the line-shape method that was the default before the crosstalk

@@ -94,7 +94,7 @@ successive iterates stops falling (the noise floor of the present averaging, whi
 its averaging moves up the ladder {s4["averaging_levels"]}; the Rayleigh product uses the top rung.
 
 Commands: {cmd(f4)} (the default, `--scaling fit`) and {cmd(paper)}; panels
-`docs/figures/fig4b_errors.png`, `fig4cd_example.png`, `fig4_sizes.png` (and the same under
+`docs/figures/fig4/fig4b_errors.png`, `fig4cd_example.png`, `fig4_sizes.png` (and the same under
 `fig4-paper/`).
 
 {table(head, rows)}

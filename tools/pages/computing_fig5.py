@@ -189,6 +189,6 @@ ladder, `certified_inference(ladder=...)` takes more rungs at more lab time). Un
 the bank drifts between two identity readings by more than averaging can make up for (the averaging
 is capped by the measured drift), so more images stay uncertified.
 
-Panels: `docs/figures/fig5b_confusion.png` (Fig. 5b), `docs/figures/fig5a_conv.png` (convolution
+Panels: `docs/figures/fig5/fig5b_confusion.png` (Fig. 5b), `docs/figures/fig5/fig5a_conv.png` (convolution
 outputs of one test image, digital and photonic); the same for B under `docs/figures/fig5-idx/`.
 """

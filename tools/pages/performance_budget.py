@@ -109,15 +109,15 @@ def notes_section() -> str:
     for n in (16, 64):
         rec = next(
             r
-            for r in load("docs/data/compare/variants.json")["records"]
+            for r in load("docs/data/variants/variants.json")["records"]
             if r["rings"] == n and r["variant"] == "independent"
         )
         b[f"it_indep{n}"] = rec["methods"]["chil-fast"]["median_iterations_to_9bit"]
-    paper_prep = load("docs/data/compare/variants-paper-preparation.json")
+    paper_prep = load("docs/data/variants/variants-paper-preparation.json")
     b["cmd_paper"] = paper_prep["command"]
     for r in paper_prep["records"]:
         b[f"it_indep{r['rings']}_paper"] = r["methods"]["chil-fast"]["median_iterations_to_9bit"]
-    variants = load("docs/data/compare/variants.json")["records"]
+    variants = load("docs/data/variants/variants.json")["records"]
     first = [r["methods"]["chil-fast"]["bits_per_iteration"][1] for r in variants if aligned(r)]
     v = {"lo": min(first), "hi": max(first)}
     twin_sweeps = proto["parts_cpu_s"].get("twin spectra (multi-row)", 0)

@@ -47,7 +47,7 @@ def aligned(r: dict) -> bool:
 
 
 def variants_section() -> str:
-    d = load("docs/data/compare/variants.json")
+    d = load("docs/data/variants/variants.json")
     rows, fast = [], []
     for r in d["records"]:
         m = r["methods"]
@@ -95,7 +95,7 @@ independent chip because W = 0 is below their dip's floor, not because they are 
 
 def compare_section() -> str:
     out = []
-    for rel in ("docs/data/compare/compare.json", "docs/data/compare/1024/compare.json"):
+    for rel in ("docs/data/compare/small/compare.json", "docs/data/compare/1024/compare.json"):
         d = load(rel)
         rows = []
         for r in d["records"]:

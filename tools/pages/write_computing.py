@@ -3,12 +3,12 @@
 Every number on the page is read from one of these records; the command that wrote each one is
 stored in it (``command``) and printed next to its table:
 
-    chil reproduce fig4 --out docs/figures
+    chil reproduce fig4 --out docs/figures/fig4
     chil reproduce fig4 --out docs/figures/fig4-paper --scaling paper
     chil reproduce fig4-limits --out docs/figures/fig4-limits
     chil reproduce fig4 --out docs/figures/fig4-64 --sizes 64 --matrices 10 --pairs 2
     chil reproduce fig4 --out docs/figures/fig4-signed --sizes 4 --entries -1,1
-    chil reproduce fig5 --out docs/figures
+    chil reproduce fig5 --out docs/figures/fig5
     chil reproduce fig5 --out docs/figures/fig5-idx --mnist-dir DIR
     chil reproduce fig5 --out docs/figures/fig5-idx-ramp0.002 --mnist-dir DIR --ramp 0.002
 
@@ -74,9 +74,9 @@ correction steps from where the bank is. The eigen-solver is
 
 def page() -> str:
     """docs/computing.md, written from its records."""
-    f4, paper, limits = load("fig4.json"), load("fig4-paper/fig4.json"), load("fig4-limits/fig4_limits.json")
+    f4, paper, limits = load("fig4/fig4.json"), load("fig4-paper/fig4.json"), load("fig4-limits/fig4_limits.json")
     big, signed = load("fig4-64/fig4.json"), load("fig4-signed/fig4.json")
-    a, b, slow = load("fig5.json"), load("fig5-idx/fig5.json"), load("fig5-idx-ramp0.002/fig5.json")
+    a, b, slow = load("fig5/fig5.json"), load("fig5-idx/fig5.json"), load("fig5-idx-ramp0.002/fig5.json")
     runs = (("A", a), ("B", b), ("B, slow ramp", slow))
     title = "# Computing on a programmed bank: real-valued MVM, eigen-solver (Fig. 4), photonic neural network (Fig. 5)"
     text = f"""{title}

@@ -3,11 +3,11 @@
 Every number on the page is read from one of these files; the command that wrote each file is
 printed next to its table (and stored in the file):
 
-    docs/data/compare/compare.json       chil compare --out docs/data/compare --sizes 2,16,64 --trials 10
+    docs/data/compare/small/compare.json       chil compare --out docs/data/compare/small --sizes 2,16,64 --trials 10
     docs/data/compare/1024/compare.json  chil compare --out docs/data/compare/1024 --sizes 1024 --trials 3 \
                                              --temperatures ""
-    docs/data/compare/variants.json      python -m tools.benchmarks.speed_variants --out docs/data/compare/variants.json
-    docs/data/compare/variants-paper-preparation.json   ... --sizes 16,64 --variants independent --preparation paper
+    docs/data/variants/variants.json      python -m tools.benchmarks.speed_variants --out docs/data/variants/variants.json
+    docs/data/variants/variants-paper-preparation.json   ... --sizes 16,64 --variants independent --preparation paper
     docs/data/benchmarks/scale_precision.json      python -m tools.benchmarks.scale_precision --rings 16,1024,8192,65536 --trials 4 ...
     docs/data/benchmarks/scale_precision_plan.json python -m tools.benchmarks.scale_precision --plan auto --rings 8192,65536 ...
     docs/data/benchmarks/iteration_cost.json       OMP_NUM_THREADS=1 ... python -m tools.benchmarks.iteration_cost --out ...

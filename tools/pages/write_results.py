@@ -4,11 +4,11 @@ Every number on the page is read from one of these files; the command that wrote
 printed next to its table:
 
     docs/figures/fig2/fig2.json        chil reproduce fig2 --out docs/figures/fig2
-    docs/figures/fig3.json             chil reproduce fig3 --out docs/figures
-    docs/figures/figs3.json            chil reproduce figs3 --out docs/figures --seed 0
-    docs/figures/fig4.json             chil reproduce fig4 --out docs/figures
+    docs/figures/fig3/fig3.json             chil reproduce fig3 --out docs/figures/fig3
+    docs/figures/figs3/figs3.json            chil reproduce figs3 --out docs/figures/figs3 --seed 0
+    docs/figures/fig4/fig4.json             chil reproduce fig4 --out docs/figures/fig4
     docs/figures/fig4-paper/fig4.json  chil reproduce fig4 --out docs/figures/fig4-paper --scaling paper
-    docs/figures/fig5.json             chil reproduce fig5 --out docs/figures
+    docs/figures/fig5/fig5.json             chil reproduce fig5 --out docs/figures/fig5
     docs/figures/fig5-idx/fig5.json    chil reproduce fig5 --out docs/figures/fig5-idx --mnist-dir DIR
     docs/figures/fig5-idx-ramp0.002/   chil reproduce fig5 --out docs/figures/fig5-idx-ramp0.002 --mnist-dir DIR --ramp 0.002
     docs/data/table1/table1.json       chil reproduce table1 --trials 10 --out docs/data/table1
@@ -99,13 +99,13 @@ other numbers (LUT and ChiL precisions above) are those of the calibrated twin.
 
 
 def fig3_section() -> str:
-    d = load("figures/fig3.json")
+    d = load("figures/fig3/fig3.json")
     recs = [r for r in d["records"] if r.get("sweep") == "paper"]
     chil = {r["delta_T_C"]: r for r in recs if r["method"] == "chil"}
     lut = {r["delta_T_C"]: r for r in recs if r["method"] == "lut"}
     rows = "\n".join(f"| {t:+.1f} | {chil[t]['bits']:.2f} | {lut[t]['bits']:.2f} |" for t in sorted(chil))
     rec = {r["step_C"]: r for r in d["recovery"]}
-    s3 = load("figures/figs3.json")
+    s3 = load("figures/figs3/figs3.json")
     fr = d["feasible_range"]
     lo_c = min(chil[t]["bits"] for t in chil)
     meds = [rec[t]["median_updates_to_9bit"] for t in (2.0, -2.0)]
@@ -118,8 +118,8 @@ def fig3_section() -> str:
     )
     return f"""## Fig. 3 and Fig. S3 — temperature drift
 
-    chil reproduce fig3 --out docs/figures            # about 5 min
-    chil reproduce figs3 --out docs/figures --seed 0
+    chil reproduce fig3 --out docs/figures/fig3            # about 5 min
+    chil reproduce figs3 --out docs/figures/figs3 --seed 0
 
 Model and initialisation at 22 degC, reused unchanged; 100 targets x 3 per offset.
 
@@ -141,7 +141,7 @@ feasibility diagnosis and continuous tracking: [drift.md](drift.md).
 
 
 def fig4_section() -> str:
-    d = load("figures/fig4.json")  # the default: --scaling fit
+    d = load("figures/fig4/fig4.json")  # the default: --scaling fit
     pap = load("figures/fig4-paper/fig4.json")  # the paper's A / max|A|
     f4, s4 = d["sizes"]["4"], pap["sizes"]["4"]
 
@@ -172,7 +172,7 @@ def fig4_section() -> str:
     )
     return f"""## Fig. 4 — eigen-solver
 
-    chil reproduce fig4 --out docs/figures                                  # the default: --scaling fit
+    chil reproduce fig4 --out docs/figures/fig4                                  # the default: --scaling fit
     chil reproduce fig4 --out docs/figures/fig4-paper --scaling paper       # the paper's A / max|A|
 
 Power iteration with every product on the chip (averaging raised as it converges, method
@@ -201,7 +201,7 @@ docs/figures/fig4-64 --sizes 64 --matrices 10 --pairs 2`, in computing.md):
 
 def fig5_section() -> str:
     runs = (
-        ("A", load("figures/fig5.json")),
+        ("A", load("figures/fig5/fig5.json")),
         ("B", load("figures/fig5-idx/fig5.json")),
         ("B, 0.002 K/s ramp", load("figures/fig5-idx-ramp0.002/fig5.json")),
     )
