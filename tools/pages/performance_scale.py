@@ -28,7 +28,7 @@ def scale_section() -> str:
             f"{r['rows']} x {r['cols']}",
             f"{r['calibration_spectra']} / {r['calibration_readings']}",
             f"{r['calibration_lab_time_s']:.0f}",
-            f"{r['model_cpu_s']:.1f} + {r['init_cpu_s']:.1f}",
+            _prepare_cpu(r),
             r["init_flagged_rings"],
         ]
         for m in METHODS:
@@ -44,7 +44,7 @@ def scale_section() -> str:
         "bank",
         "calibration spectra / readings",
         "calibration bench s",
-        "prepare CPU s (model + init)",
+        "preparation: CPU s (model + init)",
         "rings flagged at init",
     ]
     for m in METHODS:
@@ -54,8 +54,9 @@ def scale_section() -> str:
 
     {d["command"]}
 
-Generated banks (`compare_params`; `LARGE_DIE` from 256 rings on), the default model procedure and
-the tracked initialisation, from a cold chip; bits pooled over all rings and trials (measured /
+Generated banks (`compare_params`; `LARGE_DIE` from 256 rings on), prepared from a cold chip as `chil program`
+prepares it (`chil.prepare`: the one-ring model and the initialisation, and a bring-up where its checks call for
+one); bits pooled over all rings and trials (measured /
 true); "usable rings" = true bits over the rings the initialisation could align (those it flagged,
 fabrication outliers pushed past their laser at P = 0, left out as a bench would map them out).
 
@@ -67,6 +68,13 @@ At {big["rings"]:,} rings chil-fast reaches the pooled 9 measured bits in a medi
 **{f(big["chil-fast"]["median_iterations_to_9bit"], "g")}** iterations ({big["chil-fast"]["reached_9bit"]:.0%} of
 trials; goal <= 4), the line-shape method in {f(big["chil-lineshape"]["median_iterations_to_9bit"], "g")} and the
 paper's rule in {f(big["chil"]["median_iterations_to_9bit"], "g")} ({big["chil"]["reached_9bit"]:.0%} of trials)."""
+
+
+def _prepare_cpu(r: dict) -> str:
+    """How the bank was prepared and its CPU: model + initialisation apart where there was no bring-up."""
+    if r.get("model_cpu_s") is None:
+        return f"{r['preparation']}: {r['prepare_cpu_s']:.1f}"
+    return f"{r.get('preparation', 'fast')}: {r['model_cpu_s']:.1f} + {r['init_cpu_s']:.1f}"
 
 
 def _outliers(records) -> str:

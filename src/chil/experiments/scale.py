@@ -135,8 +135,9 @@ def scale_precision(rows: int, cols: int, *, trials: int = 2, seed: int = 0, met
         "calibration_readings": prep.calibration.readings,
         "calibration_lab_time_s": prep.calibration.lab_time_s,
         "prepare_cpu_s": time.process_time() - t0,
-        "model_cpu_s": cpu["model"],
-        "init_cpu_s": cpu["init"],
+        "preparation": prep.preparation,
+        "model_cpu_s": cpu.get("model"),  # apart only without a bring-up
+        "init_cpu_s": cpu.get("init"),
         "init_bits": prep.init.bits,
     }
     targets = random_targets(np.random.default_rng([seed, 1]), (trials, rows, cols))
