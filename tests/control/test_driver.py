@@ -147,3 +147,19 @@ def test_select_trials_merges_state_fields_per_trial():
     out = select_trials(np.array([True, False, True]), new, old)
     assert out.n == 2 and out.p[:, 0, 0].tolist() == [1.0, 0.0, 1.0]
     assert isinstance(Ask(p_mA2=np.zeros((2, 2))).probe, bool)
+
+
+def test_an_error_whose_safe_state_fails_too_keeps_both():
+    """The exception that ended the run is raised; the failed safe state is a note on it, not a replacement."""
+    import pytest
+
+    from chil.control.driver import safe_on_error
+
+    class DeadLink:
+        def safe_state(self):
+            raise TimeoutError("smu2 did not answer")
+
+    with pytest.raises(RuntimeError, match="the reading failed") as info:
+        with safe_on_error(DeadLink()):
+            raise RuntimeError("the reading failed")
+    assert any("safe state failed too (TimeoutError: smu2 did not answer)" in n for n in info.value.__notes__)

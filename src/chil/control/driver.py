@@ -40,7 +40,10 @@ __all__ = ["drive", "RunState", "safe_on_error"]
 
 
 class safe_on_error:
-    """Context manager: on any exception or Ctrl-C, put the chip in its safe state, then re-raise."""
+    """Context manager: on any exception or Ctrl-C, put the chip in its safe state, then re-raise.
+
+    The exception that ended the run is the one raised; where the safe state fails too (a dead link), that
+    failure is added to it as a note, so neither is lost and the user is told to check the hardware."""
 
     def __init__(self, chip: Chip):
         self.chip = chip
@@ -50,7 +53,14 @@ class safe_on_error:
 
     def __exit__(self, exc_type, exc, tb):
         if exc_type is not None:
-            self.chip.safe_state()
+            try:
+                self.chip.safe_state()
+            except Exception as e:  # noqa: BLE001 -- reported on the exception that ended the run
+                if exc is None:
+                    raise
+                exc.add_note(
+                    f"the safe state failed too ({type(e).__name__}: {e}): check the heaters and lasers by hand"
+                )
         return False
 
 
