@@ -62,9 +62,13 @@ def build_network(*, seed: int = 0):
 
 
 def train(
-    net, images14, labels, *, epochs: int = 10, batch_size: int = 128, lr: float = 0.01, seed: int = 0, threads: int = 2
+    net, images14, labels, *, epochs: int = 10, batch_size: int = 128, lr: float = 0.01, seed: int = 0, threads: int = 1
 ) -> list[float]:
-    """Adam + cross-entropy on (N, 14, 14) images in [0, 1]; returns the mean loss per epoch."""
+    """Adam + cross-entropy on (N, 14, 14) images in [0, 1]; returns the mean loss per epoch.
+
+    ``threads``: PyTorch's intra-op threads. The float sums, and so the trained network, depend on it (1 and 2
+    threads differ from the first batch, and after 10 epochs by a percent of test accuracy); the default of one
+    thread gives the same network on every machine."""
     torch = _torch()
     torch.set_num_threads(threads)
     x = torch.as_tensor(np.asarray(images14, dtype=np.float32))[:, None]
