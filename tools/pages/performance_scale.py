@@ -50,7 +50,7 @@ def scale_section() -> str:
     for m in METHODS:
         hdr += [f"{m} bits / true", f"{m} it. to 9 bit", f"{m} true bits, usable rings"]
     big = d["records"][-1]
-    return f"""## Precision against size, up to 65 536 rings
+    return f"""## Precision against size, up to {big["rings"]:,} rings
 
     {d["command"]}
 
