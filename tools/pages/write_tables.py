@@ -27,6 +27,7 @@ import sys
 from pathlib import Path
 
 from chil.experiments.studies import STUDY_SCHEMA, study_table
+from tools.pages.bringup_tables import bringup_spectra_table, physics_limit_table
 from tools.pages.pagekit import ROOT
 
 MARKER = re.compile(r"(<!-- table: (?P<path>\S+) -->\n)(?P<body>.*?)(<!-- /table -->)", re.DOTALL)
@@ -211,6 +212,8 @@ def default_bringup_table(record: dict) -> str:
 
 
 RENDERERS["chil.default-bringup/1"] = default_bringup_table
+RENDERERS["chil.physics-limit/1"] = physics_limit_table
+RENDERERS["chil.bringup-spectra/1"] = bringup_spectra_table
 
 
 def render(path: str) -> str:

@@ -75,3 +75,39 @@ def test_a_ring_the_plan_ruled_out_is_looked_for_over_the_whole_scan():
     truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
     err = (up.ring_map.lambda0_nm - truth + fsr / 2) % fsr - fsr / 2
     assert np.all(np.abs(err[0, [1, 4, 5]]) < 0.05)
+
+
+def test_the_economy_bring_up_with_level_codes_takes_a_quarter_of_the_spectra_and_still_programs():
+    """One cold sweep serves the model, the identification and the verification; two level patterns identify the
+    4 columns; one spectral correction initialises: 4 sweeps on this bench (every row in one) against 16, every
+    ring identified and the chip programmed to 9 true bits (chosen through the preparation's options)."""
+    from chil.control.bringup.bring_up import bring_up
+    from chil.control.bringup.identify.levels import level_codes
+    from chil.control.bringup.preparation import prepare_steps
+
+    base = bring_up(catalogue.make("paper-spread"))
+    chip = catalogue.make("paper-spread")
+    before = chip.counters.snapshot()
+    steps = prepare_steps(chip, bringup="auto", code="levels", economy=True)
+    spent = chip.counters.since(before).spectra
+    assert spent == 1 + level_codes(chip.cols).shape[0] + 1 < base.calibration.spectra / 2
+    truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
+    err = (steps.plan.ring_map.lambda0_nm - truth + fsr / 2) % fsr - fsr / 2
+    assert steps.plan.feasible and np.all(np.abs(err) < 0.05)
+    from chil.control.program import program
+    from chil.metrics import bit_precision
+
+    target = np.random.default_rng(3).uniform(0.1, 0.85, (4, 4))
+    res = program(chip, target, steps.model, p0_mA2=steps.init.p_mA2, plan=steps.plan, target_bits=9.0)
+    assert bit_precision(chip.true_weights(res.p_mA2), target, axis=None) >= 9
+
+
+def test_an_unknown_identification_code_is_refused_before_anything_is_measured():
+    import pytest
+
+    from chil.control.bringup.bring_up import bring_up
+
+    chip = catalogue.make("paper-spread")
+    with pytest.raises(ValueError, match="allowed: binary, levels"):
+        bring_up(chip, code="ternary")
+    assert chip.counters.spectra == 0

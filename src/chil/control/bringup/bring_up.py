@@ -33,8 +33,15 @@ from chil import progress
 from chil.chip import Chip, Counters
 from chil.control.bringup.findings import NOTE, PROBLEM, Finding
 from chil.control.bringup.identify.decode import single_dip_linewidth_nm
-from chil.control.bringup.identify.identify import RingMap, identify
+from chil.control.bringup.identify.identify import RingMap, identification_grid, identify
 from chil.control.bringup.initialise import InitResult, initialise
+from chil.control.bringup.model_choice import (
+    consistent,
+    lorentzian_model,
+    model_for_plan,
+    model_from_identification,
+    model_rings_from_plan,
+)
 from chil.control.bringup.plan.make_plan import ChannelPlan, apply_plan, make_plan
 from chil.control.model.build import build_model, cold_spectra
 from chil.control.model.one_ring import OneRingModel
@@ -62,103 +69,19 @@ class BringUp:
     findings: tuple = ()
 
 
-def model_rings_from_plan(plan: ChannelPlan, n: int = 4) -> list:
-    """Rings to characterise, best first (at most ``n``): reachable, identified with confidence, with a wide
-    margin, and no other cold resonance of their row within three line widths of their channel (the
-    tuning curve is measured with every other heater off)."""
-    rmap = plan.ring_map
-    fsr = rmap.ring_fsr_nm()
-    room = np.full(plan.shape, np.inf)  # distance (nm) from the ring's channel to its row's other cold dips
-    for i, j in np.ndindex(plan.shape):
-        others = np.delete(np.arange(plan.shape[1]), j)
-        k = np.arange(-2, 3)[None, :]
-        dips = (rmap.lambda0_nm[i, others][:, None] + k * np.nan_to_num(fsr[i, others], nan=1e9)[:, None]).ravel()
-        dips = dips[np.isfinite(dips)]
-        if dips.size:
-            room[i, j] = float(np.min(np.abs(dips - plan.wavelengths_nm[j])))
-    ok = (
-        plan.reachable
-        & (rmap.confidence >= 0.5)
-        & np.isfinite(plan.margin_nm)
-        & (room > 3 * rmap.fwhm_nm)
-        & (plan.heat_nm > 0.3)
-    )
-    if not np.any(ok):
-        return []
-    score = np.where(ok, np.minimum(plan.margin_nm, 0.5) + 0.2 * np.minimum(room, 1.0) + 0.2 * rmap.confidence, -np.inf)
-    order = np.argsort(score.ravel())[::-1][: int(np.sum(ok))][:n]
-    return [tuple(int(v) for v in np.unravel_index(k, plan.shape)) for k in order]
+#: Spectral corrections of the initialisation after bring-up: the first one also checks every identified ring
+#: (its dip must show up where the plan sent it); the W = 0 alignment by readings does the rest.
+BRINGUP_INIT_ROUNDS = 1
 
 
-def lorentzian_model(
-    *, gamma_nm_per_mA2: float, fwhm_nm: float, depth: float, w_high: float = 0.9, p_switch_mA2: float = 20.0
-) -> OneRingModel:
-    """A one-ring model of a Lorentzian dip of width ``fwhm_nm`` and depth ``depth`` tuned at ``gamma_nm_per_mA2``:
-    G_max = 2 x 0.6495 x A gamma / FWHM, G_min the slope where the left branch crosses ``w_high``."""
-    from chil.control.model.lineshape import LORENTZ_MAX_SLOPE, LineShape
-
-    a = float(np.clip(depth if np.isfinite(depth) else 0.98, 0.5, 0.999))
-    gamma = float(gamma_nm_per_mA2)
-    g_max = 2.0 * LORENTZ_MAX_SLOPE * a * gamma / fwhm_nm
-    shape = LineShape(depth=a, fwhm_nm=fwhm_nm, gamma_nm_per_mA2=gamma)
-    g_min = float(abs(shape.slope_per_mA2(w_high)))
-    return OneRingModel(
-        gamma_nm_per_mA2=gamma,
-        g_min_per_mA2=min(g_min, 0.5 * g_max),
-        g_max_per_mA2=g_max,
-        p_switch_mA2=p_switch_mA2,
-        ring=(0, 0),
-    )
-
-
-def model_from_identification(
-    rmap: RingMap, *, depth: float | None = None, w_high: float = 0.9, p_switch_mA2: float = 20.0
-) -> OneRingModel:
-    """A one-ring model from what the identification measured (no ring of its own could be characterised):
-    gamma = the median shift per mA^2, the dip a Lorentzian of the measured line width (:func:`lorentzian_model`)."""
-    a = float(np.nanmedian(rmap.depth)) if depth is None else float(depth)
-    return lorentzian_model(
-        gamma_nm_per_mA2=float(rmap.shift_per_mA2_nm),
-        fwhm_nm=rmap.fwhm_nm,
-        depth=a,
-        w_high=w_high,
-        p_switch_mA2=p_switch_mA2,
-    )
-
-
-def _consistent(model: OneRingModel, rmap: RingMap, tolerance: float) -> bool:
-    """The model agrees with the identification: its ring's tuning efficiency within ``tolerance`` of the
-    measured one, and its line width within 30 % of the cold dips' (when both are known)."""
-    measured = rmap.ring_shift_nm_per_mA2()[model.ring]
-    if abs(model.gamma_nm_per_mA2 / measured - 1) > tolerance:
-        return False
-    from chil.control.model.lineshape import LineShape
-
-    width = LineShape.from_model(model).fwhm_mA2 * measured
-    cold = rmap.cold_fwhm_nm
-    return not (np.isfinite(cold) and not 0.7 * cold <= width <= 1.3 * cold)
-
-
-def model_for_plan(
-    chip: Chip, plan: ChannelPlan, prior: OneRingModel | None = None, *, tolerance: float = 0.15
-) -> tuple[OneRingModel, bool]:
-    """The one-ring model to program with under ``plan`` (applied), and whether it was made here.
-
-    ``prior`` is kept if it agrees with the identification (:func:`_consistent`); otherwise the rings
-    the plan gives the widest margins are characterised, the first that agrees is used; if none
-    does, the model is made from what the identification measured.
-    """
-    rmap = plan.ring_map
-    if prior is not None and _consistent(prior, rmap, tolerance):
-        return prior, False
-    for ring in model_rings_from_plan(plan):
-        try:
-            candidate = build_model(chip, ring=ring)
-        except (RuntimeError, ValueError):
-            continue
-        if _consistent(candidate, rmap, tolerance):
-            return candidate, True
-    return model_from_identification(rmap), True
+def _on_identification_grid(chip: Chip, grid, spectra):
+    """(grid, spectra) when the cold spectra were taken on the identification's grid (so that the identification and
+    the verification read no cold spectrum again), else None."""
+    ident = identification_grid(chip.channel_wavelengths_nm)
+    g = np.asarray(grid, dtype=float)
+    if g.shape == ident.shape and np.allclose(g, ident, atol=1e-9):
+        return g, np.asarray(spectra, dtype=float)
+    return None
 
 
 def identification_prior(
@@ -230,8 +153,8 @@ def _plan_findings(plan: ChannelPlan, tune: bool, tunable: bool) -> list:
 def _model_findings(prior: OneRingModel | None, chosen: OneRingModel, rmap: RingMap, given: bool) -> list:
     """What the cross-check of the one-ring model against the identification decided."""
     if prior is not None and chosen is prior:
-        text = "agrees with" if _consistent(prior, rmap, 0.15) else "disagrees with (kept: it was given)"
-        level = NOTE if not given or _consistent(prior, rmap, 0.15) else PROBLEM
+        text = "agrees with" if consistent(prior, rmap, 0.15) else "disagrees with (kept: it was given)"
+        level = NOTE if not given or consistent(prior, rmap, 0.15) else PROBLEM
         return [
             Finding(
                 "model",
@@ -265,6 +188,8 @@ def bring_up(
     tune: bool = True,
     model_tolerance: float = 0.15,
     cold=None,
+    code: str = "binary",
+    economy: bool = False,
     **plan_options,
 ) -> BringUp:
     """Model, identification, plan and initialisation of ``chip`` (see the module docstring).
@@ -274,7 +199,14 @@ def bring_up(
         step 1 measures: cross-checked and replaced where it disagrees.
     tune : tune the lasers to the plan (False: evaluate the present channels). The findings say what was done.
     cold : (grid, spectra) of every row at zero current already taken (default: measured here, with the model).
+    code : the identification's codes, "binary" (2 B + 1 sweeps) or "levels" (1 + P sweeps,
+        :mod:`chil.control.bringup.identify.levels`).
+    economy : fewer spectra -- the cold sweep (taken here on the identification's grid) serves the model, the
+        identification, the verification and the model's re-characterisation, and the initialisation makes
+        ``BRINGUP_INIT_ROUNDS`` spectral corrections with no drift check (False: as every spectrum was taken before).
     """
+    if code not in ("binary", "levels"):
+        raise ValueError(f"unknown identification code {code!r}; allowed: binary, levels")
     start = chip.counters.snapshot()
     findings: list = []
     given = model is not None
@@ -282,7 +214,7 @@ def bring_up(
         if given:
             prior = model
         if cold is None:
-            spectra, grid = cold_spectra(chip)
+            spectra, grid = cold_spectra(chip, identification_grid(chip.channel_wavelengths_nm) if economy else None)
             if prior is None:
                 try:
                     prior = build_model(chip, spectra=spectra, grid=grid)
@@ -297,20 +229,23 @@ def bring_up(
             chip, prior, grid=grid, cold=spectra, linewidth_nm=width, depth=float(np.median(dips))
         )
         findings += [note] if note is not None else []
-        rmap = identify(chip, probe_model)
+        shared = _on_identification_grid(chip, grid, spectra) if economy else None
+        rmap = identify(chip, probe_model, cold=shared, code=code)
         t.advance(note=f"identification: {rmap.counters.spectra} spectra")
         plan = make_plan(chip, probe_model, ring_map=rmap, tune=tune, **plan_options)
         if not plan.feasible:  # one misplaced ring can make a plan look impossible: check the doubtful ones
-            rmap, plan = _verified(chip, rmap, plan, probe_model, tune, findings, plan_options)
+            rmap, plan = _verified(chip, rmap, plan, probe_model, tune, findings, plan_options, shared)
         t.advance(note="plan: " + ("feasible" if plan.feasible else f"{len(plan.unreachable_rings())} ring(s) out"))
         apply_plan(chip, plan)
         chosen, rebuilt = (
-            (model, False) if model is not None else model_for_plan(chip, plan, prior, tolerance=model_tolerance)
+            (model, False)
+            if model is not None
+            else model_for_plan(chip, plan, prior, tolerance=model_tolerance, cold=(grid, spectra) if economy else None)
         )
         findings += _model_findings(prior, chosen, rmap, given)
         findings += _plan_findings(plan, tune, chip.laser_tuning is not None)
-        init = initialise(chip, chosen, plan=plan)
-        rmap, plan, init = _aligned(chip, rmap, plan, init, chosen, probe_model, tune, findings, plan_options)
+        init = _initialised(chip, chosen, plan, economy)
+        rmap, plan, init = _aligned(chip, rmap, plan, init, chosen, probe_model, tune, findings, plan_options, economy)
         t.advance(note="initialisation")
     return BringUp(
         model=chosen,
@@ -323,7 +258,17 @@ def bring_up(
     )
 
 
-def _verified(chip, rmap, plan, model, tune, findings, plan_options):
+def _initialised(chip: Chip, model: OneRingModel, plan: ChannelPlan, economy: bool) -> InitResult:
+    """The initialisation from ``plan``; with ``economy``, right after the identification: no drift check (the cold
+    spectra were just taken), ``BRINGUP_INIT_ROUNDS`` spectral corrections, the aligned spectra not recorded."""
+    if not economy:
+        return initialise(chip, model, plan=plan)
+    return initialise(
+        chip, model, plan=plan, spectral_rounds=BRINGUP_INIT_ROUNDS, drift_check=False, record_aligned=False
+    )
+
+
+def _verified(chip, rmap, plan, model, tune, findings, plan_options, cold=None):
     """The rings the plan ruled out, and the doubtful rings of their columns, measured again one heater at a time
     (:func:`chil.control.bringup.identify.verify.verify_rings`); the new plan where it rules out fewer rings."""
     from chil.control.bringup.identify.verify import verify_rings
@@ -331,7 +276,7 @@ def _verified(chip, rmap, plan, model, tune, findings, plan_options):
     bad = plan.unreachable_rings()
     cols = {j for _, j in bad}
     doubtful = bad + [tuple(int(v) for v in ij) for ij in np.argwhere(rmap.confidence < 0.5) if ij[1] in cols]
-    checked = verify_rings(chip, rmap, doubtful, anywhere=bad)
+    checked = verify_rings(chip, rmap, doubtful, anywhere=bad, cold=cold)
     again = make_plan(chip, model, ring_map=checked, tune=tune, **plan_options)
     better = len(again.unreachable_rings()) < len(bad)
     findings.append(
@@ -345,7 +290,7 @@ def _verified(chip, rmap, plan, model, tune, findings, plan_options):
     return (checked, again) if better else (rmap, plan)
 
 
-def _aligned(chip, rmap, plan, init, model, probe_model, tune, findings, plan_options):
+def _aligned(chip, rmap, plan, init, model, probe_model, tune, findings, plan_options, economy=False):
     """Rings the plan reaches that the initialisation did not put on their lasers (misplaced by the identification)
     heated alone and looked for over the whole scan; where one is found elsewhere, the plan is made and the chip
     initialised again. Returns (ring map, plan, initialisation)."""
@@ -370,4 +315,4 @@ def _aligned(chip, rmap, plan, init, model, probe_model, tune, findings, plan_op
         return rmap, plan, init
     again = make_plan(chip, probe_model, ring_map=checked, tune=tune, **plan_options)
     apply_plan(chip, again)
-    return checked, again, initialise(chip, model, plan=again)
+    return checked, again, _initialised(chip, model, again, economy)

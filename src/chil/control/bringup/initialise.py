@@ -146,6 +146,7 @@ def initialise(
     cold=None,
     record_aligned: bool = True,
     check_by_reading: bool = False,
+    drift_check: bool = True,
 ) -> InitResult:
     """Find initialisation controls that put every ring on its laser (W = 0).
 
@@ -159,7 +160,8 @@ def initialise(
     first, one reading of every ring; when every weight is below ``ALIGNED_WEIGHT`` the readings-only
     W = 0 alignment takes over and no more spectra are taken. (Skipping the first round too, from
     the cold estimate alone, was enough on chil's twin but left the independent chip model of the
-    tests a step slower to 9 bits: the first correction stays.)
+    tests a step slower to 9 bits: the first correction stays.) ``drift_check`` (with a plan): one cold sweep
+    measures the common drift since identification (False: none, the identification was just taken).
     """
     if plan is not None:
         return initialise_planned(
@@ -170,6 +172,8 @@ def initialise(
             tolerance_nm=spectral_tolerance_nm,
             max_iterations=max_iterations,
             eta=eta,
+            drift_check=drift_check,
+            record_aligned=record_aligned,
         )
     start = chip.counters.snapshot()
     if cold is None:
@@ -294,11 +298,14 @@ def initialise_planned(
     window_nm: float | None = None,
     max_iterations: int = 20,
     eta: float = 0.5,
+    drift_check: bool = True,
+    record_aligned: bool = True,
 ) -> InitResult:
     """Initialisation from a channel plan: every ring from its own identified resonance, never by assignment.
 
     1. One cold sweep: the dip nearest each ring's planned cold resonance (the order the plan uses)
-       gives the common drift since identification (a temperature change moves every ring alike).
+       gives the common drift since identification (a temperature change moves every ring alike);
+       skipped with ``drift_check=False`` (the identification was just taken).
     2. First controls from each ring's measured shift per mA^2 and crosstalk (:func:`with_crosstalk`).
     3. Up to ``rounds`` damped corrections, each ring's dip followed from its predicted position
        (within ``window_nm``, default two line widths); the shift per unit P is re-learned from the
@@ -333,10 +340,12 @@ def initialise_planned(
     known = np.isfinite(planned) & ~parked
     lo = min(float(np.min(planned[known])) - 0.3 if np.any(known) else lasers[0], lasers[0] - 1.5)
     grid = np.arange(lo, lasers[-1] + 0.8, 0.002)
-    chip.set_controls(np.zeros(chip.control_shape))
-    cold = row_spectra(chip, grid)
-    seen = track_dips(grid, cold, np.nan_to_num(planned, nan=-1.0), window)
-    drift = float(np.nanmedian(seen - planned)) if np.any(np.isfinite(seen) & known) else 0.0
+    drift, cold = 0.0, np.empty((0, grid.size))
+    if drift_check:
+        chip.set_controls(np.zeros(chip.control_shape))
+        cold = row_spectra(chip, grid)
+        seen = track_dips(grid, cold, np.nan_to_num(planned, nan=-1.0), window)
+        drift = float(np.nanmedian(seen - planned)) if np.any(np.isfinite(seen) & known) else 0.0
     lam0 = planned + drift
     p_max = np.asarray(chip.limits.p_max_mA2, dtype=float)
     k = rmap.ring_crosstalk()
@@ -365,4 +374,5 @@ def initialise_planned(
         eta=eta,
         patience=6,
         hold=parked,
+        record_aligned=record_aligned,
     )

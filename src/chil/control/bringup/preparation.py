@@ -101,9 +101,10 @@ def measurement_error(e: BaseException) -> bool:
 
 
 def prepare_steps(
-    chip: Chip, *, bringup=DEFAULT_BRINGUP, plan=None, model=None, preparation="fast", spectral_rounds: int = 4
+    chip: Chip, *, bringup=DEFAULT_BRINGUP, plan=None, model=None, preparation="fast", spectral_rounds: int = 4, **up
 ) -> Steps:
-    """The steps of :func:`chil.prepare` (see it for the arguments)."""
+    """The steps of :func:`chil.prepare` (see it for the arguments); ``up``: options of every bring-up
+    (:func:`chil.control.bringup.bring_up.bring_up`'s ``code``, ``economy``)."""
     if preparation not in PREPARATIONS:
         raise ValueError(f"unknown preparation {preparation!r}; allowed: {', '.join(PREPARATIONS)}")
     if bringup not in BRINGUPS:
@@ -113,7 +114,9 @@ def prepare_steps(
     if plan is not None:
         return _with_plan_file(chip, plan, model=model, spectral_rounds=spectral_rounds)
     if bringup in ("fixed", "auto"):
-        return _bring_up(chip, model=model, prior=None, tune=bringup == "auto", findings=[], how=f"bring-up {bringup}")
+        return _bring_up(
+            chip, model=model, prior=None, tune=bringup == "auto", findings=[], how=f"bring-up {bringup}", **up
+        )
     if bringup == "none":
         try:
             return _unchecked(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
@@ -122,7 +125,7 @@ def prepare_steps(
                 raise
             failed = _failed("preparation without a plan", e, advice="use --plan check or auto (bringup='auto')")
         return _last_resort(chip, model, [failed])
-    return _checked(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds)
+    return _checked(chip, model=model, preparation=preparation, spectral_rounds=spectral_rounds, **up)
 
 
 def _failed(step: str, e: BaseException, *, advice: str = "") -> Finding:
@@ -166,7 +169,7 @@ def _cold_and_model(chip: Chip, model, findings: list):
     return grid, cold, measured, check_cold(chip, grid, cold, measured), since
 
 
-def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> Steps:
+def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int, **up) -> Steps:
     """Decide from the cold spectra and the initialisation whether ``chip`` needs a bring-up, and do it where it does
     (see the module docstring)."""
     findings: list = []
@@ -216,6 +219,7 @@ def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> St
         how=f"check: bring-up {'auto' if tune else 'fixed'}",
         fallback=(measured, preparation, spectral_rounds),
         cold=(grid, cold),
+        **up,
     )
 
 
@@ -292,14 +296,16 @@ def _alignment_problems(chip: Chip, init: InitResult, floor, grid, cold, finding
     return left
 
 
-def _bring_up(chip: Chip, *, model, prior, tune: bool, findings: list, how: str, fallback=None, cold=None) -> Steps:
+def _bring_up(
+    chip: Chip, *, model, prior, tune: bool, findings: list, how: str, fallback=None, cold=None, **up
+) -> Steps:
     """The bring-up (:func:`chil.control.bringup.bring_up.bring_up`); where it fails, the preparation without a
     plan, and where that fails too, :func:`_last_resort`."""
     from chil.control.bringup.bring_up import bring_up
 
     try:
-        up = bring_up(chip, model=model, prior=prior, tune=tune, cold=cold)
-        return Steps(model=up.model, init=up.init, plan=up.plan, how=how, findings=tuple(findings) + tuple(up.findings))
+        done = bring_up(chip, model=model, prior=prior, tune=tune, cold=cold, **up)
+        return Steps(model=done.model, init=done.init, plan=done.plan, how=how, findings=(*findings, *done.findings))
     except (RuntimeError, ValueError) as e:
         if not measurement_error(e):
             raise

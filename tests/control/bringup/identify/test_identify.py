@@ -5,6 +5,7 @@ import pytest
 
 import catalogue
 from chil.control.bringup.identify.identify import RingMap, column_codes, identification_grid, identify, probe_patterns
+from chil.control.bringup.identify.levels import level_codes
 from chil.control.bringup.initialise import zero_current_resonances
 from chil.control.model.build import build_model
 from chil.twin import make_twin, paper_4x4
@@ -44,7 +45,19 @@ def test_codes_are_balanced_odd_weight_codes_and_cost_grows_like_log_columns():
     assert column_codes(128).shape[0] == 11  # 23 sweeps identify 128 columns of any number of rows
 
 
-def test_identification_gets_every_ring_where_order_and_nearest_laser_assignment_fail():
+def test_level_codes_tell_every_column_apart_in_two_patterns_up_to_24_columns():
+    for cols in (2, 4, 8, 16, 24, 64):
+        codes = level_codes(cols)
+        assert len({tuple(c) for c in codes.T}) == cols and np.all(codes.max(axis=0) > 0)  # distinct, never all 0
+        assert codes.max() <= 4  # the highest level's probe within 0.8 P_max
+        assert codes.shape[0] == (2 if cols <= 24 else 3)
+    small = level_codes(8)
+    assert np.all(np.count_nonzero(small, axis=0) == 1)  # up to 8 columns: each heated in one pattern only
+    assert np.all(small[:, :-1].argmax(axis=0) != small[:, 1:].argmax(axis=0))  # neighbours in different ones
+
+
+@pytest.mark.parametrize("code", ["binary", "levels"])
+def test_identification_gets_every_ring_where_order_and_nearest_laser_assignment_fail(code):
     chip = catalogue.make("paper-spread")
     truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
     model = build_model(chip)
@@ -53,12 +66,14 @@ def test_identification_gets_every_ring_where_order_and_nearest_laser_assignment
     assert np.sum(np.abs(_err_mod_fsr(by_order, truth, fsr)) > 0.1) >= 3  # mis-assigned rings
     assert np.sum(np.abs(_err_mod_fsr(nearest, truth, fsr)) > 0.1) >= 3
     before = chip.counters.snapshot()
-    rmap = identify(chip, model)
+    rmap = identify(chip, model, code=code)
     cost = chip.counters.since(before)
     assert np.all(rmap.found)
     assert np.max(np.abs(_err_mod_fsr(rmap.lambda0_nm, truth, fsr))) < 0.05  # every ring right
-    n_patterns = 2 * column_codes(chip.cols).shape[0] + 1
-    assert cost.spectra == n_patterns  # one multi-row sweep per pattern
+    if code == "binary":
+        assert cost.spectra == 2 * column_codes(chip.cols).shape[0] + 1  # one multi-row sweep per pattern
+    else:  # the cold sweep and one sweep per level pattern
+        assert cost.spectra == 1 + level_codes(chip.cols).shape[0]
     assert rmap.fsr_estimate_nm == pytest.approx(np.median(fsr), rel=0.01)
     assert np.median(rmap.confidence) > 0.5
     assert rmap.shift_per_mA2_nm == pytest.approx(np.median(chip.bank.gamma_nm_per_mA2), rel=0.08)

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from chil.chip import Chip, Counters
+from chil.control.bringup.identify.binary_codes import choose_shifts, column_codes, probe_patterns
 from chil.control.bringup.identify.decode import decode_rows
 from chil.control.bringup.identify.ringmap_merge import IDENTIFY_BLOCK_ROWS, merge_ring_maps
 from chil.control.model.lineshape import SCAN_STEP_NM, LineShape
@@ -184,33 +185,6 @@ class RingMap:
         )
 
 
-def column_codes(cols: int) -> np.ndarray:
-    """(B, cols) 0/1 codes: column j is heated in the direct pattern of bit b where ``codes[b, j]`` is 1.
-
-    Constant-weight codes (every code has floor(B / 2) bits set, B the smallest odd number of bits
-    with enough such codes -- odd, so that no code is another's complement and two rings in one dip
-    never cancel in every bit), chosen so that every bit is set in about as many columns: each direct pattern
-    heats about half of the columns and its complement the rest, so the crosstalk shift of the unheated
-    rings stays a small, similar fraction of the probe in every pattern. No code is all zeros: a dip
-    that moves in no pattern belongs to no heater.
-    """
-    from itertools import combinations
-    from math import comb
-
-    n_bits = 3
-    while comb(n_bits, n_bits // 2) < cols:
-        n_bits += 2
-    pool = list(combinations(range(n_bits), n_bits // 2))
-    codes = np.zeros((n_bits, cols))
-    count = np.zeros(n_bits)
-    for j in range(cols):  # balance the patterns too: take the code whose bits are the least used so far
-        bits = min(pool, key=lambda b: (max(count[list(b)]), sum(count[list(b)])))
-        pool.remove(bits)
-        codes[list(bits), j] = 1.0
-        count[list(bits)] += 1
-    return codes
-
-
 def identification_grid(channels_nm, *, margin_nm: float | None = None, step_nm: float = SCAN_STEP_NM) -> np.ndarray:
     """The scan window (nm): the channel band widened by ``margin_nm`` on each side (default
     max(3 nm, 12 % of the band)) so that every ring shows at least one resonance order in it."""
@@ -233,44 +207,65 @@ def identify(
     shift_nm: float | None = None,
     margin_nm: float | None = None,
     rows=None,
+    code: str = "binary",
+    cold=None,
 ) -> RingMap:
-    """Identify every ring's cold resonance with 2 B + 1 multi-row sweeps (see the module docstring).
+    """Identify every ring's cold resonance in a few multi-row sweeps (see the module docstring).
 
-    ``shift_nm``: the red shift the direct probes give a heated ring (default: chosen after the cold
-    sweep between 2.2 and 3.5 line widths, :func:`choose_shifts`; the complementary probes 1.3-1.8 times
-    it, at most 0.8 P_max); ``grid``: the scan grid (default :func:`identification_grid`); ``rows``: the rows
-    to read and identify (default every row; a die of more than ``IDENTIFY_BLOCK_ROWS`` rows is identified a
-    block of rows at a time, :mod:`chil.control.bringup.identify.ringmap_merge`). Leaves every heater at 0.
+    ``code``: "binary" (default: 2 B + 1 sweeps, the balanced binary codes with complements,
+    :mod:`.binary_codes`) or "levels" (1 + P sweeps, P = 2 up to 24 columns, :mod:`.levels`). ``shift_nm``: the
+    red shift the probes give a heated ring per level (binary: the direct probes'; default chosen after the cold
+    sweep between 2.2 and 3.5 line widths, :func:`choose_shifts` / :func:`.levels.choose_level_shift`); ``grid``:
+    the scan grid (default :func:`identification_grid`); ``cold``: (grid, spectra) of every row's spectrum at zero
+    current already taken on that grid (not read again); ``rows``: the rows to read and identify (default every
+    row; a die of more than ``IDENTIFY_BLOCK_ROWS`` rows is identified a block of rows at a time,
+    :mod:`chil.control.bringup.identify.ringmap_merge`). Leaves every heater at 0.
     """
+    if code not in ("levels", "binary"):
+        raise ValueError(f"unknown identification code {code!r}; allowed: binary, levels")
     if rows is None and chip.rows > IDENTIFY_BLOCK_ROWS:
         start = chip.counters.snapshot()
         step = IDENTIFY_BLOCK_ROWS
         blocks = [range(a, min(a + step, chip.rows)) for a in range(0, chip.rows, step)]
-        maps = [identify(chip, model, grid=grid, shift_nm=shift_nm, margin_nm=margin_nm, rows=b) for b in blocks]
+        kw = dict(grid=grid if cold is None else cold[0], shift_nm=shift_nm, margin_nm=margin_nm, code=code)
+        maps = [
+            identify(chip, model, rows=b, cold=None if cold is None else (cold[0], np.asarray(cold[1])[list(b)]), **kw)
+            for b in blocks
+        ]
         return merge_ring_maps(maps, counters=chip.counters.since(start))
     from chil.control.bringup.identify.decode import cold_linewidth_nm, log_absorption, single_dip_linewidth_nm
 
     start = chip.counters.snapshot()
-    grid = identification_grid(chip.channel_wavelengths_nm, margin_nm=margin_nm) if grid is None else np.asarray(grid)
+    if cold is not None:
+        grid = np.asarray(cold[0], dtype=float)
+    elif grid is None:
+        grid = identification_grid(chip.channel_wavelengths_nm, margin_nm=margin_nm)
+    else:
+        grid = np.asarray(grid)
     shape = LineShape.from_model(model)
     gamma = model.gamma_nm_per_mA2
     chip.set_controls(np.zeros(chip.control_shape))
-    spectra = [_first_trial(chip.read_spectra(grid, rows=rows))]
+    spectra = [_first_trial(chip.read_spectra(grid, rows=rows)) if cold is None else np.asarray(cold[1], dtype=float)]
     # the expected shift per mA^2 of a heated ring: the model's gamma, or -- not leaning on gamma -- the rings'
     # measured line width per model line width in P; the real shift is measured from the spectra, searched
     # around the geometric mean of the two; the unheated rings' crosstalk shift up to 0.6 x the larger one
     fwhm = cold_linewidth_nm(grid, spectra[0])
     by_width = fwhm / shape.fwhm_mA2 if np.isfinite(fwhm) else gamma
     per_mA2 = float(np.sqrt(gamma * by_width))
-    d1, ratio = choose_shifts(
-        log_absorption(spectra)[0][0],
-        float(grid[1] - grid[0]),
-        fwhm if np.isfinite(fwhm) else shape.fwhm_nm,
-        shift_nm=shift_nm,
-    )
+    width = fwhm if np.isfinite(fwhm) else shape.fwhm_nm
     p_cap = 0.8 * float(np.min(chip.limits.p_max_mA2))
-    probe = min(d1 / per_mA2, p_cap / ratio)
-    patterns, probes = probe_patterns(chip.cols, probe, ratio=ratio)
+    step_nm = float(grid[1] - grid[0])
+    l0 = log_absorption(spectra)[0][0]
+    if code == "levels":
+        from chil.control.bringup.identify.levels import decode_levels, level_probes
+
+        patterns, codes, probe = level_probes(
+            chip.cols, l0, step_nm=step_nm, fwhm_nm=width, per_mA2=per_mA2, p_cap_mA2=p_cap, shift_nm=shift_nm
+        )
+    else:
+        d1, ratio = choose_shifts(l0, step_nm, width, shift_nm=shift_nm)
+        probe = min(d1 / per_mA2, p_cap / ratio)
+        patterns, probes = probe_patterns(chip.cols, probe, ratio=ratio)
     p_total = []
     for pattern in patterns[1:]:
         p = chip.limits.clip(np.broadcast_to(pattern, chip.control_shape))
@@ -278,14 +273,20 @@ def identify(
         spectra.append(_first_trial(chip.read_spectra(grid, rows=rows)))
         p_total.append(float(np.sum(p.reshape(-1, chip.rows, chip.cols)[0])))
     chip.set_controls(np.zeros(chip.control_shape))
-    decoded = decode_rows(
-        grid,
-        np.asarray(spectra),
-        patterns[1:] > 0,
-        shifts_nm=per_mA2 * probes,
-        fwhm_nm=fwhm,
-        mu_max_nm=0.6 * np.maximum(gamma, by_width) * probes,
-    )
+    if code == "levels":
+        mu_max = 0.6 * max(gamma, by_width) * probe * max(1.0, float(np.mean(codes)))
+        decoded = decode_levels(
+            grid, np.asarray(spectra), codes, shift_nm=per_mA2 * probe, fwhm_nm=fwhm, mu_max_nm=mu_max
+        )
+    else:
+        decoded = decode_rows(
+            grid,
+            np.asarray(spectra),
+            patterns[1:] > 0,
+            shifts_nm=per_mA2 * probes,
+            fwhm_nm=fwhm,
+            mu_max_nm=0.6 * np.maximum(gamma, by_width) * probes,
+        )
     return _ring_map(
         decoded,
         grid,
@@ -298,42 +299,6 @@ def identify(
         fwhm_mA2=shape.fwhm_mA2,
         single_fwhm_nm=single_dip_linewidth_nm(grid, spectra[0]),
     )
-
-
-def choose_shifts(l0_rows, step_nm: float, fwhm_nm: float, *, shift_nm: float | None = None) -> tuple[float, float]:
-    """The direct probe's shift (nm) and the complement's ratio to it: where the cold spectra hold the fewest
-    pairs of dips that far apart (their autocorrelation, summed over rows, is lowest), so that a heated
-    dip seldom lands on another ring's dip -- a design whose rings sit a probe apart would otherwise
-    collide in every row. Direct shifts from 2.2 to 3.5 line widths, ratios from 1.3 to 1.8."""
-    import scipy.fft
-
-    x = np.asarray(l0_rows, dtype=float)
-    n = x.shape[-1]
-    size = scipy.fft.next_fast_len(2 * n, real=True)
-    f = scipy.fft.rfft(x - x.mean(axis=-1, keepdims=True), size, axis=-1)
-    corr = scipy.fft.irfft(f * np.conj(f), size, axis=-1).sum(axis=0)[:n]
-    at = lambda d: float(np.interp(d / step_nm, np.arange(n), corr))  # noqa: E731
-    near = lambda d: max(at(d + e * fwhm_nm) for e in (-0.3, 0.0, 0.3))  # noqa: E731
-    d_options = [float(shift_nm)] if shift_nm is not None else list(np.linspace(2.2, 3.5, 14) * fwhm_nm)
-    best = min((near(d) + near(r * d), d, r) for d in d_options for r in np.linspace(1.3, 1.8, 11))
-    return best[1], float(best[2])
-
-
-#: Probe of the complementary patterns relative to the direct ones by default: not a simple ratio, so that
-#: a dip that lands on another ring's dip in one pattern does not do so in its complement as well.
-COMPLEMENT_RATIO = 1.45
-
-
-def probe_patterns(cols: int, probe_mA2: float, *, ratio: float = COMPLEMENT_RATIO) -> tuple[np.ndarray, np.ndarray]:
-    """(2 B + 1, cols) heater powers (mA^2) per column -- cold, then for every bit b the direct pattern
-    (columns with bit b set, at ``probe_mA2``) and its complement (the others, at ``ratio`` x
-    ``probe_mA2``) -- and the probe of each coded pattern (2 B,)."""
-    codes = column_codes(cols)
-    rows, probes = [np.zeros(cols)], []
-    for c in codes:
-        rows += [probe_mA2 * c, ratio * probe_mA2 * (1 - c)]
-        probes += [probe_mA2, ratio * probe_mA2]
-    return np.asarray(rows), np.asarray(probes)
 
 
 def _ring_map(

@@ -44,21 +44,28 @@ def _departure(grid, diff_row, shift_nm: float, near_nm: float, window_nm: float
     return float(np.sum(grid[max(m - 20, 0) : m + 21] * w) / np.sum(w))
 
 
-def verify_rings(chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, grid=None, anywhere=()) -> RingMap:
+def verify_rings(
+    chip: Chip, rmap: RingMap, rings, *, window_nm: float = 1.5, grid=None, anywhere=(), cold=None
+) -> RingMap:
     """``rmap`` with the cold resonance of every ring in ``rings`` ((row, col) pairs) measured again by
     heating it alone (at most one ring per row per sweep); a ring found gets confidence 0.9, one not
     found keeps its place. Each ring's dip is looked for within ``window_nm`` of where the
     identification put it, those in ``anywhere`` (rings the plan ruled out, whose place may be wrong
-    by more than that) over the whole scan. Leaves every heater at 0."""
+    by more than that) over the whole scan. ``cold``: (grid, spectra) of every row at zero current already
+    taken (the identification's; not read again). Leaves every heater at 0."""
     anywhere = {(int(i), int(j)) for i, j in anywhere}
     rings = sorted({(int(i), int(j)) for i, j in rings} | anywhere)
     if not rings:
         return rmap
-    grid = identification_grid(rmap.channel_wavelengths_nm) if grid is None else np.asarray(grid)
+    if cold is not None:
+        grid, cold_rows = np.asarray(cold[0], dtype=float), np.asarray(cold[1], dtype=float)
+    else:
+        grid = identification_grid(rmap.channel_wavelengths_nm) if grid is None else np.asarray(grid)
+        chip.set_controls(np.zeros(chip.control_shape))
+        cold_rows = _first_trial(chip.read_spectra(grid))
     s = rmap.ring_shift_nm_per_mA2()
     fsr = rmap.ring_fsr_nm()
-    chip.set_controls(np.zeros(chip.control_shape))
-    cold = log_absorption(_first_trial(chip.read_spectra(grid))[None])[0][0]
+    cold = log_absorption(cold_rows[None])[0][0]
     lam0 = np.array(rmap.lambda0_nm, dtype=float)
     orders = np.array(rmap.orders_nm, dtype=float)
     conf = np.array(rmap.confidence, dtype=float)
