@@ -116,7 +116,7 @@ def summarise(chips: list) -> list:
                 "plan_feasible": float(np.mean(planned.plan_feasible.astype(bool))) if len(planned) else None,
                 "rings_misplaced": float(planned.rings_misplaced.sum() / (len(planned) * g.rows.iloc[0] ** 2))
                 if len(planned)
-                else 0.0,
+                else None,
                 "yield": float(np.mean(g.true_bits.fillna(0) >= 9.0)),
             }
         )

@@ -7,6 +7,10 @@ def _pct(v) -> str:
     return "-" if v is None else f"{v:.0%}"
 
 
+def _share(v) -> str:
+    return "-" if v is None else f"{v:.1%}"
+
+
 def physics_limit_table(record: dict) -> str:
     """Per bank and spread: the physics limit (channels certified under the twin's full physics with the true
     rings), its necessary condition, and the default preparation's yield on the same chips
@@ -47,6 +51,13 @@ def bringup_spectra_table(record: dict) -> str:
         rows.append(
             f"| {s['bank']} | {s['sigma_nm']:g} | {s['variant']} | {s['chips']} | {s['median_spectra']:.0f} | "
             f"{s['median_spectra_per_row']:.1f} | <= {s['goal_spectra']} | {s['median_lab_time_s']:.1f} s | "
-            f"{_pct(s['plan_feasible'])} | {s['rings_misplaced']:.1%} | {_pct(s['yield'])} |"
+            f"{_pct(s['plan_feasible'])} | {_share(None if s['plan_feasible'] is None else s['rings_misplaced'])} | {_pct(s['yield'])} |"
         )
+    per_row = record["identification_sweeps_per_row"]
+    rows += [
+        "",
+        "Identification sweeps per row (the cold sweep included), from the codes: "
+        + "; ".join(f"{c} columns: binary {v['binary']}, levels {v['levels']}" for c, v in per_row.items())
+        + ".",
+    ]
     return "\n".join(rows) + "\n"
