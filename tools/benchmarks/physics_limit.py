@@ -136,6 +136,7 @@ def main(argv=None) -> int:
     chips: list = []
 
     def write(complete: bool) -> None:
+        """The record of the chips measured so far, written atomically."""
         chips.sort(key=lambda c: (c["sigma_nm"], c["chip"]))
         record = {
             "schema": SCHEMA,

@@ -64,6 +64,7 @@ class AiryRings:
 
     @property
     def shape(self) -> tuple:
+        """(rows, cols) of the bank."""
         return self.lambda0_nm.shape
 
     def transmission(self, d_nm, ring=(slice(None), slice(None))) -> np.ndarray:
