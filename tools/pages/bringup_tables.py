@@ -17,7 +17,10 @@ def physics_limit_table(record: dict) -> str:
     (``tools/benchmarks/physics_limit.py``'s record, ``chil.physics-limit/1``)."""
     rows = [f"`{record['command']}`", ""]
     if not record.get("complete", True):
-        rows += ["(the run was stopped before every chip was measured: the chips it measured, alike per spread)", ""]
+        rows += [
+            "(the run was stopped before every chip of the command was measured: the table holds the chips it measured)",
+            "",
+        ]
     rows += [
         f"Effort: {record['effort']}; target range {record['target_range'][0]:g}..{record['target_range'][1]:g}; "
         f"default's results from `{record['sweep']}`.",
