@@ -83,7 +83,8 @@ def scaling_section() -> str:
     used = sorted({r["command"] for r in d["records"]})
     commands = "\n".join(f"    {d['commands'][i]}" for i in used)
     before_note = (
-        f"\n\nBefore the twin's scaling work (commit {before['measured_code']}, the same benchmark):\n\n"
+        f"\n\nBefore the twin's scaling work (commit {before['measured_code']}, the same benchmark, as it was run then"
+        " from `benchmarks/`; today `python -m tools.benchmarks.scaling`, writing to `docs/data/benchmarks/`):\n\n"
         + "\n".join(f"    {before['commands'][i]}" for i in sorted({r["command"] for r in before["records"]}))
         if before
         else ""

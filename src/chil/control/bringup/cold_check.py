@@ -11,7 +11,7 @@ more heater power than its budget. Two checks tell, at no extra measurement:
    within the total heater budget, the one-ring model consistent with the chip's line width (a model ring
    fitted to its neighbour's dip has a tuning efficiency several times off, which shows as a dip too narrow
    or too wide in P). Merged dips alone are noted, not acted on: on chil's twin (0.05-0.8 nm of spread,
-   ``benchmarks/default_bringup.py``) most chips with merged dips initialise correctly, and those that do
+   ``tools/benchmarks/default_bringup.py``) most chips with merged dips initialise correctly, and those that do
    not are caught by the second check.
 2. :func:`check_alignment` -- after the initialisation: every ring ended on its laser (after the W = 0 alignment
    its weight is within ``ALIGNED_TOLERANCE`` of the bottom of its own cold dip) and none was flagged as not
