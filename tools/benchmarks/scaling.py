@@ -21,7 +21,7 @@ is its own. Stages, each through the public functions only:
   method (``chil.experiments.scale.iteration_cost``: apply the controls and ``cols`` readings; the health
   monitor and one step), median of 3 after two warm-up iterations;
 * ``model``: ``chil.control.model.build.build_model`` on a cold chip;
-* ``preparation``: ``chil.control.bringup.preparation.prepare_chip`` (model and initialisation, no plan);
+* ``preparation``: ``chil.prepare(chip, bringup="none")`` (model and initialisation, no plan);
 * ``bring-up``: ``chil.control.bringup.bring_up.bring_up`` (model, ring identification, channel plan
   with the lasers tuned, initialisation: ``chil program --plan auto``).
 

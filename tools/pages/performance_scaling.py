@@ -98,9 +98,9 @@ Banks of 16, 64 and 256 rings are square (the paper chip, 8 x 8, 16 x 16), large
 `reading` = one reading of every row with one channel lit; `spectra` = one spectrum sweep of every row on
 the bring-up's scan grid; `iteration` = one iteration of the default method, split into the twin's share
 (apply the controls, `cols` readings) and the controller's; `model`, `preparation` (no plan) and `bring-up`
-(identification, channel plan, initialisation) call `build_model`, `prepare_chip` and `bring_up` on a cold
+(identification, channel plan, initialisation) call `build_model`, `chil.prepare(chip, bringup="none")` and `bring_up` on a cold
 chip. The stages are described in tools/benchmarks/scaling.py. 2 shared CPU cores, other work ran beside it: one
-number can be off by up to 2x (the before and the now twin stages ran side by side, under the same load).
+number can be off by up to 2x (the before record was measured in an earlier session, under its own load).
 
 ![CPU per ring and memory of every stage against ring count](figures/scaling.png)
 
