@@ -116,7 +116,7 @@ def scale_plan_section() -> str:
                 f"{min(kept):.2f} - {max(kept):.2f}",
                 f"{sum(b >= 9 for b in kept)} / {len(kept)}",
                 f(r["median_iterations_to_9bit"], "g"),
-                ", ".join(sorted(set(r["status"]))),
+                ", ".join(sorted(set(r["outcome"]))),
             ]
         )
     hdr = [
@@ -131,7 +131,7 @@ def scale_plan_section() -> str:
         "true bits per trial, rings the plan kept",
         "trials >= 9 bits (kept rings)",
         "it. to 9 bit",
-        "status",
+        "outcome",
     ]
     return f"""### Large dies with a channel plan
 
