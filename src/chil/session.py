@@ -196,6 +196,8 @@ def prepare(
     model: OneRingModel | None = None,
     preparation: str = "fast",
     spectral_rounds: int = 4,
+    code: str = "binary",
+    economy: bool = False,
 ) -> Session:
     """Get a cold ``chip`` ready to program, through its interface only: what ``chil program`` runs first.
 
@@ -212,10 +214,21 @@ def prepare(
     preparation : without a plan, "fast" (the default: one cold spectrum per row for the model and the
         initialisation, readings where they suffice) or "paper" (Supplementary 4-5 as the paper's figures
         use them); see :mod:`chil.control.bringup.preparation`.
+    code, economy : options of a bring-up where one is made (:func:`chil.control.bringup.bring_up.bring_up`):
+        the identification's heater code ("binary", the default, or "levels": 1 + P sweeps) and the economy
+        bring-up (one cold sweep shared, one spectral correction); fewer spectra, lower yield on 8 x 8
+        (docs/bring-up.md section 11), so not the default.
     """
     start = chip.counters.snapshot()
     steps = prepare_steps(
-        chip, bringup=bringup, plan=plan, model=model, preparation=preparation, spectral_rounds=spectral_rounds
+        chip,
+        bringup=bringup,
+        plan=plan,
+        model=model,
+        preparation=preparation,
+        spectral_rounds=spectral_rounds,
+        code=code,
+        economy=economy,
     )
     return Session(
         chip=chip,

@@ -33,11 +33,10 @@ import pandas as pd
 
 from chil.control.bringup.identify.binary_codes import column_codes
 from chil.control.bringup.identify.levels import level_codes
-from chil.control.bringup.preparation import prepare_steps
 from chil.experiments.sweeps import chip_params, task_trials
 from chil.files import atomic_write_text
 from chil.metrics import bit_precision
-from chil.session import Session
+from chil.session import Session, prepare
 from chil.twin import make_twin
 
 SCHEMA = "chil.bringup-spectra/1"
@@ -53,20 +52,9 @@ GOALS = {"4x4": 16, "8x8": 32}
 
 
 def prepared(chip, variant: str) -> Session:
-    """``chip`` prepared as :func:`chil.prepare` does, with the variant's bring-up options."""
+    """``chip`` prepared by :func:`chil.prepare` with the variant's bring-up and options."""
     bringup, options = VARIANTS[variant]
-    start = chip.counters.snapshot()
-    steps = prepare_steps(chip, bringup=bringup, **options)
-    return Session(
-        chip=chip,
-        model=steps.model,
-        init=steps.init,
-        plan=steps.plan,
-        calibration=chip.counters.since(start),
-        preparation=steps.how,
-        cost=steps.cost,
-        findings=steps.findings,
-    )
+    return prepare(chip, bringup=bringup, **options)
 
 
 def one_chip(n: int, sigma: float, seed: int, variant: str, trials: int) -> dict:

@@ -83,22 +83,19 @@ def test_the_economy_bring_up_with_level_codes_takes_a_quarter_of_the_spectra_an
     ring identified and the chip programmed to 9 true bits (chosen through the preparation's options)."""
     from chil.control.bringup.bring_up import bring_up
     from chil.control.bringup.identify.levels import level_codes
-    from chil.control.bringup.preparation import prepare_steps
+    from chil import prepare
 
     base = bring_up(catalogue.make("paper-spread"))
     chip = catalogue.make("paper-spread")
-    before = chip.counters.snapshot()
-    steps = prepare_steps(chip, bringup="auto", code="levels", economy=True)
-    spent = chip.counters.since(before).spectra
-    assert spent == 1 + level_codes(chip.cols).shape[0] + 1 < base.calibration.spectra / 2
+    session = prepare(chip, bringup="auto", code="levels", economy=True)  # through the front door
+    assert session.calibration.spectra == 1 + level_codes(chip.cols).shape[0] + 1 < base.calibration.spectra / 2
     truth, fsr = chip.bank.lambda0_nm, chip.bank.fsr_nm
-    err = (steps.plan.ring_map.lambda0_nm - truth + fsr / 2) % fsr - fsr / 2
-    assert steps.plan.feasible and np.all(np.abs(err) < 0.05)
-    from chil.control.program import program
+    err = (session.plan.ring_map.lambda0_nm - truth + fsr / 2) % fsr - fsr / 2
+    assert session.plan.feasible and np.all(np.abs(err) < 0.05)
     from chil.metrics import bit_precision
 
     target = np.random.default_rng(3).uniform(0.1, 0.85, (4, 4))
-    res = program(chip, target, steps.model, p0_mA2=steps.init.p_mA2, plan=steps.plan, target_bits=9.0)
+    res = session.program(target, target_bits=9.0)
     assert bit_precision(chip.true_weights(res.p_mA2), target, axis=None) >= 9
 
 
