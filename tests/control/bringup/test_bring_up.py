@@ -81,9 +81,9 @@ def test_the_economy_bring_up_with_level_codes_takes_a_quarter_of_the_spectra_an
     """One cold sweep serves the model, the identification and the verification; two level patterns identify the
     4 columns; one spectral correction initialises: 4 sweeps on this bench (every row in one) against 16, every
     ring identified and the chip programmed to 9 true bits (chosen through the preparation's options)."""
+    from chil import prepare
     from chil.control.bringup.bring_up import bring_up
     from chil.control.bringup.identify.levels import level_codes
-    from chil import prepare
 
     base = bring_up(catalogue.make("paper-spread"))
     chip = catalogue.make("paper-spread")
