@@ -23,9 +23,7 @@ banks (from the codes themselves, :func:`column_codes`, :func:`level_codes`), th
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,7 +32,7 @@ import pandas as pd
 from chil.control.bringup.identify.binary_codes import column_codes
 from chil.control.bringup.identify.levels import level_codes
 from chil.experiments.sweeps import chip_params, task_trials
-from chil.files import atomic_write_text
+from chil.files import atomic_write_json
 from chil.metrics import bit_precision
 from chil.session import Session, prepare
 from chil.twin import make_twin
@@ -149,9 +147,7 @@ def main(argv=None) -> int:
         "summary": summarise(chips),
         "chips": chips,
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, json.dumps(record, indent=1, allow_nan=True) + "\n")
+    atomic_write_json(args.out, record)  # the folder is made where it is missing
     return 0
 
 

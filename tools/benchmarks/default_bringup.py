@@ -18,7 +18,6 @@ A chip yields when its pooled true precision reaches 9 bits. docs/bring-up.md's 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -28,7 +27,7 @@ from tests.independent_chip import make_independent
 
 from chil import prepare
 from chil.experiments.targets import random_targets
-from chil.files import atomic_write_text
+from chil.files import atomic_write_json
 from chil.metrics import bit_precision
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -138,9 +137,7 @@ def main(argv=None) -> int:
         "summary": summarise(rows),
         "chips": rows,
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out, json.dumps(record, indent=1, allow_nan=True) + "\n")
+    atomic_write_json(args.out, record)  # the folder is made where it is missing
     return 0
 
 

@@ -73,16 +73,7 @@ def today(rows, cols, procedure="readings"):
     t1 = time.process_time()
     init = initialise(chip, model) if rows <= 4 and cols <= 4 else initialise_tracked(chip, model)
     t2 = time.process_time()
-    c = chip.counters
-    return {
-        "model_cpu_s": t1 - t0,
-        "init_cpu_s": t2 - t1,
-        "spectra": c.spectra,
-        "readings": c.readings,
-        "lab_time_s": c.lab_time_s,
-        "init_bits": init.bits,
-        "init_flagged_rings": len(init.flagged_rings),
-    }
+    return _costs(chip, init, t0, t1, t2)
 
 
 def before(rows, cols):
@@ -103,6 +94,12 @@ def prototype(rows, cols):
     t1 = time.process_time()
     init, _ = prototype_initialise(chip, model, spectra=spectra, grid=grid)
     t2 = time.process_time()
+    return _costs(chip, init, t0, t1, t2)
+
+
+def _costs(chip, init, t0: float, t1: float, t2: float) -> dict:
+    """What one preparation cost: model and initialisation CPU (s, from process times t0 < t1 < t2), the chip's
+    spectra, readings and lab time (s), and how well the initialisation placed the rings."""
     c = chip.counters
     return {
         "model_cpu_s": t1 - t0,
