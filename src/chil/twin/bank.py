@@ -29,6 +29,7 @@ import numpy as np
 from chil.physics import ring as ringphys
 from chil.physics.thermal import crosstalk_matrix
 from chil.twin.params import BankParams
+from chil.twin.phase import rotated
 
 __all__ = ["WeightBank", "DenseCrosstalk", "ring_positions_um", "die_gradient_nm"]
 
@@ -296,6 +297,34 @@ class WeightBank:
         b, c, d, cos_l, sin_l = self._weight_constants
         return b[..., 0], c[..., 0], d[..., 0], np.moveaxis(cos_l, -1, 0).copy(), np.moveaxis(sin_l, -1, 0).copy()
 
+    @functools.cached_property
+    def _temperature_phase_per_K(self) -> np.ndarray:
+        """d theta / dT (rad/K) of every ring: 2 pi (dlambda/dT) / FSR."""
+        return 2.0 * np.pi * self.dlambda_dT_nm_per_K / self.fsr_nm
+
+    def heater_phase(self, heat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(theta, cos theta, sin theta) of the round-trip phase (rad) at dT = 0 for a crosstalk heating
+        (..., rows, cols) from :meth:`crosstalk_heat`; kept for the last ``heat`` array (by identity), which
+        every reading at one setting shares."""
+        last = self._cache.get("phase")
+        if last is not None and last[0] is heat:
+            return last[1]
+        theta = 2.0 * np.pi * (self.lambda0_nm + self.gamma_nm_per_mA2 * heat) / self.fsr_nm
+        out = (theta, np.cos(theta), np.sin(theta))
+        self._cache["phase"] = (heat, out)
+        return out
+
+    def weights_from_heat(self, heat, delta_T_K=0.0, *, channels=None, phase=None) -> np.ndarray:
+        """Noise-free weights (..., rows, k) for a crosstalk heating (..., rows, cols) and temperature offsets
+        ``delta_T_K`` (K, broadcast over the leading dimensions), as :meth:`weights` and every reading evaluate
+        them: the heater's phase from :meth:`heater_phase` (or ``phase``, its result for these heatings) turned
+        by the temperature's (:mod:`chil.twin.phase`). Equal to :meth:`weights_at` of :meth:`resonance_nm` to
+        about 1e-12 (that rounds the phase, ~650 rad, to a double first)."""
+        theta, cos_h, sin_h = self.heater_phase(heat) if phase is None else phase
+        x = self._temperature_phase_per_K * np.asarray(delta_T_K, dtype=float)[..., None, None]
+        cos_r, sin_r = rotated(cos_rad=cos_h, sin_rad=sin_h, by_rad=x, theta_rad=theta)
+        return self._weights_of_phase(cos_r, sin_r, channels)
+
     def weights_at(self, resonance_nm, *, channels=None) -> np.ndarray:
         """Noise-free weights (..., rows, k) at resonances (..., rows, cols) in nm, for the channel indices
         ``channels`` (default all k = cols); each column is exactly the one of the whole matrix.
@@ -304,9 +333,12 @@ class WeightBank:
         (contiguous arrays, the same operations on the same numbers).
         """
         theta_res = 2.0 * np.pi * resonance_nm / self.fsr_nm
-        cos_r, sin_r = np.cos(theta_res), np.sin(theta_res)
+        return self._weights_of_phase(np.cos(theta_res), np.sin(theta_res), channels)
+
+    def _weights_of_phase(self, cos_r, sin_r, channels) -> np.ndarray:
+        """:meth:`weights_at` from the cosine and sine of every ring's resonance phase."""
         chans = np.arange(self.params.cols) if channels is None else np.asarray(channels, dtype=int).ravel()
-        if chans.size > 1 and theta_res.size < 1024:
+        if chans.size > 1 and cos_r.size < 1024:
             b, c, d, cos_l, sin_l = self._weight_constants
             if channels is not None:
                 cos_l, sin_l = cos_l[..., chans], sin_l[..., chans]
@@ -314,7 +346,7 @@ class WeightBank:
             t = (b - c_cos) / (d - c_cos)  # (..., m, n_ring, n_channel)
             return np.multiply.reduce(t, axis=-2)
         b, c, d, cos_by, sin_by = self._constants_by_channel
-        out = np.empty(theta_res.shape[:-1] + (chans.size,))
+        out = np.empty(cos_r.shape[:-1] + (chans.size,))
         for k, j in enumerate(chans):
             c_cos = c * (cos_by[j] * cos_r + sin_by[j] * sin_r)
             out[..., k] = np.multiply.reduce((b - c_cos) / (d - c_cos), axis=-1)
@@ -326,7 +358,7 @@ class WeightBank:
         ``channels``: column (channel) indices to evaluate (default all); the result then has one
         column per index, (..., rows, len(channels)), each exactly as in the whole matrix.
         """
-        return self.weights_at(self.resonance_nm(p_mA2, delta_T_K), channels=channels)
+        return self.weights_from_heat(self.crosstalk_heat(p_mA2), delta_T_K, channels=channels)
 
     def through_spectrum(self, row: int, wavelengths_nm, p_mA2, delta_T_K=0.0) -> np.ndarray:
         """Through-port power transmission of one row over ``wavelengths_nm`` (..., L)."""

@@ -138,22 +138,24 @@ def _readings(chip, p, x, n_avg, setting, times, steps, reads, y) -> None:
     xs = x[steps_a, reads_a]  # (R, cols) or (R, *batch, cols)
     lit = np.flatnonzero(np.logical_or.reduce((xs != 0).reshape(-1, n), axis=0))
     heat = _heat_per_setting(chip, p, setting)
+    theta, cos_h, sin_h = bank.heater_phase(heat)  # once per setting, as the loop's readings share it
     per_reading = max(1, n_batch * m * n * max(lit.size, 1))
     chunk = max(1, MAX_ELEMENTS // per_reading)
     shape = batch + (m, n)
     for lo in range(0, len(times), chunk):
         sl = slice(lo, lo + chunk)
-        res = bank.resonance_from_heat(heat[setting[steps_a[sl]] + 1], dT[sl])
-        w = np.zeros((res.shape[0],) + shape)
+        at_setting = setting[steps_a[sl]] + 1
+        phase = (theta[at_setting], cos_h[at_setting], sin_h[at_setting])
+        w = np.zeros((len(at_setting),) + shape)
         if lit.size == n:
-            w[...] = bank.weights_at(res)
+            w[...] = bank.weights_from_heat(heat[at_setting], dT[sl], phase=phase)
         elif lit.size:
-            w[..., lit] = bank.weights_at(res, channels=lit)
+            w[..., lit] = bank.weights_from_heat(heat[at_setting], dT[sl], channels=lit, phase=phase)
         navg = n_avg[reads_a[sl]].astype(float)
         rel = np.array([prm.relative_power_noise / math.sqrt(v) for v in navg]).reshape((-1,) + (1,) * len(shape))
         det = np.array([prm.detector_noise_mW / math.sqrt(v) for v in navg]).reshape((-1,) + (1,) * (len(batch) + 1))
         fluct = 1.0 + rel * fluct_z[sl]
-        xl = xs[sl].reshape((res.shape[0],) + (1,) * (len(batch) + 1 - (xs.ndim - 1)) + xs.shape[1:])
+        xl = xs[sl].reshape((len(at_setting),) + (1,) * (len(batch) + 1 - (xs.ndim - 1)) + xs.shape[1:])
         y_mW = prm.channel_power_mW * np.add.reduce(w * fluct * xl[..., None, :], axis=-1)
         y_mW = y_mW + det * det_z[sl]
         y[steps_a[sl], reads_a[sl]] = y_mW / prm.channel_power_mW

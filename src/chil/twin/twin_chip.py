@@ -141,12 +141,12 @@ class TwinChip(Chip):
         dark columns are 0)."""
         lit = x_lit != 0
         lit = (lit if lit.ndim == 1 else np.logical_or.reduce(lit.reshape(-1, self.cols), axis=0)).nonzero()[0]
-        res = self.bank.resonance_nm(p_mA2, delta_T_K)
+        heat = self.bank.crosstalk_heat(p_mA2)
         if lit.size == self.cols:
-            return lit, self.bank.weights_at(res)
-        w = np.zeros(res.shape)
+            return lit, self.bank.weights_from_heat(heat, delta_T_K)
+        w = np.zeros(np.broadcast_shapes(heat.shape, np.shape(delta_T_K) + (1, 1)))
         if lit.size:
-            w[..., lit] = self.bank.weights_at(res, channels=lit)
+            w[..., lit] = self.bank.weights_from_heat(heat, delta_T_K, channels=lit)
         return lit, w
 
     def _noisy_reading(self, lit, w, x_lit, n_avg: int) -> np.ndarray:

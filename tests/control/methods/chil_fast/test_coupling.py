@@ -17,8 +17,10 @@ def _brute_box(x, r):
 
 def test_box_sums_match_brute_force(rng):
     x = rng.normal(size=(2, 9, 5))
-    for r in (1, 2, 4, 9):
-        np.testing.assert_allclose(C._box_sums(x, (r,))[0], _brute_box(x, r), atol=1e-12)
+    out = np.empty((4,) + x.shape)
+    C._box_sums_into(out, x, (1, 2, 4, 9))
+    for k, r in enumerate((1, 2, 4, 9)):
+        np.testing.assert_allclose(out[k], _brute_box(x, r), atol=1e-12)
 
 
 @pytest.mark.parametrize("shape,coarse", [((3, 7, 5), False), ((2, 4, 4), True), ((9, 1), False), ((1, 6), False)])

@@ -68,9 +68,9 @@ def shell_radii(rows: int, cols: int) -> tuple[int, ...]:
     return tuple(radii)
 
 
-def _shift_pair(x, di: int, dj: int) -> np.ndarray:
-    """x[i + di, j + dj] + x[i - di, j - dj] over the last two axes (zero outside the grid)."""
-    out = np.zeros_like(x)
+def _shift_pair_into(out, x, di: int, dj: int) -> None:
+    """out = x[i + di, j + dj] + x[i - di, j - dj] over the last two axes (zero outside the grid)."""
+    out[...] = 0.0
     rows, cols = x.shape[-2:]
     for a, b in ((di, dj), (-di, -dj)):
         if abs(a) >= rows or abs(b) >= cols:
@@ -80,11 +80,11 @@ def _shift_pair(x, di: int, dj: int) -> np.ndarray:
         src_c = slice(max(b, 0), cols + min(b, 0))
         dst_c = slice(max(-b, 0), cols + min(-b, 0))
         out[..., dst_r, dst_c] += x[..., src_r, src_c]
-    return out
 
 
-def _box_sums(x, radii) -> list[np.ndarray]:
-    """For each radius r, the sum of x over the (2r + 1) x (2r + 1) box around every ring (clipped to the grid).
+def _box_sums_into(out, x, radii) -> None:
+    """For each radius r = radii[k], out[k] = the sum of x over the (2r + 1) x (2r + 1) box around every ring
+    (clipped to the grid).
 
     One integral image, then four gathers per radius: O(N) per radius.
     """
@@ -92,13 +92,14 @@ def _box_sums(x, radii) -> list[np.ndarray]:
     c = np.zeros(x.shape[:-2] + (rows + 1, cols + 1))
     np.cumsum(np.cumsum(x, axis=-2), axis=-1, out=c[..., 1:, 1:])
     i, j = np.arange(rows), np.arange(cols)
-    out = []
-    for r in radii:
+    for k, r in enumerate(radii):
         lo_i, hi_i = np.maximum(i - r, 0), np.minimum(i + r + 1, rows)
         lo_j, hi_j = np.maximum(j - r, 0), np.minimum(j + r + 1, cols)
         band = np.take(c, hi_i, axis=-2) - np.take(c, lo_i, axis=-2)  # (…, rows, cols + 1)
-        out.append(np.take(band, hi_j, axis=-1) - np.take(band, lo_j, axis=-1))
-    return out
+        if r >= cols - 1:  # every column in the box: the row band's total, the same subtraction
+            out[k] = (band[..., cols] - band[..., 0])[..., None]
+        else:
+            np.subtract(np.take(band, hi_j, axis=-1), np.take(band, lo_j, axis=-1), out=out[k])
 
 
 def n_features(rows: int, cols: int, *, coarse: bool) -> int:
@@ -117,15 +118,30 @@ def coupling_features(x, *, coarse: bool = False) -> np.ndarray:
     ``coarse``: two features only, the sum over the 8 nearest rings and the sum over all others.
     """
     x = np.asarray(x, dtype=float)
+    out = np.empty((n_features(*x.shape[-2:], coarse=coarse),) + x.shape)
+    _features_into(out, x, coarse=coarse)
+    return out
+
+
+def _features_into(out, x, *, coarse: bool) -> None:
+    """:func:`coupling_features` of ``x`` written into ``out`` (M, …, rows, cols), which may be a view."""
     rows, cols = x.shape[-2:]
     if coarse:
-        near1, whole = _box_sums(x, (1, max(rows, cols)))
-        return np.stack([near1 - x, whole - near1])
-    near = [_shift_pair(x, di, dj) for di, dj in NEAR_OFFSETS]
-    radii = shell_radii(rows, cols)
-    boxes = _box_sums(x, (1,) + radii)
-    far = [boxes[k + 1] - boxes[k] for k in range(len(radii))]
-    return np.stack(near + far)
+        _box_sums_into(out, x, (1, max(rows, cols)))
+        out[1] -= out[0]  # whole - near1
+        out[0] -= x
+        return
+    for m, (di, dj) in enumerate(NEAR_OFFSETS):
+        _shift_pair_into(out[m], x, di, dj)
+    far, radii = out[len(NEAR_OFFSETS) :], shell_radii(rows, cols)
+    if not radii:
+        return
+    near1 = np.empty(x.shape)
+    _box_sums_into(near1[None], x, (1,))
+    _box_sums_into(far, x, radii)
+    for k in range(len(radii) - 1, 0, -1):  # shell k: box k minus box k - 1
+        far[k] -= far[k - 1]
+    far[0] -= near1
 
 
 def kernel_image(coef, rows: int, cols: int, *, coarse: bool) -> np.ndarray:
@@ -206,10 +222,17 @@ def normal_equations(dp, dd, weight, *, coarse: bool) -> tuple[np.ndarray, np.nd
     """One step's contribution (G (…, M + 1, M + 1), h (…, M + 1)) to the fit of :func:`fit_coupling`;
     the contributions of several steps add up."""
     dp = np.asarray(dp, dtype=float)
-    f = np.concatenate([dp[None], coupling_features(dp, coarse=coarse)], axis=0)
-    wf = f * weight
-    g = np.einsum("a...ij,b...ij->...ab", wf, f)
-    h = np.einsum("a...ij,...ij->...a", wf, np.where(weight > 0, dd, 0.0))
+    # dP and its features last but one, rings flattened last: (…, M + 1, N), so both sums are matrix products
+    f = np.empty(dp.shape[:-2] + (1 + n_features(*dp.shape[-2:], coarse=coarse),) + dp.shape[-2:])
+    f[..., 0, :, :] = dp
+    _features_into(np.moveaxis(f[..., 1:, :, :], -3, 0), dp, coarse=coarse)
+    f = f.reshape(f.shape[:-2] + (-1,))
+    w = np.broadcast_to(np.asarray(weight, dtype=float), dp.shape).reshape(f.shape[:-2] + (1, -1))
+    dd = np.broadcast_to(np.asarray(dd, dtype=float), dp.shape).reshape(w.shape)
+    root_w = np.sqrt(w)  # G = (sqrt(w) f)(sqrt(w) f)^T: one symmetric product
+    f *= root_w
+    g = f @ np.swapaxes(f, -1, -2)
+    h = (f @ (root_w * np.where(w > 0, dd, 0.0))[..., 0, :, None])[..., 0]
     return g, h
 
 

@@ -56,13 +56,20 @@ class RowShape:
             return np.ones(d.shape)
         lam = self.channels_nm
         scale = 2.0 / self.fwhm_nm
-        u = (scale * (lam[:, None] - lam[None, :])) + (scale * d)[..., None, :]  # (…, rows, j, k): channel j, ring k
-        np.square(u, out=u)
-        u += 1.0
-        np.divide(np.broadcast_to(self.depth, d.shape)[..., None, :], u, out=u)
-        np.subtract(1.0, u, out=u)
-        u[..., np.arange(lam.size), np.arange(lam.size)] = 1.0  # a ring's own dip is not a tail
-        return np.prod(u, axis=-1)
+        offset = scale * (lam[None, :] - lam[:, None])  # [k, j]: channel j seen from ring k
+        shifted, depth = scale * d, np.broadcast_to(self.depth, d.shape)
+        # one ring k at a time over the whole bank, (…, rows, j) each: the product over k in the same
+        # order as a reduction over a (…, rows, j, k) array, with arrays of the bank's size only
+        out, u = np.ones(d.shape), np.empty(d.shape)
+        for k in range(lam.size):
+            np.add(offset[k], shifted[..., k : k + 1], out=u)
+            np.square(u, out=u)
+            u += 1.0
+            np.divide(depth[..., k : k + 1], u, out=u)
+            np.subtract(1.0, u, out=u)
+            u[..., k] = 1.0  # a ring's own dip is not a tail
+            out *= u
+        return out
 
     def weight(self, d_signed) -> np.ndarray:
         """The weights the bench would read at signed detunings ``d_signed`` (nm)."""
