@@ -60,3 +60,38 @@ def test_pair_penalty_without_guard_only_scores_the_spacing():
     phys = _physics(rng, 5, fsr_nm=4.5)
     out = pair_penalty(phys, 0, 1, [1540.0], [1540.1, 1541.0], np.full((5, 2), 0.3), min_spacing_nm=0.5, guard_nm=0.0)
     assert out[0, 0] == -np.inf and out[0, 1] == 0.0
+
+
+def test_the_banded_search_over_band_candidates_equals_masking_the_others():
+    from chil.control.bringup.plan.search import banded_path, best_path
+
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        k = [int(v) for v in rng.integers(1, 30, size=int(rng.integers(2, 6)))]
+        scores = [np.where(rng.uniform(size=n) < 0.2, -np.inf, rng.normal(size=n)) for n in k]
+        lams = [np.sort(rng.uniform(0.0, 3.0, n)) for n in k]
+        trans = [
+            np.where(rng.uniform(size=(k[j + 1], k[j])) < 0.3, -np.inf, rng.normal(size=(k[j + 1], k[j])))
+            for j in range(len(k) - 1)
+        ]
+        best = None  # the definition: every band start, the candidates outside the band scored -inf
+        for start in np.arange(lams[0].min(), lams[0].max() + 0.05, 0.1):
+            masked = [
+                np.where((lam >= start - 1e-9) & (lam <= start + 1.0), s, -np.inf)
+                for s, lam in zip(scores, lams, strict=True)
+            ]
+            try:
+                idx, total = best_path(masked, trans)
+            except ValueError:
+                continue
+            if best is None or total > best[1]:
+                best = (idx, total)
+        try:
+            got = banded_path(scores, trans, lams, 1.0, 0.1)
+        except ValueError:
+            assert best is None
+            continue
+        if best is None:
+            best = best_path(scores, trans)
+        np.testing.assert_array_equal(got[0], best[0])
+        assert got[1] == best[1]

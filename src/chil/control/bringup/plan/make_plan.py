@@ -146,6 +146,7 @@ def make_plan(
             min_spacing_nm=spacing,
             guard_nm=guard_linewidths * w,
             nominal_spacing_nm=float(nominal[j] - nominal[j - 1]),
+            transposed=True,
         )
         for j in range(1, chip.cols)
     ]

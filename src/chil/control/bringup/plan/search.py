@@ -137,14 +137,18 @@ def pair_penalty(
     nominal_spacing_nm: float = 0.0,
     per_collision: float = 800.0,
     per_linewidth_closer: float = 30.0,
+    transposed: bool = False,
 ) -> np.ndarray:
-    """(Ka, Kb) transition scores between candidates of columns a < b: -inf where the channels are closer
+    """(Ka, Kb) transition scores between candidates of columns a < b (``transposed``: (Kb, Ka), the layout
+    :func:`best_path` takes, built so without a copy): -inf where the channels are closer
     than ``min_spacing_nm``; ``per_linewidth_closer`` off for every line width closer than the design's
     ``nominal_spacing_nm`` (tighter channels couple a row's rings more through their tails); minus
     ``per_collision`` for every ring of either column whose other resonance orders (one or two FSR
     away), over its operating range, come within ``guard_nm`` of the other column's channel."""
     la, lb = np.asarray(lam_a, float)[:, None], np.asarray(lam_b, float)[None, :]
-    gap = lb - la  # (Ka, Kb) channel of b less channel of a
+    if transposed:
+        la, lb = la.T, lb.T
+    gap = lb - la  # (Ka, Kb) or (Kb, Ka): channel of b less channel of a
     out = np.where(gap >= min_spacing_nm, 0.0, -np.inf)
     out = out - per_linewidth_closer * np.clip(nominal_spacing_nm - gap, 0.0, None) / phys.fwhm_nm
     if guard_nm > 0:
@@ -202,15 +206,16 @@ def distant_penalty(
 
 def best_path(scores, transitions) -> tuple[np.ndarray, float]:
     """Indices of one candidate per column maximising sum(scores) + sum(transitions), and that total (dynamic
-    programming over columns in wavelength order; ``transitions[j - 1]`` is the (K_(j-1), K_j) score of a
-    pair)."""
+    programming over columns in wavelength order). ``transitions[j - 1]`` (K_j, K_(j-1)) scores candidate k
+    of column j after candidate l of column j - 1 (:func:`pair_penalty` with ``transposed``): the best
+    predecessor of every candidate is a maximum along a contiguous row."""
     value = [np.asarray(scores[0], float)]
     back = []
     for j in range(1, len(scores)):
-        total = value[-1][:, None] + transitions[j - 1]
-        arg = np.argmax(total, axis=0)
+        total = transitions[j - 1] + value[-1][None, :]
+        arg = np.argmax(total, axis=1)
         back.append(arg)
-        value.append(total[arg, np.arange(total.shape[1])] + scores[j])
+        value.append(total[np.arange(total.shape[0]), arg] + scores[j])
     if not np.isfinite(np.max(value[-1])):
         raise ValueError("no channel plan keeps the channels far enough apart within the lasers' tuning range")
     idx = [int(np.argmax(value[-1]))]
@@ -222,23 +227,51 @@ def best_path(scores, transitions) -> tuple[np.ndarray, float]:
 def banded_path(scores, transitions, lams, band_nm: float, step_nm: float):
     """:func:`best_path` with every channel inside one band of width ``band_nm`` (the band's start tried
     every ``step_nm``): no resonance order one FSR away from a channel can then reach another channel
-    when the band is narrower than the FSR less the guards. Returns (indices, total score)."""
+    when the band is narrower than the FSR less the guards. Returns (indices, total score).
+
+    Each band's search runs over the candidates inside it only (the ones outside could not be chosen):
+    the same path and total as searching every candidate with the outside ones scored -inf.
+    """
     first = np.asarray(lams[0])
+    lams = [np.asarray(lam, float) for lam in lams]
+    sorted_ = [bool(np.all(np.diff(lam) >= 0)) for lam in lams]
     best = None
     for start in np.arange(first.min(), first.max() + step_nm / 2, step_nm):
-        masked = [
-            np.where((lam >= start - 1e-9) & (lam <= start + band_nm), sc, -np.inf)
-            for sc, lam in zip(scores, lams, strict=True)
+        inside = [
+            _band(lam, start - 1e-9, start + band_nm, ordered) for lam, ordered in zip(lams, sorted_, strict=True)
         ]
+        if any(np.size(np.arange(len(lam))[sel]) == 0 for lam, sel in zip(lams, inside, strict=True)):
+            continue
+        sub_scores = [np.asarray(sc, float)[sel] for sc, sel in zip(scores, inside, strict=True)]
+        sub_t = [_block(t, inside[j + 1], inside[j]) for j, t in enumerate(transitions)]
         try:
-            idx, total = best_path(masked, transitions)
+            sub, total = best_path(sub_scores, sub_t)
         except ValueError:
             continue
         if best is None or total > best[1]:
-            best = (idx, total)
+            best = (
+                np.array([np.arange(len(lam))[sel][k] for lam, sel, k in zip(lams, inside, sub, strict=True)]),
+                total,
+            )
     if best is None:
         return best_path(scores, transitions)
     return best
+
+
+def _band(lam, lo: float, hi: float, ordered: bool):
+    """The candidates ``lam`` within [lo, hi]: a slice when ``lam`` is sorted (a view of every array), else indices."""
+    if ordered:
+        return slice(int(np.searchsorted(lam, lo, side="left")), int(np.searchsorted(lam, hi, side="right")))
+    return np.flatnonzero((lam >= lo) & (lam <= hi))
+
+
+def _block(t, rows, cols):
+    """t[rows][:, cols] for slices (a view) or index arrays (a copy)."""
+    return (
+        t[rows, cols]
+        if isinstance(rows, slice) and isinstance(cols, slice)
+        else t[np.ix_(np.arange(t.shape[0])[rows], np.arange(t.shape[1])[cols])]
+    )
 
 
 def evaluate(phys: RingPhysics, lam, order, xt_nm, target_range, *, guard_nm: float, m0: float) -> dict:
