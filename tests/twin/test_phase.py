@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from chil.twin import make_twin, paper_4x4
+from chil.twin import generated_bank, make_twin
 from chil.twin.phase import SERIES_MAX_RAD, rotated
 
 
@@ -29,7 +29,7 @@ def test_a_large_rotation_takes_the_whole_angle_and_needs_it(rng):
 
 @pytest.mark.parametrize("delta_T_K", [0.0, 0.02, -0.4, 12.0])
 def test_weights_equal_the_resonance_evaluation_to_the_phase_rounding(delta_T_K):
-    bank = make_twin(paper_4x4(), seed=3).bank
-    p = np.random.default_rng(4).uniform(0, 30, (4, 4))
+    bank = make_twin(generated_bank(rows=64, cols=16), seed=3).bank  # a bank large enough for the series
+    p = np.random.default_rng(4).uniform(0, 30, (64, 16))
     direct = bank.weights_at(bank.resonance_nm(p, delta_T_K))
     np.testing.assert_allclose(bank.weights(p, delta_T_K), direct, rtol=1e-10, atol=1e-12)

@@ -36,6 +36,13 @@ CASES = [
     (paper_4x4(ambient_wander_K_per_sqrt_s=0.0), 2, False, None),
     (generated_bank(rows=8, cols=8), 2, True, None),
     (generated_bank(rows=65, cols=16), None, False, None),  # above the dense limit: the FFT operator
+    # the readings' series rotation (1 024 rings and more), with temperatures past its range (chil.twin.phase)
+    (
+        generated_bank(rows=64, cols=16),
+        2,
+        True,
+        SumTemperature((RampTemperature(rate_K_per_s=50.0), StepTemperature(after_K=1.5, at_s=0.05))),
+    ),
 ]
 
 

@@ -120,6 +120,7 @@ def worker(stage: str, rows: int, cols: int, repeats: int) -> list[dict]:
     """Measure one stage on one bank in this process; one record per stage (two for the iteration)."""
     from chil.experiments.compare import LARGE_DIE, compare_params
     from chil.twin import make_twin
+    from chil.twin.phase import rotated
 
     params = compare_params(rows, cols)
     base: dict = {"rings": rows * cols, "rows": rows, "cols": cols}
@@ -154,9 +155,14 @@ def worker(stage: str, rows: int, cols: int, repeats: int) -> list[dict]:
             x = np.eye(cols)[cols - 1]
             chip.measure(x)  # the crosstalk heating of these controls, once (as after set_controls)
             fn, reps, trace = (lambda: chip.measure(x)), repeats, True
-            # two floors of a reading: cos and sin of every ring's resonance phase, and the reading's noise draws
-            phase = 2.0 * np.pi * chip.bank.resonance_nm(p, 0.0) / chip.bank.fsr_nm
-            base["trig_cpu_s"] = _timed(lambda: (np.cos(phase), np.sin(phase)), repeats)[0]
+            # two floors of a reading: every ring's phase turned by the temperature's (the heater's phase is
+            # shared by the readings of a setting; 10 mK of wander), and the reading's noise draws
+            bank = chip.bank
+            theta, cos_h, sin_h = bank.heater_phase(bank.crosstalk_heat(p))
+            by = 2.0 * np.pi * bank.dlambda_dT_nm_per_K / bank.fsr_nm * 0.01
+            base["phase_cpu_s"] = _timed(
+                lambda: rotated(cos_rad=cos_h, sin_rad=sin_h, by_rad=by, theta_rad=theta), repeats
+            )[0]
             noise = np.random.default_rng(2)
             base["noise_cpu_s"] = _timed(lambda: [noise.standard_normal(s) for s in (p.shape, rows)], repeats)[0]
         elif stage == "spectra":

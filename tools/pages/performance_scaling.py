@@ -166,14 +166,15 @@ def _findings(recs: dict, big: int) -> str:
             f"controller {ctrl['cpu_s']:.3f} s (goal <= {ITERATION_GOAL_S} s: {verdict})."
         )
     reading = recs.get(("reading", big))
-    if reading and "trig_cpu_s" in reading:
+    if reading and "phase_cpu_s" in reading:
         out.append(
             f"A reading of the whole bank takes {reading['cpu_s'] * 1e3:.2f} ms, of which "
-            f"{reading['trig_cpu_s'] * 1e3:.2f} ms are the cosine and sine of every ring's resonance phase (the "
-            f"temperature wanders between readings, so every reading needs them) and "
-            f"{reading['noise_cpu_s'] * 1e3:.2f} ms the reading's noise draws (one per ring, in the generator's "
-            "order, lit channel or not): the twin keeps its numbers bit for bit, so neither can be left out; the "
-            "rest is the through-port formula at the lit channel, a dozen array operations over the rings."
+            f"{reading['phase_cpu_s'] * 1e3:.2f} ms turn every ring's round-trip phase by the temperature's (the "
+            "heater's phase, and its cosine and sine, are computed once per setting and shared by its readings; "
+            "the temperature wanders between readings; chil/twin/phase.py) and "
+            f"{reading['noise_cpu_s'] * 1e3:.2f} ms are the reading's noise draws (one per ring, in the generator's "
+            "order, lit channel or not, so that the same seed gives the same readings); the rest is the "
+            "through-port formula at the lit channel, a dozen array operations over the rings."
         )
     spectra = recs.get(("spectra", big))
     if spectra and "grid_points" in spectra:

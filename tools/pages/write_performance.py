@@ -14,6 +14,7 @@ printed next to its table (and stored in the file):
     docs/data/benchmarks/scaling.json              OMP_NUM_THREADS=1 ... python -m tools.benchmarks.scaling ... (tools/pages/performance_scaling.py)
     docs/data/benchmarks/prepare_profile.json      OMP_NUM_THREADS=1 python -m tools.benchmarks.prepare_profile --rings 1024,65536 ...
     docs/data/benchmarks/calibration_budget.json   python -m tools.benchmarks.calibration_budget --targets 8 --seeds 0,1,2 --out ...
+    docs/data/benchmarks/sweep_time.json           python -m tools.benchmarks.sweep_time --out ... (tools/pages/performance_sweeps.py)
 
 The sections of docs/performance.md that other commands own (``### Large dies: the physics, and
 the generator defaults`` and ``## Yield against fabrication spread (Dask)``) are copied through
@@ -32,6 +33,7 @@ from tools.pages.performance_scale import (
     scale_section,
 )
 from tools.pages.performance_scaling import scaling_section
+from tools.pages.performance_sweeps import sweeps_section
 
 DOC = ROOT / "docs" / "performance.md"
 KEPT = ("### Large dies: the physics, and the generator defaults", "## Yield against fabrication spread (Dask)")
@@ -58,6 +60,7 @@ def page() -> str:
         scale_plan_section(),
         iteration_section(),
         scaling_section(),
+        sweeps_section(),
         profile_section(),
         budget_section(),
         notes_section(),

@@ -37,6 +37,8 @@ __all__ = ["WeightBank", "DenseCrosstalk", "ring_positions_um", "die_gradient_nm
 #: the matrix product; above it the FFT operator is faster, and its memory O(N)). Was 4096 before the twin's
 #: scaling work: banks of 1 025-4 096 rings now get the grid operator, equal to the matrix to rounding.
 DENSE_CROSSTALK_MAX_RINGS = 1024
+#: Smallest bank whose readings turn the heater's cached phase by the temperature's (chil.twin.phase).
+SERIES_MIN_RINGS = 1024
 
 
 class DenseCrosstalk:
@@ -319,7 +321,10 @@ class WeightBank:
         ``delta_T_K`` (K, broadcast over the leading dimensions), as :meth:`weights` and every reading evaluate
         them: the heater's phase from :meth:`heater_phase` (or ``phase``, its result for these heatings) turned
         by the temperature's (:mod:`chil.twin.phase`). Equal to :meth:`weights_at` of :meth:`resonance_nm` to
-        about 1e-12 (that rounds the phase, ~650 rad, to a double first)."""
+        about 1e-12 (that rounds the phase, ~650 rad, to a double first). Banks of fewer than
+        ``SERIES_MIN_RINGS`` rings take that evaluation itself (two trig calls are cheaper than the series there)."""
+        if self.lambda0_nm.size < SERIES_MIN_RINGS:
+            return self.weights_at(self.resonance_from_heat(heat, delta_T_K), channels=channels)
         theta, cos_h, sin_h = self.heater_phase(heat) if phase is None else phase
         x = self._temperature_phase_per_K * np.asarray(delta_T_K, dtype=float)[..., None, None]
         cos_r, sin_r = rotated(cos_rad=cos_h, sin_rad=sin_h, by_rad=x, theta_rad=theta)

@@ -24,6 +24,7 @@ import numpy as np
 
 from chil.chip import check_controls
 from chil.twin.ambient import ConstantTemperature, RampTemperature, SampledTemperature, StepTemperature, SumTemperature
+from chil.twin.bank import SERIES_MIN_RINGS
 
 __all__ = ["measure_sequence", "measure_sequence_loop"]
 
@@ -138,14 +139,15 @@ def _readings(chip, p, x, n_avg, setting, times, steps, reads, y) -> None:
     xs = x[steps_a, reads_a]  # (R, cols) or (R, *batch, cols)
     lit = np.flatnonzero(np.logical_or.reduce((xs != 0).reshape(-1, n), axis=0))
     heat = _heat_per_setting(chip, p, setting)
-    theta, cos_h, sin_h = bank.heater_phase(heat)  # once per setting, as the loop's readings share it
+    series = bank.lambda0_nm.size >= SERIES_MIN_RINGS
+    theta, cos_h, sin_h = bank.heater_phase(heat) if series else (heat,) * 3  # once per setting, as in the loop
     per_reading = max(1, n_batch * m * n * max(lit.size, 1))
     chunk = max(1, MAX_ELEMENTS // per_reading)
     shape = batch + (m, n)
     for lo in range(0, len(times), chunk):
         sl = slice(lo, lo + chunk)
         at_setting = setting[steps_a[sl]] + 1
-        phase = (theta[at_setting], cos_h[at_setting], sin_h[at_setting])
+        phase = (theta[at_setting], cos_h[at_setting], sin_h[at_setting]) if series else None
         w = np.zeros((len(at_setting),) + shape)
         if lit.size == n:
             w[...] = bank.weights_from_heat(heat[at_setting], dT[sl], phase=phase)
