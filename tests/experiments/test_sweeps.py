@@ -244,3 +244,11 @@ def test_failures_named_counts_failing_chips_whose_plan_named_rings():
     )
     table = comparison_table({"plan": df})
     assert list(table["failures named plan"]) == ["0 / 0", "2 / 3"]
+
+
+def test_the_embedded_cluster_keeps_the_thread_limits_but_not_the_malloc_trim():
+    from chil.experiments.sweeps import _worker_environ
+
+    env = _worker_environ()
+    assert "MALLOC_TRIM_THRESHOLD_" not in env
+    assert str(env.get("OMP_NUM_THREADS")) == "1"

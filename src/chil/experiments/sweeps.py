@@ -5,18 +5,17 @@ three ways (``plan``):
 
 * ``"none"``  -- the pipeline without bring-up: one-ring model, the initialisation that assigns cold
   dips to rings by their order, lasers where they are;
-* ``"fixed"`` -- rings identified by the chip and a channel plan evaluated at the present lasers
-  (:mod:`chil.control.bringup.plan.make_plan`, ``tune=False``), initialisation from the identified resonances;
+* ``"fixed"`` -- rings identified, a channel plan at the present lasers (``make_plan(tune=False)``), initialisation
+  from the identified resonances;
 * ``"auto"``  -- the same with the lasers tuned to the plan (:func:`chil.control.bringup.bring_up.bring_up`).
 
-Then the default method (``chil.control.DEFAULT_METHOD``) programs ``trials`` random targets on a
-batched copy of the chip. The task returns its pooled measured and true precision, the method, and
-for planned chips whether the plan found every ring reachable and, if not, which rings physics rules
-out, whether a plan would exist with perfect knowledge of the rings (``oracle_feasible``, from the
-twin's fabrication sample: what physics allows, as opposed to what identification and planning found)
-and how many rings the identification placed more than 50 pm off (``identified_wrong``).
-A chip "yields" when its true precision reaches ``yield_bits`` (9). Tasks are pure functions of
-their arguments (every random draw comes from the seed), so the same seeds give the same table
+Then the default method (``chil.control.DEFAULT_METHOD``) programs ``trials`` random targets on a batched copy of
+the chip. The task returns its pooled measured and true precision, the method, and for planned chips whether the
+plan found every ring reachable and, if not, which rings physics rules out, whether a plan would exist with perfect
+knowledge of the rings (``oracle_feasible``, from the twin's fabrication sample: what physics allows, as opposed to
+what identification and planning found) and how many rings the identification placed more than 50 pm off
+(``identified_wrong``). A chip "yields" when its true precision reaches ``yield_bits`` (9). Tasks are pure
+functions of their arguments (every random draw comes from the seed), so the same seeds give the same table
 serially and on any Dask cluster: an embedded ``LocalCluster`` by default, or ``scheduler=ADDRESS``.
 """
 
@@ -252,11 +251,15 @@ def run_sweep(
             if progress:
                 progress(i + 1, total)
         return pd.DataFrame(rows)
+    import dask
     from dask.distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=processes, dashboard_address=None)
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": _worker_environ()}):
+            cluster = LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=processes, dashboard_address=None
+            )
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout=timeout_s)
@@ -275,6 +278,17 @@ def run_sweep(
         if cluster is not None:
             cluster.close()
     return pd.DataFrame(rows)
+
+
+def _worker_environ() -> dict:
+    """Dask's worker environment (its BLAS/OpenMP thread limits) less ``MALLOC_TRIM_THRESHOLD_``: with it glibc returns
+    every freed array to the system and a bring-up's workers spend as long in page faults (docs/bring-up.md §6)."""
+    import dask
+    import distributed  # noqa: F401 (its defaults in dask.config)
+
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}))
+    env.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return env
 
 
 #: Columns every sweep table has (what ``yield_table`` and ``comparison_table`` read).

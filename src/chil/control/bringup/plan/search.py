@@ -240,19 +240,20 @@ def banded_path(scores, transitions, lams, band_nm: float, step_nm: float):
         inside = [
             _band(lam, start - 1e-9, start + band_nm, ordered) for lam, ordered in zip(lams, sorted_, strict=True)
         ]
-        if any(np.size(np.arange(len(lam))[sel]) == 0 for lam, sel in zip(lams, inside, strict=True)):
+        picks = [np.arange(len(lam))[sel] for lam, sel in zip(lams, inside, strict=True)]  # as indices
+        if any(pick.size == 0 for pick in picks):
             continue
         sub_scores = [np.asarray(sc, float)[sel] for sc, sel in zip(scores, inside, strict=True)]
-        sub_t = [_block(t, inside[j + 1], inside[j]) for j, t in enumerate(transitions)]
+        sub_t = [
+            t[inside[j + 1], inside[j]] if all(sorted_) else t[np.ix_(picks[j + 1], picks[j])]  # views when sorted
+            for j, t in enumerate(transitions)
+        ]
         try:
             sub, total = best_path(sub_scores, sub_t)
         except ValueError:
             continue
         if best is None or total > best[1]:
-            best = (
-                np.array([np.arange(len(lam))[sel][k] for lam, sel, k in zip(lams, inside, sub, strict=True)]),
-                total,
-            )
+            best = (np.array([pick[k] for pick, k in zip(picks, sub, strict=True)]), total)
     if best is None:
         return best_path(scores, transitions)
     return best
@@ -263,15 +264,6 @@ def _band(lam, lo: float, hi: float, ordered: bool):
     if ordered:
         return slice(int(np.searchsorted(lam, lo, side="left")), int(np.searchsorted(lam, hi, side="right")))
     return np.flatnonzero((lam >= lo) & (lam <= hi))
-
-
-def _block(t, rows, cols):
-    """t[rows][:, cols] for slices (a view) or index arrays (a copy)."""
-    return (
-        t[rows, cols]
-        if isinstance(rows, slice) and isinstance(cols, slice)
-        else t[np.ix_(np.arange(t.shape[0])[rows], np.arange(t.shape[1])[cols])]
-    )
 
 
 def evaluate(phys: RingPhysics, lam, order, xt_nm, target_range, *, guard_nm: float, m0: float) -> dict:
