@@ -139,15 +139,15 @@ def _readings(chip, p, x, n_avg, setting, times, steps, reads, y) -> None:
     xs = x[steps_a, reads_a]  # (R, cols) or (R, *batch, cols)
     lit = np.flatnonzero(np.logical_or.reduce((xs != 0).reshape(-1, n), axis=0))
     heat = _heat_per_setting(chip, p, setting)
-    series = bank.lambda0_nm.size >= SERIES_MIN_RINGS
-    theta, cos_h, sin_h = bank.heater_phase(heat) if series else (heat,) * 3  # once per setting, as in the loop
+    # the heater's phase once per setting, as the loop's readings of a setting share it (large banks only)
+    phases = bank.heater_phase(heat) if bank.lambda0_nm.size >= SERIES_MIN_RINGS else None
     per_reading = max(1, n_batch * m * n * max(lit.size, 1))
     chunk = max(1, MAX_ELEMENTS // per_reading)
     shape = batch + (m, n)
     for lo in range(0, len(times), chunk):
         sl = slice(lo, lo + chunk)
         at_setting = setting[steps_a[sl]] + 1
-        phase = (theta[at_setting], cos_h[at_setting], sin_h[at_setting]) if series else None
+        phase = None if phases is None else tuple(a[at_setting] for a in phases)
         w = np.zeros((len(at_setting),) + shape)
         if lit.size == n:
             w[...] = bank.weights_from_heat(heat[at_setting], dT[sl], phase=phase)
