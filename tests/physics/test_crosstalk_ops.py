@@ -6,7 +6,8 @@ import pytest
 from chil.physics.crosstalk_ops import GridCrosstalk, floor_heating_factor
 from chil.physics.thermal import crosstalk_matrix
 from chil.twin import generated_bank, paper_4x4
-from chil.twin.bank import DENSE_CROSSTALK_MAX_RINGS, WeightBank, ring_positions_um
+from chil.twin.bank import WeightBank
+from chil.twin.layout import DENSE_CROSSTALK_MAX_RINGS, ring_positions_um
 
 
 @pytest.mark.parametrize("rows,cols", [(1, 1), (4, 4), (3, 7), (8, 8)])

@@ -6,7 +6,7 @@ import pytest
 from chil.physics import ring
 from chil.physics.thermal import crosstalk_kernel, crosstalk_matrix, fit_crosstalk_kernel
 from chil.twin import paper_4x4
-from chil.twin.bank import ring_positions_um
+from chil.twin.layout import ring_positions_um
 
 
 @pytest.fixture

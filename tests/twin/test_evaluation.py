@@ -8,7 +8,7 @@ import pytest
 from chil.physics import ring as ringphys
 from chil.physics.thermal import crosstalk_matrix
 from chil.twin import generated_bank, make_twin, paper_4x4
-from chil.twin.bank import DENSE_CROSSTALK_MAX_RINGS, _build_crosstalk, ring_positions_um
+from chil.twin.layout import DENSE_CROSSTALK_MAX_RINGS, build_crosstalk, ring_positions_um
 
 
 def _dense(params):
@@ -127,7 +127,7 @@ def test_crosstalk_heat_follows_the_controls_by_value():
 def test_dense_crosstalk_from_the_kernel_image_equals_the_pairwise_matrix(pitch):
     params = generated_bank(rows=11, cols=7, pitch_x_um=pitch[0], pitch_y_um=pitch[1])  # 77 rings: from the image
     pos = ring_positions_um(rows=11, cols=7, pitch_x_um=pitch[0], pitch_y_um=pitch[1])
-    np.testing.assert_array_equal(_build_crosstalk(params, pos).matrix, _dense(params))
+    np.testing.assert_array_equal(build_crosstalk(params, pos).matrix, _dense(params))
 
 
 def test_banks_above_the_dense_limit_apply_the_same_kernel_by_fft():

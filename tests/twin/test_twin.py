@@ -208,7 +208,7 @@ def test_laser_tuning_is_refused_before_anything_is_tuned():
 
 # ---------------------------------------------------------------------- die gradient
 def test_die_gradient_adds_a_plane_and_a_bowl_about_the_array_centre():
-    from chil.twin.bank import die_gradient_nm, ring_positions_um
+    from chil.twin.layout import die_gradient_nm, ring_positions_um
 
     base = generated_bank(rows=8, cols=8, fab_resonance_sigma_nm=0.0)
     flat = make_twin(base, seed=3).bank.lambda0_nm

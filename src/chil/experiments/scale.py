@@ -5,7 +5,7 @@ weights with identity inputs (``cols`` readings, each a full noisy evaluation of
 the twin, crosstalk included), the health monitor's check, and one step of a programming
 method. The twin's share (the readings) and the controller's share (monitor + method) are
 timed apart: on a bench the readings are the instrument's, not the computer's. Above
-``chil.twin.bank.DENSE_CROSSTALK_MAX_RINGS`` rings the twin applies crosstalk with the
+``chil.twin.layout.DENSE_CROSSTALK_MAX_RINGS`` rings the twin applies crosstalk with the
 O(N log N) :class:`chil.physics.crosstalk_ops.GridCrosstalk`, so no N x N array exists; the
 controller's crosstalk operator (:mod:`chil.control.methods.chil_fast.coupling`) is O(N log N) too. Memory is
 the peak of Python allocations during one iteration (``tracemalloc``), plus the size of the

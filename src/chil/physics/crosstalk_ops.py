@@ -1,6 +1,6 @@
 """Thermal crosstalk on a regular ring grid, applied in O(N log N) without an N x N matrix.
 
-The rings of a bank sit on a regular grid (``chil.twin.bank.ring_positions_um``): ring
+The rings of a bank sit on a regular grid (``chil.twin.layout.ring_positions_um``): ring
 (i, j) at (j * pitch_x, i * pitch_y). The crosstalk kernel of
 :mod:`chil.physics.thermal` depends only on the distance between two rings, so
 
@@ -11,7 +11,7 @@ is a 2-D linear convolution of the control grid with a kernel image of size
 truncation of the short-range part and no approximation of the long-range floor)
 with zero-padded real FFTs: O(N log N) time and O(N) memory, against O(N^2) for the
 dense matrix. ``GridCrosstalk.apply`` is a drop-in replacement for
-``chil.twin.bank.DenseCrosstalk.apply`` and broadcasts over leading trial axes.
+``chil.twin.layout.DenseCrosstalk.apply`` and broadcasts over leading trial axes.
 """
 
 from __future__ import annotations

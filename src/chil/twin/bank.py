@@ -27,96 +27,16 @@ from typing import Any
 import numpy as np
 
 from chil.physics import ring as ringphys
-from chil.physics.thermal import crosstalk_matrix
+from chil.physics.grid_spectra import through_product_on_grid, uniform_step_nm
+from chil.twin.layout import DenseCrosstalk, build_crosstalk, die_gradient_nm, ring_positions_um
 from chil.twin.params import BankParams
 from chil.twin.phase import rotated
 
-__all__ = ["WeightBank", "DenseCrosstalk", "ring_positions_um", "die_gradient_nm"]
+__all__ = ["WeightBank", "SERIES_MIN_RINGS"]
 
-#: Largest bank for which a dense N x N crosstalk matrix is built (the paper's chips and the 64 x 16 preset keep
-#: the matrix product; above it the FFT operator is faster, and its memory O(N)). Was 4096 before the twin's
-#: scaling work: banks of 1 025-4 096 rings now get the grid operator, equal to the matrix to rounding.
-DENSE_CROSSTALK_MAX_RINGS = 1024
-#: Smallest bank whose readings turn the heater's cached phase by the temperature's (chil.twin.phase).
+#: Smallest bank whose readings turn the heater's cached phase by the temperature's (chil.twin.phase) and whose
+#: uniform-grid spectra use chil.physics.grid_spectra: both equal to rounding; smaller banks keep the direct way.
 SERIES_MIN_RINGS = 1024
-
-
-class DenseCrosstalk:
-    """Crosstalk applied as a dense (N, N) matrix: X @ p over the last axis."""
-
-    def __init__(self, matrix: np.ndarray):
-        self.matrix = np.asarray(matrix, dtype=float)
-
-    def apply(self, p_flat: np.ndarray) -> np.ndarray:
-        return np.asarray(p_flat, dtype=float) @ self.matrix.T
-
-
-def ring_positions_um(*, rows: int, cols: int, pitch_x_um: float, pitch_y_um: float) -> np.ndarray:
-    """Ring centres (rows * cols, 2) in um, row-major: ring (i, j) at (j * pitch_x, i * pitch_y)."""
-    ii, jj = np.meshgrid(np.arange(rows), np.arange(cols), indexing="ij")
-    return np.stack([jj.ravel() * pitch_x_um, ii.ravel() * pitch_y_um], axis=-1).astype(float)
-
-
-def die_gradient_nm(*, positions_um, tilt_nm_per_mm: float, bow_nm_per_mm2: float, direction_rad: float = 0.0):
-    """Systematic resonance offset (nm) of every ring from a die gradient: linear tilt plus quadratic bow.
-
-    ``positions_um`` (N, 2) ring centres; offsets are taken about the centre of the ring array, so the
-    gradient does not move the mean resonance: tilt * (u . r) + bow * (|r|^2 - mean |r|^2), r in mm,
-    u the unit vector at ``direction_rad``.
-    """
-    r_mm = (np.asarray(positions_um, dtype=float) - np.mean(positions_um, axis=0)) * 1e-3
-    u = np.array([np.cos(direction_rad), np.sin(direction_rad)])
-    r2 = np.sum(r_mm**2, axis=-1)
-    return tilt_nm_per_mm * (r_mm @ u) + bow_nm_per_mm2 * (r2 - np.mean(r2))
-
-
-def _grid_differences_exact(positions_um: np.ndarray, params: BankParams) -> bool:
-    """True when every pairwise coordinate difference of the ring centres is exactly (index difference) x pitch,
-    so that a distance computed from the grid offsets equals the one computed from the two positions, bit for bit."""
-    m, n = params.rows, params.cols
-    x, y = positions_um[:n, 0], positions_um[::n, 1]
-    j, i = np.arange(n), np.arange(m)
-    return bool(
-        np.array_equal(x[:, None] - x[None, :], (j[:, None] - j[None, :]) * params.pitch_x_um)
-        and np.array_equal(y[:, None] - y[None, :], (i[:, None] - i[None, :]) * params.pitch_y_um)
-    )
-
-
-def _build_crosstalk(params: BankParams, positions_um: np.ndarray):
-    """Dense matrix up to DENSE_CROSSTALK_MAX_RINGS rings; above, the O(N log N) grid operator (same kernel).
-
-    The dense matrix is gathered from the grid's kernel image ((2 rows - 1) x (2 cols - 1) kernel
-    evaluations instead of N^2), which gives the same numbers as ``crosstalk_matrix`` whenever the ring
-    centres' differences are exact multiples of the pitch (always for integer pitches); otherwise it is
-    built pair by pair.
-    """
-    from chil.physics.crosstalk_ops import GridCrosstalk, dense_from_kernel, grid_kernel
-
-    if params.n_rings > DENSE_CROSSTALK_MAX_RINGS:
-        return GridCrosstalk.from_params(params)
-    if params.n_rings > 64 and _grid_differences_exact(positions_um, params):  # (small banks: pair by pair is quicker)
-        kernel = grid_kernel(
-            rows=params.rows,
-            cols=params.cols,
-            pitch_x_um=params.pitch_x_um,
-            pitch_y_um=params.pitch_y_um,
-            short_fraction=params.crosstalk_short_fraction,
-            short_length_um=params.crosstalk_short_length_um,
-            floor_fraction=params.crosstalk_floor_fraction,
-            floor_length_um=params.crosstalk_floor_length_um,
-            scale=params.crosstalk_scale,
-        )
-        return DenseCrosstalk(dense_from_kernel(kernel))
-    return DenseCrosstalk(
-        crosstalk_matrix(
-            positions_um=positions_um,
-            short_fraction=params.crosstalk_short_fraction,
-            short_length_um=params.crosstalk_short_length_um,
-            floor_fraction=params.crosstalk_floor_fraction,
-            floor_length_um=params.crosstalk_floor_length_um,
-            scale=params.crosstalk_scale,
-        )
-    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,7 +97,7 @@ class WeightBank:
                 bow_nm_per_mm2=p.fab_bow_nm_per_mm2,
                 direction_rad=direction,
             ).reshape(m, n)
-        xt = crosstalk if crosstalk is not None else _build_crosstalk(p, pos)
+        xt = crosstalk if crosstalk is not None else build_crosstalk(p, pos)
         return cls(
             params=p,
             channel_nm=channel,
@@ -196,7 +116,7 @@ class WeightBank:
         """The first ``rows`` x ``cols`` rings of this fabricated bank (same sample, same layout).
 
         Rings outside the sub-bank are treated as absent (dark and unpowered, not modelled).
-        Needs a dense crosstalk matrix (banks up to DENSE_CROSSTALK_MAX_RINGS rings).
+        Needs a dense crosstalk matrix (banks up to ``chil.twin.layout.DENSE_CROSSTALK_MAX_RINGS`` rings).
         """
         m, n = self.shape
         if not (1 <= rows <= m and 1 <= cols <= n):
@@ -372,14 +292,24 @@ class WeightBank:
         return np.prod(t, axis=-2)
 
     def through_spectra(self, rows, wavelengths_nm, p_mA2, delta_T_K=0.0, *, max_elements: int = 2**24) -> np.ndarray:
-        """Through-port transmission of several rows over ``wavelengths_nm``: (..., len(rows), L).
+        """Through-port transmission of several rows over ``wavelengths_nm``: (..., len(rows), L); the resonances
+        of these rows only (:meth:`spectra_at`)."""
+        res = self.resonance_nm(p_mA2, delta_T_K, rows=np.atleast_1d(np.asarray(rows, dtype=int)))
+        return self.spectra_at(rows, wavelengths_nm, res, max_elements=max_elements)
 
-        The resonances of these rows only; the product over each row's rings is taken in
-        chunks of rows so that no intermediate array exceeds ``max_elements`` numbers.
-        """
+    def spectra_at(self, rows, wavelengths_nm, resonance_nm, *, max_elements: int = 2**24) -> np.ndarray:
+        """Through-port transmission (..., len(rows), L) of ``rows`` whose rings resonate at ``resonance_nm``
+        (..., len(rows), cols), nm. The product over each row's rings in chunks of rows of at most ``max_elements``
+        numbers, or (``SERIES_MIN_RINGS`` rings and more, a uniform grid) by
+        :func:`chil.physics.grid_spectra.through_product_on_grid`: the same to ~1e-12, about 12x faster."""
         rows = np.atleast_1d(np.asarray(rows, dtype=int))
         wl = np.asarray(wavelengths_nm, dtype=float)
-        res = self.resonance_nm(p_mA2, delta_T_K, rows=rows)  # (..., R, n_ring)
+        res = np.asarray(resonance_nm, dtype=float)
+        grid_step = uniform_step_nm(wl) if self.lambda0_nm.size >= SERIES_MIN_RINGS else None
+        if grid_step is not None:
+            r1, r2, a, fsr = (x[rows] for x in (self.r1, self.r2, self.a, self.fsr_nm))
+            kw: dict[str, Any] = {"start_nm": float(wl[0]), "step_nm": grid_step, "points": wl.size}
+            return through_product_on_grid(r1=r1, r2=r2, a=a, resonance_nm=res, fsr_nm=fsr, **kw)
         per_row = max(1, int(np.prod(res.shape[:-2], dtype=int)) * res.shape[-1] * max(wl.size, 1))
         step = max(1, max_elements // per_row)
         parts = [

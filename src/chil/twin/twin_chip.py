@@ -27,6 +27,10 @@ from chil.twin.params import BankParams
 
 __all__ = ["TwinChip", "make_twin"]
 
+#: Rows of the sweeps of one ``read_spectra`` evaluated together (the sweeps' clock and noise are taken one
+#: sweep after the other first; the transmissions are the same numbers row by row).
+_ROWS_PER_EVALUATION = 256
+
 
 class TwinChip(Chip):
     """A simulated chip on a simulated bench.
@@ -221,21 +225,37 @@ class TwinChip(Chip):
         bad = [r for r in rows if not 0 <= r < self.rows]
         if bad or not rows:
             raise ValueError(f"rows {bad or rows} out of range 0..{self.rows - 1} (give at least one row)")
-        wl = np.asarray(wavelengths_nm, dtype=float)
+        wl = np.atleast_1d(np.asarray(wavelengths_nm, dtype=float))
         per_sweep = int(self.params.spectrum_rows_per_sweep)
-        out = None  # filled sweep by sweep: one array of the result's size, no list of parts to join
+        out = None  # (rows, …, L): each sweep's noise first, the transmissions added as they are evaluated
+        pending: list = []  # sweeps at the same applied controls, evaluated together: (first row, resonances)
+        waiting = 0  # rows in pending
         for k in range(0, len(rows), per_sweep):
-            group = rows[k : k + per_sweep]
             self._before_reading()
-            t = self.bank.through_spectra(group, wl, self.applied_controls(), self.delta_T_K())  # (…, R, L)
-            t = np.moveaxis(t, -2, 0)
+            p = self.applied_controls()
+            if pending and (p is not pending[0][2] or waiting >= _ROWS_PER_EVALUATION):
+                self._add_spectra(out, rows, wl, pending)
+                waiting = 0
+            res = self.bank.resonance_nm(p, self.delta_T_K(), rows=rows[k : k + per_sweep])  # (…, R, cols)
             if out is None:
-                out = np.empty((len(rows),) + t.shape[1:])
-            out[k : k + len(group)] = t + self.params.osa_noise * self.rng.standard_normal(t.shape)
+                out = np.empty((len(rows),) + res.shape[:-2] + wl.shape)
+            part = out[k : k + res.shape[-2]]
+            part[...] = self.params.osa_noise * self.rng.standard_normal(part.shape)
+            pending.append((k, res, p))
+            waiting += res.shape[-2]
             self.counters.spectra += 1
             self.counters.lab_time_s += self.params.spectrum_time_s
         assert out is not None  # rows is not empty
+        self._add_spectra(out, rows, wl, pending)
         return out
+
+    def _add_spectra(self, out, rows, wl, pending: list) -> None:
+        """Add the transmission of the ``pending`` sweeps' rows to their noise in ``out``, and empty the list."""
+        k0 = pending[0][0]
+        res = np.concatenate([r for _, r, _ in pending], axis=-2)
+        t = self.bank.spectra_at(rows[k0 : k0 + res.shape[-2]], wl, res)  # (…, R, L)
+        out[k0 : k0 + res.shape[-2]] += np.moveaxis(t, -2, 0)
+        pending.clear()
 
     # ------------------------------------------------------------------ tunable lasers
     @property

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["find_dips", "nearest_dips", "dip_widths_nm", "track_dip", "robust_line_fit"]
+__all__ = ["find_dips", "nearest_dips", "dip_widths_nm", "nearest_index", "below_run", "track_dip", "robust_line_fit"]
 
 
 def find_dips(
@@ -22,19 +22,25 @@ def find_dips(
     s = np.asarray(spectrum, dtype=float)
     sm = np.convolve(s, np.ones(5) / 5, mode="same")  # light smoothing against OSA noise
     sm[:2], sm[-2:] = s[:2], s[-2:]
-    step = float(np.median(np.diff(wl))) if len(wl) > 1 else 1.0
-    idx, _ = find_peaks(
-        -sm, height=-max_level, prominence=min_prominence, distance=max(1, int(round(min_separation_nm / step)))
-    )
-    out = []
-    for k in idx:
-        if k < 1 or k > len(s) - 2:
-            continue
-        y0, y1, y2 = sm[k - 1], sm[k], sm[k + 1]
-        denom = y0 - 2 * y1 + y2
-        shift = 0.5 * (y0 - y2) / denom if denom > 0 else 0.0
-        out.append(wl[k] + np.clip(shift, -1, 1) * (wl[k + 1] - wl[k]))
-    return np.asarray(out)
+    idx, _ = find_peaks(-sm, height=-max_level, prominence=min_prominence, distance=_samples(wl, min_separation_nm))
+    idx = idx[(idx >= 1) & (idx <= len(s) - 2)]
+    y0, y1, y2 = sm[idx - 1], sm[idx], sm[idx + 1]
+    denom = y0 - 2 * y1 + y2
+    shift = np.divide(0.5 * (y0 - y2), denom, out=np.zeros(idx.size), where=denom > 0)
+    return wl[idx] + np.clip(shift, -1, 1) * (wl[idx + 1] - wl[idx])
+
+
+def _samples(wl, separation_nm: float) -> int:
+    """How many samples of the median step of ``wl`` make ``separation_nm`` (at least 1). The median step is
+    looked for only when the smallest and the largest step round to different counts (a non-uniform grid)."""
+    if len(wl) < 2:
+        return max(1, int(round(separation_nm)))
+    d = np.diff(wl)
+    if d.min() > 0:  # an ascending grid: the count of its median step lies between these
+        fine, coarse = (max(1, int(round(separation_nm / float(v)))) for v in (d.min(), d.max()))
+        if fine == coarse:
+            return fine
+    return max(1, int(round(separation_nm / float(np.median(d)))))
 
 
 def nearest_dips(dips_nm, predicted_nm, *, window_nm: float) -> np.ndarray:
@@ -55,18 +61,47 @@ def dip_widths_nm(wavelength_nm, spectrum, dips_nm) -> np.ndarray:
     """
     wl = np.asarray(wavelength_nm, dtype=float)
     s = np.asarray(spectrum, dtype=float)
-    out = []
-    for d in np.atleast_1d(dips_nm):
-        k = int(np.argmin(np.abs(wl - d)))
-        half = (1.0 + s[k]) / 2
-        lo = k
-        while lo > 0 and s[lo] < half:
-            lo -= 1
-        hi = k
-        while hi < len(s) - 1 and s[hi] < half:
-            hi += 1
-        out.append(wl[hi] - wl[lo])
-    return np.asarray(out)
+    k = nearest_index(wl, np.atleast_1d(dips_nm))
+    lo, hi = below_run(s, k, (1.0 + s[k]) / 2)
+    return wl[hi] - wl[lo]
+
+
+def nearest_index(grid, values) -> np.ndarray:
+    """Index of the sample of an ascending ``grid`` nearest each of ``values`` (the first of two equally near,
+    and 0 for NaN: as ``np.argmin(np.abs(grid - v))``)."""
+    g = np.asarray(grid, dtype=float)
+    v = np.asarray(values, dtype=float)
+    if g.size < 2:
+        return np.zeros(v.shape, dtype=int)
+    i = np.clip(np.searchsorted(g, v), 1, g.size - 1)
+    k = np.where(np.abs(g[i - 1] - v) <= np.abs(g[i] - v), i - 1, i)
+    return np.where(np.isnan(v), 0, k)
+
+
+def below_run(s, k, level, *, window: int = 64) -> tuple[np.ndarray, np.ndarray]:
+    """Ends (lo, hi) of the run of samples of ``s`` below ``level`` (one per index) around the indices ``k``:
+    walking out from k while s < level, down to 0 and up to len(s) - 1 at most (lo = k or hi = k where
+    s[k] itself is not below). Looked for ``window`` samples at a time, all indices at once."""
+    s = np.asarray(s, dtype=float)
+    k = np.asarray(k, dtype=int)
+    level = np.broadcast_to(np.asarray(level, dtype=float), k.shape)
+    return _walk(s, k, level, -1, window), _walk(s, k, level, 1, window)
+
+
+def _walk(s, k, level, direction: int, window: int) -> np.ndarray:
+    end = 0 if direction < 0 else s.size - 1
+    out = np.full(k.shape, end)
+    todo, start = np.flatnonzero(k != end), k.copy()
+    while todo.size:
+        j = start[todo, None] + direction * np.arange(window)
+        inside = j > 0 if direction < 0 else j < end  # the walk stops at the end whatever s is there
+        stop = inside & ~(s[np.clip(j, 0, s.size - 1)] < level[todo, None])
+        found = stop.any(axis=1)
+        out[todo[found]] = j[found, np.argmax(stop[found], axis=1)]
+        more = ~found & inside[:, -1]
+        start[todo[more]] = j[more, -1] + direction
+        todo = todo[more]
+    return out
 
 
 def track_dip(wavelength_nm, spectra, *, max_jump_nm: float = 0.15, edge_nm: float = 0.2) -> np.ndarray:

@@ -99,7 +99,7 @@ def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
     are single, the median of the flank widths (never above the lower quartile of the half-depth widths,
     which merging only inflates)."""
     from chil.control.model.lineshape import LORENTZ_MAX_SLOPE
-    from chil.control.model.spectra import find_dips
+    from chil.control.model.spectra import below_run, find_dips, nearest_index
 
     g = np.asarray(grid, dtype=float)
     step = float(g[1] - g[0])
@@ -112,20 +112,17 @@ def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
             continue
         sm = np.convolve(t, np.ones(5) / 5, mode="same")
         sm[:2], sm[-2:] = t[:2], t[-2:]
-        slope = np.gradient(sm, step)
-        for d in dips:
-            k = int(np.argmin(np.abs(g - d)))
-            a = 1.0 - sm[k]
-            wh = _half_depth_width(g, t, k)
-            lo = hi = k
-            while lo > 0 and sm[lo] < 1.0 - 0.1 * a:
-                lo -= 1
-            while hi < len(sm) - 1 and sm[hi] < 1.0 - 0.1 * a:
-                hi += 1
-            steepest = max(-float(np.min(slope[lo : k + 1])), float(np.max(slope[k : hi + 1])))
-            if wh > 0 and steepest > 0 and a > 0:
-                half_widths.append(float(wh))
-                flank_widths.append(2.0 * LORENTZ_MAX_SLOPE * a / steepest)
+        slope = np.append(np.gradient(sm, step), 0.0)  # one more sample: the ends of the last reduction
+        k = nearest_index(g, dips)
+        a = 1.0 - sm[k]
+        wh = _half_depth_width(g, t, k)
+        lo, hi = below_run(sm, k, 1.0 - 0.1 * a)
+        falling = -np.minimum.reduceat(slope, np.stack([lo, k + 1], axis=1).ravel())[::2]
+        rising = np.maximum.reduceat(slope, np.stack([k, hi + 1], axis=1).ravel())[::2]
+        steepest = np.maximum(falling, rising)
+        ok = (wh > 0) & (steepest > 0) & (a > 0)
+        half_widths.extend(wh[ok].tolist())
+        flank_widths.extend((2.0 * LORENTZ_MAX_SLOPE * a[ok] / steepest[ok]).tolist())
     if not half_widths:
         return float("nan")
     half_nm, flank_nm = np.asarray(half_widths), np.asarray(flank_widths)
@@ -135,20 +132,19 @@ def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
     return float(min(np.median(flank_nm), np.percentile(half_nm, 25)))
 
 
-def _half_depth_width(g, t, k: int) -> float:
-    """Full width (nm) at half depth of the dip whose minimum is sample ``k`` of ``t`` (unit baseline), the
+def _half_depth_width(g, t, k) -> np.ndarray:
+    """Full width (nm) at half depth of the dips whose minima are samples ``k`` of ``t`` (unit baseline), the
     half-depth crossings interpolated between samples."""
+    from chil.control.model.spectra import below_run
+
     half = (1.0 + t[k]) / 2
-    lo = hi = k
-    while lo > 0 and t[lo] < half:
-        lo -= 1
-    while hi < len(t) - 1 and t[hi] < half:
-        hi += 1
-    if lo == hi or t[lo] < half or t[hi] < half:
-        return float(g[hi] - g[lo])
-    left = g[lo] + (half - t[lo]) / (t[lo + 1] - t[lo]) * (g[lo + 1] - g[lo]) if t[lo + 1] != t[lo] else g[lo]
-    right = g[hi] - (half - t[hi]) / (t[hi - 1] - t[hi]) * (g[hi] - g[hi - 1]) if t[hi - 1] != t[hi] else g[hi]
-    return float(right - left)
+    lo, hi = below_run(t, k, half)
+    coarse = (lo == hi) | (t[lo] < half) | (t[hi] < half)
+    up, down = np.minimum(lo + 1, t.size - 1), np.maximum(hi - 1, 0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        left = np.where(t[up] != t[lo], g[lo] + (half - t[lo]) / (t[up] - t[lo]) * (g[up] - g[lo]), g[lo])
+        right = np.where(t[down] != t[hi], g[hi] - (half - t[hi]) / (t[down] - t[hi]) * (g[hi] - g[down]), g[hi])
+    return np.where(coarse, g[hi] - g[lo], right - left)
 
 
 def measured_gain(ell, shifts_nm, step, *, low: float = 0.2, high: float = 6.0, mu_max_nm=None) -> float:
