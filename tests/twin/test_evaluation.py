@@ -136,3 +136,22 @@ def test_banks_above_the_dense_limit_apply_the_same_kernel_by_fft():
     assert type(bank.crosstalk).__name__ == "GridCrosstalk"
     p = np.random.default_rng(0).uniform(0, 20, params.n_rings)
     np.testing.assert_allclose(bank.crosstalk.apply(p), _dense(params) @ p, rtol=1e-12)
+
+
+def test_spectra_of_large_banks_on_uniform_grids_equal_the_direct_formula_to_rounding():
+    from chil.twin.bank import SERIES_MIN_RINGS
+
+    chip = make_twin(generated_bank(rows=SERIES_MIN_RINGS // 16, cols=16), seed=4)
+    bank = chip.bank
+    p = np.random.default_rng(5).uniform(0, 20, chip.control_shape)
+    grid = np.arange(bank.channel_nm[0] - 1.5, bank.channel_nm[-1] + 0.8, 0.002)
+    rows = [0, 17, 63]
+    res = bank.resonance_nm(p, 0.3, rows=rows)
+    direct = np.stack([np.prod(bank._through(grid, res[k], (r, slice(None))), axis=-2) for k, r in enumerate(rows)])
+    fast = bank.through_spectra(rows, grid, p, 0.3)
+    np.testing.assert_allclose(fast, direct, rtol=1e-8, atol=1e-11)
+    np.testing.assert_array_equal(bank.through_spectrum(17, grid, p, 0.3), fast[1])
+    # a grid that is not uniform takes the direct formula, bit for bit
+    odd = np.sort(np.random.default_rng(6).uniform(grid[0], grid[-1], 400))
+    res_odd = np.stack([np.prod(bank._through(odd, res[k], (r, slice(None))), axis=-2) for k, r in enumerate(rows)])
+    np.testing.assert_array_equal(bank.through_spectra(rows, odd, p, 0.3), res_odd)

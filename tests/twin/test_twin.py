@@ -227,3 +227,25 @@ def test_die_gradient_adds_a_plane_and_a_bowl_about_the_array_centre():
     bow = die_gradient_nm(positions_um=pos, tilt_nm_per_mm=0.0, bow_nm_per_mm2=1.0)
     assert bow[4] == pytest.approx(-np.mean(np.sum((pos - pos.mean(0)) ** 2, 1)) * 1e-6)
     assert bow[0] - bow[4] == pytest.approx(2.0)  # corner at r^2 = 2 mm^2
+
+
+def test_read_spectra_of_a_large_bank_matches_row_by_row_reads_with_faults_and_drift():
+    """The rows of sweeps at the same controls are evaluated together: the clock, temperature and noise stay
+    sweep by sweep (a temperature jump in the middle of the read is seen from that sweep on), and a heater fault
+    (controls that are not the commanded ones) is evaluated sweep by sweep."""
+    from chil.twin.faults import OpenHeater, TemperatureJump
+
+    params = generated_bank(rows=64, cols=16).with_overrides(ambient_wander_K_per_sqrt_s=0.02)
+    grid = np.arange(1545.0, 1552.0, 0.004)
+    for fault in (
+        lambda c: TemperatureJump(jump_K=0.3, start_s=c.counters.lab_time_s + 20.0),
+        lambda c: OpenHeater([(40, 3)], shape=c.control_shape),
+    ):
+        a, b = make_twin(params, seed=7), make_twin(params, seed=7)
+        for chip in (a, b):
+            chip.set_controls(np.full(chip.control_shape, 4.0))
+            chip.faults.append(fault(chip))
+        many = a.read_spectra(grid)
+        single = np.stack([b.read_spectrum(i, grid) for i in range(a.rows)])
+        np.testing.assert_array_equal(many, single)
+        assert a.counters.lab_time_s == pytest.approx(b.counters.lab_time_s)

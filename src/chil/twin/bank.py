@@ -287,9 +287,7 @@ class WeightBank:
 
     def through_spectrum(self, row: int, wavelengths_nm, p_mA2, delta_T_K=0.0) -> np.ndarray:
         """Through-port power transmission of one row over ``wavelengths_nm`` (..., L)."""
-        res = self.resonance_nm(p_mA2, delta_T_K, rows=[row])[..., 0, :]  # (..., n_ring)
-        t = self._through(np.asarray(wavelengths_nm, dtype=float), res, (row, slice(None)))
-        return np.prod(t, axis=-2)
+        return self.through_spectra([row], wavelengths_nm, p_mA2, delta_T_K)[..., 0, :]
 
     def through_spectra(self, rows, wavelengths_nm, p_mA2, delta_T_K=0.0, *, max_elements: int = 2**24) -> np.ndarray:
         """Through-port transmission of several rows over ``wavelengths_nm``: (..., len(rows), L); the resonances

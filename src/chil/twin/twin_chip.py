@@ -217,9 +217,10 @@ class TwinChip(Chip):
     def read_spectra(self, wavelengths_nm, *, rows=None) -> np.ndarray:
         """Spectra of ``rows`` (default all): (n_rows, …, L), ``spectrum_rows_per_sweep`` rows per sweep.
 
-        Each sweep evaluates its rows at once (one resonance evaluation) and is charged one
-        ``spectrum_time_s`` and one count in ``counters.spectra``; with one row per sweep (the
-        default, the paper's ASE + OSA) the result is the same as ``read_spectrum`` row by row.
+        Each sweep is charged one ``spectrum_time_s`` and one count in ``counters.spectra`` and sees the
+        temperature of its own time; with one row per sweep (the default, the paper's ASE + OSA) the result is
+        the same as ``read_spectrum`` row by row. (The sweeps' clock and noise are taken one sweep after the
+        other; the rows of sweeps at the same controls are then evaluated together, the same numbers.)
         """
         rows = list(range(self.rows)) if rows is None else [int(r) for r in rows]
         bad = [r for r in rows if not 0 <= r < self.rows]
