@@ -122,6 +122,14 @@ def notes_section() -> str:
     v = {"lo": min(first), "hi": max(first)}
     twin_sweeps = proto["parts_cpu_s"].get("twin spectra (multi-row)", 0)
     b["proto_rest"] = proto["model_cpu_s"] + proto["init_cpu_s"] - twin_sweeps
+    scaling = load("docs/data/benchmarks/scaling.json")["records"]
+    plain = [r for r in scaling if r["stage"] == "preparation" and r["rings"] == today["rings"]]
+    b["prep_plain"] = (
+        f'Without the profiler, `chil.prepare(chip, bringup="none")` of the same bank takes {plain[0]["cpu_s"]:.0f} s '
+        f"(docs/data/benchmarks/scaling.json; goal <= 30 s: {'met' if plain[0]['cpu_s'] <= 30 else '**not met**'})."
+        if plain
+        else ""
+    )
     return f"""## How chil-fast reaches 9 bits in three iterations
 
 `chil-fast` (`control/methods/chil_fast/chil_fast.py`, with `control/methods/chil_fast/coupling.py` and `control/methods/chil_fast/rowshape.py`) keeps ChiL's
@@ -197,14 +205,15 @@ for synchronized measurement ... especially for spectral measurements with a tun
 N774xC/N7744A user's guide; the laser's wavelength log: N777xC programming guide, `:WAVelength:SWEep:LLOGging`).
 The paper's ASE + OSA (Supplementary 4) reads one row per sweep; keep it as the `paper` option.
 
-Preparation CPU at {big:,} rings: {before["model_cpu_s"] + before["init_cpu_s"]:.0f} s before this release
+Preparation CPU at {big:,} rings under the profiler (which adds to the Python-heavy parts):
+{before["model_cpu_s"] + before["init_cpu_s"]:.0f} s with the paper's model procedure
 (model {before["model_cpu_s"]:.0f} s, initialisation {before["init_cpu_s"]:.0f} s), {
-        today["model_cpu_s"] + today["init_cpu_s"]:.0f} s today, {
+        today["model_cpu_s"] + today["init_cpu_s"]:.0f} s with today's, {
         proto["model_cpu_s"] + proto["init_cpu_s"]:.0f} s with the prototype on a
-twin that reads every row per sweep (goal of the issue: <= 60 s: **not reached**). Of today's,
-{today["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its spectra (a
-one-row-per-sweep twin evaluates the whole bank once per row, {today["spectra"]:,} times) and
-{today["parts_cpu_s"].get("dip finding", 0):.0f} s the per-row dip finding. Of the prototype's,
+twin that reads every row per sweep. Of today's,
+{today["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its spectra
+({today["spectra"]:,} one-row sweeps, evaluated in blocks of rows) and
+{today["parts_cpu_s"].get("dip finding", 0):.0f} s the per-row dip finding. {b["prep_plain"]} Of the prototype's,
 {proto["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its two sweeps
 (every row's transmission on the 2 pm scan grid: {proto["rings"]:,} rings x the grid's points) and
 {proto["parts_cpu_s"].get("dip finding", 0):.0f} s the dip finding: what the controller itself spends

@@ -10,6 +10,7 @@ from tools.pages.pagekit import ROOT
 RECORD, BEFORE = "docs/data/benchmarks/scaling.json", "docs/data/benchmarks/scaling_before.json"
 FLAT_FROM = 1024  # the issue's range for "cost per ring flat within 2x": 1 024 to 65 536 rings
 ITERATION_GOAL_S = 0.1
+PREPARATION_GOAL_S = 30.0  # issue 22: the preparation without a plan at 65 536 rings, one core
 REDRAW = f"python -m tools.benchmarks.scaling --redraw --out {RECORD} --before {BEFORE}"
 
 
@@ -180,7 +181,26 @@ def _findings(recs: dict, big: int) -> str:
     if spectra and "grid_points" in spectra:
         out.append(
             f"A sweep of every row evaluates every ring at each of the grid's {spectra['grid_points']:,} points: "
-            f"{spectra['cpu_s']:.1f} s at {big:,} rings, {spectra['cpu_s'] / big / spectra['grid_points'] * 1e9:.0f} "
-            "ns per ring and point (one cosine each)."
+            f"{spectra['cpu_s']:.1f} s at {big:,} rings, {spectra['cpu_s'] / big / spectra['grid_points'] * 1e9:.1f} "
+            "ns per ring and point: on a uniform grid the phase is linear in the sample index, so the angle-addition "
+            "formula gives every ring's cos phi from two tables of about the square root of the grid's size "
+            "(chil/physics/grid_spectra.py; the same numbers as the formula sample by sample to ~1e-12, banks of "
+            "1 024 rings and more; smaller banks keep the formula itself), and the rest is a few products and sums "
+            "per ring and point; the noise draws of every point and the dip finding of every row follow it."
+        )
+    prep = recs.get(("preparation", big))
+    if prep:
+        verdict = "met" if prep["cpu_s"] <= PREPARATION_GOAL_S else "**not met**"
+        spectra_per_row = prep["counters"]["spectra"] / prep["rows"] if "counters" in prep else float("nan")
+        out.append(
+            f'The preparation without a plan (`chil.prepare(chip, bringup="none")`) of {big:,} rings takes '
+            f"{prep['cpu_s']:.1f} s of CPU (goal <= {PREPARATION_GOAL_S:g} s: {verdict}), {spectra_per_row:g} "
+            "spectra per row (the cold sweep, the tracked initialisation's four corrections and the aligned sweep "
+            "its check reads); "
+            + (
+                f"one sweep of every row is {spectra['cpu_s']:.1f} s of it."
+                if spectra
+                else "the sweeps are most of it."
+            )
         )
     return "\n".join(out)

@@ -22,13 +22,13 @@ import numpy as np
 
 from chil.chip import Chip, ChipLimits, Counters, LaserTuning, check_controls, check_wavelengths
 from chil.twin.ambient import ConstantTemperature
-from chil.twin.bank import WeightBank
+from chil.twin.bank import SERIES_MIN_RINGS, WeightBank
 from chil.twin.params import BankParams
 
 __all__ = ["TwinChip", "make_twin"]
 
-#: Rows of the sweeps of one ``read_spectra`` evaluated together (the sweeps' clock and noise are taken one
-#: sweep after the other first; the transmissions are the same numbers row by row).
+#: Rows of the sweeps of one ``read_spectra`` evaluated together on banks of SERIES_MIN_RINGS rings and more
+#: (their clock and noise are taken sweep by sweep first; the same numbers). Smaller banks: sweep by sweep.
 _ROWS_PER_EVALUATION = 256
 
 
@@ -230,11 +230,11 @@ class TwinChip(Chip):
         per_sweep = int(self.params.spectrum_rows_per_sweep)
         out = None  # (rows, …, L): each sweep's noise first, the transmissions added as they are evaluated
         pending: list = []  # sweeps at the same applied controls, evaluated together: (first row, resonances)
-        waiting = 0  # rows in pending
+        waiting, together = 0, _ROWS_PER_EVALUATION if self.bank.lambda0_nm.size >= SERIES_MIN_RINGS else 1
         for k in range(0, len(rows), per_sweep):
             self._before_reading()
             p = self.applied_controls()
-            if pending and (p is not pending[0][2] or waiting >= _ROWS_PER_EVALUATION):
+            if pending and (p is not pending[0][2] or waiting >= together):
                 self._add_spectra(out, rows, wl, pending)
                 waiting = 0
             res = self.bank.resonance_nm(p, self.delta_T_K(), rows=rows[k : k + per_sweep])  # (…, R, cols)
