@@ -124,7 +124,7 @@ def notes_section() -> str:
     b["proto_rest"] = proto["model_cpu_s"] + proto["init_cpu_s"] - twin_sweeps
     scaling = load("docs/data/benchmarks/scaling.json")["records"]
     plain = [r for r in scaling if r["stage"] == "preparation" and r["rings"] == today["rings"]]
-    b["prep_plain"] = (
+    prep_plain = (
         f'Without the profiler, `chil.prepare(chip, bringup="none")` of the same bank takes {plain[0]["cpu_s"]:.0f} s '
         f"(docs/data/benchmarks/scaling.json; goal <= 30 s: {'met' if plain[0]['cpu_s'] <= 30 else '**not met**'})."
         if plain
@@ -213,7 +213,7 @@ Preparation CPU at {big:,} rings under the profiler (which adds to the Python-he
 twin that reads every row per sweep. Of today's,
 {today["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its spectra
 ({today["spectra"]:,} one-row sweeps, evaluated in blocks of rows) and
-{today["parts_cpu_s"].get("dip finding", 0):.0f} s the per-row dip finding. {b["prep_plain"]} Of the prototype's,
+{today["parts_cpu_s"].get("dip finding", 0):.0f} s the per-row dip finding. {prep_plain} Of the prototype's,
 {proto["parts_cpu_s"].get("twin spectra (multi-row)", 0):.0f} s are the twin simulating its two sweeps
 (every row's transmission on the 2 pm scan grid: {proto["rings"]:,} rings x the grid's points) and
 {proto["parts_cpu_s"].get("dip finding", 0):.0f} s the dip finding: what the controller itself spends
