@@ -10,9 +10,10 @@ is linear in k, phi_ik = alpha_i + k beta_i, and with k = q B + s the angle-addi
 
     d_i - c_i cos phi_ik = d_i - c_i cos(alpha_i + qB beta_i) cos(s beta_i) + c_i sin(alpha_i + qB beta_i) sin(s beta_i)
 
-from about 2 sqrt(L) cosines and sines per ring for L samples instead of L; the numerator is the denominator
-less d_i - b_i. The result equals the direct evaluation to rounding (about 1e-13 relative: both round the phase of
-a wavelength some ten free spectral ranges from its ring's resonance).
+from tables of about 2 sqrt(L) cosines and sines per ring for L samples instead of L (themselves built the same
+way from about 4 L^(1/4)); the numerator is the denominator less d_i - b_i. The result equals the direct
+evaluation to rounding: both are within about 1e-12 of a long-double evaluation (each rounds the phase of a
+wavelength some ten free spectral ranges from its ring's resonance).
 """
 
 from __future__ import annotations
@@ -40,11 +41,26 @@ def uniform_step_nm(wavelength_nm, *, tolerance_nm: float = 1e-9) -> float | Non
     return float(step) if float(np.max(np.abs(wl - ideal))) <= tolerance_nm else None
 
 
+def _cis(start, step, count: int):
+    """cos and sin of start + j step (…, count), j < count, from about 2 sqrt(count) cosines and sines (the same
+    angle addition, one level down)."""
+    inner = math.isqrt(max(count - 1, 0)) + 1
+    outer = -(-count // inner)
+    coarse = start[..., None] + (inner * step)[..., None] * np.arange(outer)
+    fine = step[..., None] * np.arange(inner)
+    cu, su, cv, sv = (
+        np.cos(coarse)[..., None],
+        np.sin(coarse)[..., None],
+        np.cos(fine)[..., None, :],
+        np.sin(fine)[..., None, :],
+    )
+    shape = start.shape + (outer * inner,)
+    return (cu * cv - su * sv).reshape(shape)[..., :count], (su * cv + cu * sv).reshape(shape)[..., :count]
+
+
 def _angle_tables(alpha, beta, block: int, blocks: int):
     """cos, sin of alpha + q block beta (…, n, blocks) and of s beta (…, n, block)."""
-    outer = alpha[..., None] + (block * beta)[..., None] * np.arange(blocks)
-    inner = beta[..., None] * np.arange(block)
-    return np.cos(outer), np.sin(outer), np.cos(inner), np.sin(inner)
+    return _cis(alpha, block * beta, blocks) + _cis(np.zeros_like(beta), beta, block)
 
 
 def through_product_on_grid(*, r1, r2, a, resonance_nm, fsr_nm, start_nm: float, step_nm: float, points: int):

@@ -241,7 +241,8 @@ class TwinChip(Chip):
             if out is None:
                 out = np.empty((len(rows),) + res.shape[:-2] + wl.shape)
             part = out[k : k + res.shape[-2]]
-            part[...] = self.params.osa_noise * self.rng.standard_normal(part.shape)
+            self.rng.standard_normal(out=part)  # the generator's stream in the array's order, as a fresh draw
+            part *= self.params.osa_noise
             pending.append((k, res, p))
             waiting += res.shape[-2]
             self.counters.spectra += 1

@@ -180,8 +180,9 @@ def initialise(
         grid = _grid(chip)
         lam0, cold = zero_current_resonances(chip, grid)
     else:
-        grid, cold = (np.asarray(a, dtype=float) for a in cold)
-        lam0 = np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
+        grid, cold, *assigned = (np.asarray(a, dtype=float) for a in cold)
+        known = assigned and assigned[0].shape == (chip.rows, chip.cols) and np.all(np.isfinite(assigned[0]))
+        lam0 = assigned[0] if known else np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
     gamma = model.gamma_nm_per_mA2
     p = np.broadcast_to(chip.limits.clip((chip.channel_wavelengths_nm - lam0) / gamma), chip.control_shape).copy()
     for k in range(int(spectral_rounds)):
@@ -267,15 +268,17 @@ def initialise_tracked(
     (gamma dP): self-heating plus the common-mode heating of all other heaters, which exceeds
     gamma by the crosstalk floor on large dies), and each ring's own dip is followed from its
     predicted position instead of taking the dip nearest its laser. ``cold``: (grid, spectra) of every row at
-    zero current already taken, not measured again.
+    zero current already taken, not measured again, and optionally the resonances assigned from them by order
+    (:func:`chil.control.bringup.cold_check.check_cold`'s, the same numbers; found again where one is missing).
     """
     start = chip.counters.snapshot()
     if cold is None:
         grid = _grid(chip)
         lam0, cold = zero_current_resonances(chip, grid)
     else:
-        grid, cold = (np.asarray(a, dtype=float) for a in cold)
-        lam0 = np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
+        grid, cold, *assigned = (np.asarray(a, dtype=float) for a in cold)
+        known = assigned and assigned[0].shape == (chip.rows, chip.cols) and np.all(np.isfinite(assigned[0]))
+        lam0 = assigned[0] if known else np.stack([_row_resonances(grid, s, chip.channel_wavelengths_nm) for s in cold])
     gamma = model.gamma_nm_per_mA2
     p = chip.limits.clip(damping * (chip.channel_wavelengths_nm - lam0) / gamma)
     corrector = DipCorrector(

@@ -186,7 +186,7 @@ def _checked(chip: Chip, *, model, preparation: str, spectral_rounds: int, **up)
                     model=measured,
                     preparation=preparation,
                     spectral_rounds=spectral_rounds,
-                    cold=(grid, cold),
+                    cold=(grid, cold, check.lambda0_nm),
                     since=since,
                 )
             except (RuntimeError, ValueError) as e:
@@ -241,8 +241,9 @@ def _unchecked(chip: Chip, *, model, preparation: str, spectral_rounds: int) -> 
     findings = [dataclasses.replace(f, advice=advice) if f.problem else f for f in findings]
     if measured is None:
         return _last_resort(chip, None, findings + list(check.unfixable))
+    taken = (grid, cold, check.lambda0_nm)
     steps = _without_plan(
-        chip, model=measured, preparation=preparation, spectral_rounds=spectral_rounds, cold=(grid, cold), since=since
+        chip, model=measured, preparation=preparation, spectral_rounds=spectral_rounds, cold=taken, since=since
     )
     told = [f for f in check.findings if f.problem] + list(check_alignment(steps.init, check.floor))
     told = [dataclasses.replace(f, advice=advice) for f in told]
@@ -356,9 +357,9 @@ def _last_resort(chip: Chip, model, findings: list) -> Steps:
 def _without_plan(chip: Chip, *, model, preparation: str, spectral_rounds: int, cold=None, since=None) -> Steps:
     """The one-ring model (unless given) and the initialisation at the present channels.
 
-    cold : (grid, spectra) of every row at zero current already taken (the fast and the tracked initialisation
-    use them); since : (CPU seconds, counters) when the preparation began, if the model and the cold spectra were
-    measured before this call (their cost is then counted from there).
+    cold : (grid, spectra[, the resonances check_cold assigned]) of every row at zero current already taken (the
+    fast and the tracked initialisation use them); since : (CPU seconds, counters) when the preparation began, if the
+    model and the cold spectra were measured before this call (their cost is then counted from there).
     """
     c0, t0 = (chip.counters.snapshot(), time.process_time()) if since is None else (since[1], since[0])
     if preparation == "paper":
@@ -374,7 +375,7 @@ def _without_plan(chip: Chip, *, model, preparation: str, spectral_rounds: int, 
         t1, c1 = time.process_time(), chip.counters.snapshot()
         init = initialise_tracked(chip, model, rounds=spectral_rounds, cold=cold)
     else:
-        grid, spectra = (_grid(chip), None) if cold is None else cold
+        grid, spectra = (_grid(chip), None) if cold is None else cold[:2]
         if spectra is None:
             _, spectra = zero_current_resonances(chip, grid)
         model = build_model(chip, spectra=spectra, grid=grid) if model is None else model

@@ -78,23 +78,26 @@ def nearest_index(grid, values) -> np.ndarray:
     return np.where(np.isnan(v), 0, k)
 
 
-def below_run(s, k, level, *, window: int = 64) -> tuple[np.ndarray, np.ndarray]:
+def below_run(s, k, level, *, window: int = 64, row_length: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Ends (lo, hi) of the run of samples of ``s`` below ``level`` (one per index) around the indices ``k``:
     walking out from k while s < level, down to 0 and up to len(s) - 1 at most (lo = k or hi = k where
-    s[k] itself is not below). Looked for ``window`` samples at a time, all indices at once."""
+    s[k] itself is not below). Looked for ``window`` samples at a time, all indices at once. With ``row_length``,
+    ``s`` is rows of that length one after the other and each walk stays within the row of its index."""
     s = np.asarray(s, dtype=float)
     k = np.asarray(k, dtype=int)
     level = np.broadcast_to(np.asarray(level, dtype=float), k.shape)
-    return _walk(s, k, level, -1, window), _walk(s, k, level, 1, window)
+    first = np.zeros(k.shape, dtype=int) if row_length is None else k - k % row_length
+    last = np.full(k.shape, s.size - 1) if row_length is None else first + row_length - 1
+    return _walk(s, k, level, first, -1, window), _walk(s, k, level, last, 1, window)
 
 
-def _walk(s, k, level, direction: int, window: int) -> np.ndarray:
-    end = 0 if direction < 0 else s.size - 1
-    out = np.full(k.shape, end)
+def _walk(s, k, level, end, direction: int, window: int) -> np.ndarray:
+    out = end.copy()
     todo, start = np.flatnonzero(k != end), k.copy()
     while todo.size:
         j = start[todo, None] + direction * np.arange(window)
-        inside = j > 0 if direction < 0 else j < end  # the walk stops at the end whatever s is there
+        stop_at = end[todo, None]
+        inside = j > stop_at if direction < 0 else j < stop_at  # the walk stops at the end whatever s is there
         stop = inside & ~(s[np.clip(j, 0, s.size - 1)] < level[todo, None])
         found = stop.any(axis=1)
         out[todo[found]] = j[found, np.argmax(stop[found], axis=1)]

@@ -102,43 +102,43 @@ def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
     from chil.control.model.spectra import below_run, find_dips, nearest_index
 
     g = np.asarray(grid, dtype=float)
-    step = float(g[1] - g[0])
-    half_widths, flank_widths = [], []
-    for s in np.asarray(spectrum_rows, dtype=float):
-        base = float(np.percentile(s, 90))
-        t = s / (base if base > 0 else 1.0)
-        dips = find_dips(g, t)
-        if not len(dips):
-            continue
-        sm = np.convolve(t, np.ones(5) / 5, mode="same")
-        sm[:2], sm[-2:] = t[:2], t[-2:]
-        slope = np.append(np.gradient(sm, step), 0.0)  # one more sample: the ends of the last reduction
-        k = nearest_index(g, dips)
-        a = 1.0 - sm[k]
-        wh = _half_depth_width(g, t, k)
-        lo, hi = below_run(sm, k, 1.0 - 0.1 * a)
-        falling = -np.minimum.reduceat(slope, np.stack([lo, k + 1], axis=1).ravel())[::2]
-        rising = np.maximum.reduceat(slope, np.stack([k, hi + 1], axis=1).ravel())[::2]
-        steepest = np.maximum(falling, rising)
-        ok = (wh > 0) & (steepest > 0) & (a > 0)
-        half_widths.extend(wh[ok].tolist())
-        flank_widths.extend((2.0 * LORENTZ_MAX_SLOPE * a[ok] / steepest[ok]).tolist())
-    if not half_widths:
+    s = np.atleast_2d(np.asarray(spectrum_rows, dtype=float))
+    n = g.size
+    base = np.percentile(s, 90, axis=-1)
+    t = s / np.where(base > 0, base, 1.0)[:, None]
+    sm = np.stack([np.convolve(row, np.ones(5) / 5, mode="same") for row in t])
+    sm[:, :2], sm[:, -2:] = t[:, :2], t[:, -2:]
+    # every row's dips, as indices into the rows laid end to end
+    dips = [find_dips(g, row) for row in t]
+    k = np.concatenate([i * n + nearest_index(g, d) for i, d in enumerate(dips)]).astype(int)
+    if not k.size:
         return float("nan")
-    half_nm, flank_nm = np.asarray(half_widths), np.asarray(flank_widths)
+    t, sm = t.ravel(), sm.ravel()
+    slope = np.append(np.asarray(np.gradient(sm.reshape(-1, n), float(g[1] - g[0]), axis=-1)).ravel(), 0.0)
+    a = 1.0 - sm[k]
+    wh = _half_depth_width(np.tile(g, len(dips)), t, k, row_length=n)
+    lo, hi = below_run(sm, k, 1.0 - 0.1 * a, row_length=n)
+    falling = -np.minimum.reduceat(slope, np.stack([lo, k + 1], axis=1).ravel())[::2]
+    rising = np.maximum.reduceat(slope, np.stack([k, hi + 1], axis=1).ravel())[::2]
+    steepest = np.maximum(falling, rising)
+    ok = (wh > 0) & (steepest > 0) & (a > 0)
+    if not np.any(ok):
+        return float("nan")
+    half_nm, flank_nm = wh[ok], 2.0 * LORENTZ_MAX_SLOPE * a[ok] / steepest[ok]
     single = np.abs(half_nm / flank_nm - 1.0) < 0.1
     if np.sum(single) >= 3:
         return float(np.median(half_nm[single]))
     return float(min(np.median(flank_nm), np.percentile(half_nm, 25)))
 
 
-def _half_depth_width(g, t, k) -> np.ndarray:
-    """Full width (nm) at half depth of the dips whose minima are samples ``k`` of ``t`` (unit baseline), the
-    half-depth crossings interpolated between samples."""
+def _half_depth_width(g, t, k, *, row_length: int | None = None) -> np.ndarray:
+    """Full width (nm) at half depth of the dips whose minima are samples ``k`` of ``t`` (unit baseline; with
+    ``row_length``, rows laid end to end, ``g`` the wavelength of every sample), the half-depth crossings
+    interpolated between samples."""
     from chil.control.model.spectra import below_run
 
     half = (1.0 + t[k]) / 2
-    lo, hi = below_run(t, k, half)
+    lo, hi = below_run(t, k, half, row_length=row_length)
     coarse = (lo == hi) | (t[lo] < half) | (t[hi] < half)
     up, down = np.minimum(lo + 1, t.size - 1), np.maximum(hi - 1, 0)
     with np.errstate(divide="ignore", invalid="ignore"):
