@@ -98,37 +98,40 @@ def single_dip_linewidth_nm(grid, spectrum_rows) -> float:
     the steep outer flanks of single rings. The median over those single dips; where fewer than three
     are single, the median of the flank widths (never above the lower quartile of the half-depth widths,
     which merging only inflates)."""
+    s = np.atleast_2d(np.asarray(spectrum_rows, dtype=float))
+    parts = [_dip_widths_of_rows(np.asarray(grid, dtype=float), s[i : i + 64]) for i in range(0, len(s), 64)]
+    half_nm, flank_nm = (np.concatenate([p[j] for p in parts]) for j in (0, 1))
+    if not half_nm.size:
+        return float("nan")
+    single = np.abs(half_nm / flank_nm - 1.0) < 0.1
+    if np.sum(single) >= 3:
+        return float(np.median(half_nm[single]))
+    return float(min(np.median(flank_nm), np.percentile(half_nm, 25)))
+
+
+def _dip_widths_of_rows(g, s):
+    """(half-depth widths, flank widths) in nm of the dips of rows ``s`` (rows, L) normalised to their 90th
+    percentile, for :func:`single_dip_linewidth_nm` (dips with a positive depth, width and flank only)."""
     from chil.control.model.lineshape import LORENTZ_MAX_SLOPE
     from chil.control.model.spectra import below_run, find_dips, nearest_index
 
-    g = np.asarray(grid, dtype=float)
-    s = np.atleast_2d(np.asarray(spectrum_rows, dtype=float))
     n = g.size
     base = np.percentile(s, 90, axis=-1)
     t = s / np.where(base > 0, base, 1.0)[:, None]
     sm = np.stack([np.convolve(row, np.ones(5) / 5, mode="same") for row in t])
     sm[:, :2], sm[:, -2:] = t[:, :2], t[:, -2:]
     # every row's dips, as indices into the rows laid end to end
-    dips = [find_dips(g, row) for row in t]
-    k = np.concatenate([i * n + nearest_index(g, d) for i, d in enumerate(dips)]).astype(int)
-    if not k.size:
-        return float("nan")
+    k = np.concatenate([i * n + nearest_index(g, find_dips(g, row)) for i, row in enumerate(t)]).astype(int)
+    slope = np.append(np.asarray(np.gradient(sm, float(g[1] - g[0]), axis=-1)).ravel(), 0.0)
     t, sm = t.ravel(), sm.ravel()
-    slope = np.append(np.asarray(np.gradient(sm.reshape(-1, n), float(g[1] - g[0]), axis=-1)).ravel(), 0.0)
     a = 1.0 - sm[k]
-    wh = _half_depth_width(np.tile(g, len(dips)), t, k, row_length=n)
+    wh = _half_depth_width(np.tile(g, len(s)), t, k, row_length=n)
     lo, hi = below_run(sm, k, 1.0 - 0.1 * a, row_length=n)
-    falling = -np.minimum.reduceat(slope, np.stack([lo, k + 1], axis=1).ravel())[::2]
-    rising = np.maximum.reduceat(slope, np.stack([k, hi + 1], axis=1).ravel())[::2]
+    falling = -np.minimum.reduceat(slope, np.stack([lo, k + 1], axis=1).ravel())[::2] if k.size else k
+    rising = np.maximum.reduceat(slope, np.stack([k, hi + 1], axis=1).ravel())[::2] if k.size else k
     steepest = np.maximum(falling, rising)
     ok = (wh > 0) & (steepest > 0) & (a > 0)
-    if not np.any(ok):
-        return float("nan")
-    half_nm, flank_nm = wh[ok], 2.0 * LORENTZ_MAX_SLOPE * a[ok] / steepest[ok]
-    single = np.abs(half_nm / flank_nm - 1.0) < 0.1
-    if np.sum(single) >= 3:
-        return float(np.median(half_nm[single]))
-    return float(min(np.median(flank_nm), np.percentile(half_nm, 25)))
+    return wh[ok], 2.0 * LORENTZ_MAX_SLOPE * a[ok] / steepest[ok]
 
 
 def _half_depth_width(g, t, k, *, row_length: int | None = None) -> np.ndarray:
