@@ -11,7 +11,8 @@ is linear in k, phi_ik = alpha_i + k beta_i, and with k = q B + s the angle-addi
     d_i - c_i cos phi_ik = d_i - c_i cos(alpha_i + qB beta_i) cos(s beta_i) + c_i sin(alpha_i + qB beta_i) sin(s beta_i)
 
 from tables of about 2 sqrt(L) cosines and sines per ring for L samples instead of L (themselves built the same
-way from about 4 L^(1/4)); the numerator is the denominator less d_i - b_i. The result equals the direct
+way from about 4 L^(1/4)), a product of a (sqrt L, 3) and a (3, sqrt L) matrix per ring; the numerator is the
+denominator less d_i - b_i. The result equals the direct
 evaluation to rounding: both are within about 1e-12 of a long-double evaluation (each rounds the phase of a
 wavelength some ten free spectral ranges from its ring's resonance).
 """
@@ -24,8 +25,8 @@ import numpy as np
 
 __all__ = ["uniform_step_nm", "through_product_on_grid"]
 
-#: Samples per chunk of the product (rows x samples): the chunk's few arrays stay in the processor's cache.
-CHUNK_SAMPLES = 2**15
+#: Ring-samples per chunk of the product (rows x rings x samples): a chunk's few arrays stay in the processor's cache.
+CHUNK_SAMPLES = 2**17
 
 
 def uniform_step_nm(wavelength_nm, *, tolerance_nm: float = 1e-9) -> float | None:
@@ -80,27 +81,16 @@ def through_product_on_grid(*, r1, r2, a, resonance_nm, fsr_nm, start_nm: float,
     cos_q, sin_q, cos_s, sin_s = _angle_tables(
         2.0 * np.pi * (start_nm - res) / fsr, 2.0 * np.pi * step_nm / fsr, block, blocks
     )
-    tables = (d - ((r2 * a) ** 2 + r1**2), d, c[..., None] * cos_q, c[..., None] * sin_q, cos_s, sin_s)
+    # the denominator of every ring and sample as a product of small matrices: [c sin A_q, -c cos A_q, d] (blocks, 3)
+    # times [sin s beta, cos s beta, 1] (3, block), per ring
+    left = np.stack([c[..., None] * sin_q, -c[..., None] * cos_q, np.broadcast_to(d[..., None], cos_q.shape)], axis=-1)
+    right = np.stack([sin_s, cos_s, np.ones_like(cos_s)], axis=-2)
+    e = (d - ((r2 * a) ** 2 + r1**2))[..., None, None]  # d - b: the numerator is den - e
     out = np.empty((res.shape[0], blocks, block))
-    rows = max(1, CHUNK_SAMPLES // (blocks * block))
-    buffers = np.empty((2, min(rows, res.shape[0]), blocks, block))  # one allocation for every chunk
+    rows = max(1, CHUNK_SAMPLES // (n * blocks * block))
     for lo in range(0, res.shape[0], rows):
-        part = out[lo : lo + rows]
-        _chunk_product(part, [v[lo : lo + rows] for v in tables], buffers[:, : part.shape[0]])
-    return out.reshape(res.shape[0], -1)[:, : int(points)].reshape(*lead, int(points))
-
-
-def _chunk_product(out, tables, buffers) -> None:
-    """The product over rings of (den - e) / den, written into ``out`` (rows, blocks, block), ring by ring;
-    ``buffers`` (2, rows, blocks, block) the working space."""
-    e, d, c_cos_q, c_sin_q, cos_s, sin_s = tables
-    den, work = buffers
-    out[...] = 1.0
-    for i in range(e.shape[1]):
-        np.multiply(c_sin_q[:, i, :, None], sin_s[:, i, None, :], out=den)
-        den += d[:, i, None, None]
-        np.multiply(c_cos_q[:, i, :, None], cos_s[:, i, None, :], out=work)
-        den -= work  # d - c cos phi
-        np.subtract(den, e[:, i, None, None], out=work)  # b - c cos phi
+        den = np.matmul(left[lo : lo + rows], right[lo : lo + rows])  # (rows, n, blocks, block)
+        work = den - e[lo : lo + rows]
         work /= den
-        out *= work
+        np.prod(work, axis=1, out=out[lo : lo + rows])
+    return out.reshape(res.shape[0], -1)[:, : int(points)].reshape(*lead, int(points))

@@ -231,13 +231,16 @@ class TwinChip(Chip):
         out = None  # (rows, …, L): each sweep's noise first, the transmissions added as they are evaluated
         pending: list = []  # sweeps at the same applied controls, evaluated together: (first row, resonances)
         waiting, together = 0, _ROWS_PER_EVALUATION if self.bank.lambda0_nm.size >= SERIES_MIN_RINGS else 1
+        heat = None  # (the applied controls, their crosstalk heating)
         for k in range(0, len(rows), per_sweep):
             self._before_reading()
             p = self.applied_controls()
             if pending and (p is not pending[0][2] or waiting >= together):
                 self._add_spectra(out, rows, wl, pending)
                 waiting = 0
-            res = self.bank.resonance_nm(p, self.delta_T_K(), rows=rows[k : k + per_sweep])  # (…, R, cols)
+            if heat is None or p is not heat[0]:  # X @ p once per controls, not once per sweep
+                heat = (p, self.bank.crosstalk_heat(p))
+            res = self.bank.resonance_from_heat(heat[1], self.delta_T_K(), rows=rows[k : k + per_sweep])  # (…, R, n)
             if out is None:
                 out = np.empty((len(rows),) + res.shape[:-2] + wl.shape)
             part = out[k : k + res.shape[-2]]

@@ -41,3 +41,20 @@ def test_dip_widths_of_lorentzian_dips_are_their_full_width_at_half_depth():
     dips = find_dips(grid, s)
     np.testing.assert_allclose(dips, [1549.6, 1550.4], atol=1e-4)
     np.testing.assert_allclose(dip_widths_nm(grid, s, dips), fwhm, atol=2.5e-3)
+
+
+def test_find_dips_agrees_with_scipys_peak_search_on_plateaus_close_minima_and_noise():
+    """The array search of the dip minima is scipy's find_peaks where it is used, and scipy's where it is not."""
+    from scipy.signal import find_peaks
+
+    from chil.control.model.spectra import _dip_minima
+
+    rng = np.random.default_rng(3)
+    for n in (3, 8, 60, 400):
+        for _ in range(200):
+            x = -rng.uniform(0, 1, n)
+            if rng.uniform() < 0.3:
+                x = np.round(x, 1)  # plateaus and equal maxima
+            d = int(rng.integers(1, 6))
+            want = find_peaks(x, height=-0.6, prominence=0.2, distance=d)[0]
+            np.testing.assert_array_equal(_dip_minima(x, height=-0.6, prominence=0.2, distance=d), want)

@@ -16,18 +16,33 @@ def find_dips(
     spectrum on both sides (so that noise between two overlapping resonances is not a dip);
     its position is refined by a parabola through the three samples around the minimum.
     """
-    from scipy.signal import find_peaks
-
     wl = np.asarray(wavelength_nm, dtype=float)
     s = np.asarray(spectrum, dtype=float)
     sm = np.convolve(s, np.ones(5) / 5, mode="same")  # light smoothing against OSA noise
     sm[:2], sm[-2:] = s[:2], s[-2:]
-    idx, _ = find_peaks(-sm, height=-max_level, prominence=min_prominence, distance=_samples(wl, min_separation_nm))
+    idx = _dip_minima(-sm, height=-max_level, prominence=min_prominence, distance=_samples(wl, min_separation_nm))
     idx = idx[(idx >= 1) & (idx <= len(s) - 2)]
     y0, y1, y2 = sm[idx - 1], sm[idx], sm[idx + 1]
     denom = y0 - 2 * y1 + y2
     shift = np.divide(0.5 * (y0 - y2), denom, out=np.zeros(idx.size), where=denom > 0)
     return wl[idx] + np.clip(shift, -1, 1) * (wl[idx + 1] - wl[idx])
+
+
+def _dip_minima(x, *, height: float, prominence: float, distance: int) -> np.ndarray:
+    """``scipy.signal.find_peaks(x, height=, prominence=, distance=)``'s peaks, found with array operations where
+    that is the same thing: no two neighbouring samples equal (no plateaus) and no two high-enough maxima closer
+    than ``distance`` (the separation rule then removes none); otherwise scipy's search itself. The prominences
+    are scipy's (``peak_prominences``) in either case."""
+    from scipy.signal import find_peaks, peak_prominences
+
+    x = np.ascontiguousarray(x, dtype=float)
+    if x.size < 3 or np.any(x[1:] == x[:-1]):
+        return find_peaks(x, height=height, prominence=prominence, distance=distance)[0]
+    mid = x[1:-1]
+    peaks = np.flatnonzero((x[:-2] < mid) & (mid > x[2:]) & (height <= mid)) + 1
+    if peaks.size > 1 and distance > 1 and np.min(np.diff(peaks)) < distance:
+        return find_peaks(x, height=height, prominence=prominence, distance=distance)[0]
+    return peaks[prominence <= peak_prominences(x, peaks)[0]] if peaks.size else peaks
 
 
 def _samples(wl, separation_nm: float) -> int:
