@@ -182,11 +182,12 @@ def _findings(recs: dict, big: int) -> str:
         out.append(
             f"A sweep of every row evaluates every ring at each of the grid's {spectra['grid_points']:,} points: "
             f"{spectra['cpu_s']:.1f} s at {big:,} rings, {spectra['cpu_s'] / big / spectra['grid_points'] * 1e9:.1f} "
-            "ns per ring and point: on a uniform grid the phase is linear in the sample index, so the angle-addition "
-            "formula gives every ring's cos phi from two tables of about the square root of the grid's size "
-            "(chil/physics/grid_spectra.py; the same numbers as the formula sample by sample to ~1e-12, banks of "
-            "1 024 rings and more; smaller banks keep the formula itself), and the rest is a few products and sums "
-            "per ring and point; the noise draws of every point and the dip finding of every row follow it."
+            "ns per ring and point: on a uniform grid the phase is linear in the sample index, so every ring's "
+            "denominator d - c cos phi over the grid is the product of a (sqrt L x 3) and a (3 x sqrt L) matrix of "
+            "cosines and sines, themselves built by angle addition from a few dozen (chil/physics/grid_spectra.py; "
+            "the same numbers as the formula sample by sample to ~1e-12, banks of 1 024 rings and more; smaller banks "
+            "keep the formula itself); then the through transmission, the product over each row's rings, the noise "
+            "draw of every point, and the dip finding of every row."
         )
     prep = recs.get(("preparation", big))
     if prep:
