@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from chil.control.bringup.identify.decode_assign import (
+    agreement_matrix,
     assign_row,
     fsr_estimate,
     moved_dip_nm,
@@ -272,8 +273,13 @@ def decode_rows(
         fsr = fsr_from_autocorrelation(ell[0], step, min_nm=10 * fwhm_nm)
     rings = {
         "found": [
-            [ring_entry(rs, f, signs[j], fsr, fwhm_nm, ell_max) if f is not None else None for j, f in enumerate(row)]
-            for rs, row in zip(segs, found, strict=True)
+            [
+                ring_entry(rs, f, signs[j], fsr, fwhm_nm, ell_max, agreement=agree[j]) if f is not None else None
+                for j, f in enumerate(row)
+            ]
+            for rs, row, agree in zip(
+                segs, found, [agreement_matrix(rs, range(len(rs)), signs) for rs in segs], strict=True
+            )
         ]
     }
     gain = refine_rings(grid, ell, heated, shifts, mu * step, rings, fwhm_nm=fwhm_nm, ell_max=ell_max, fsr=fsr)

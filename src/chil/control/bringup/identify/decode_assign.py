@@ -5,7 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["moved_dip_nm", "assign_row", "fsr_estimate", "ring_entry", "row_segments", "unexplained_dips"]
+__all__ = [
+    "moved_dip_nm",
+    "agreement_matrix",
+    "assign_row",
+    "fsr_estimate",
+    "ring_entry",
+    "row_segments",
+    "unexplained_dips",
+]
 
 
 def _segments(key, inside, min_width: int, gap: int):
@@ -100,10 +108,16 @@ def row_segments(grid, t0_row, l0_row, vote_row, trust_row, key_row, inside, min
     return out
 
 
-def _agree(seg, sign) -> float:
-    """How well a segment's votes match a column's code (+-1 per bit), weighted by each bit's trust."""
-    w = seg["weight"]
-    return float(np.sum(w * seg["vote"] * sign) / max(float(np.sum(w)), 1e-12))
+def agreement_matrix(segs, slots, signs) -> np.ndarray:
+    """How well every column's code (rows of ``signs``, +-1 per bit) matches the votes of the segments ``segs[k]``
+    for k in ``slots``, weighted by each bit's trust: sum(weight x vote x sign) / sum(weight), (cols, len(slots))."""
+    slots = list(slots)
+    if not slots:
+        return np.zeros((len(signs), 0))
+    w = np.array([segs[k]["weight"] for k in slots], dtype=float)  # (slots, bits)
+    wv = w * np.array([segs[k]["vote"] for k in slots], dtype=float)
+    num = np.sum(wv[None, :, :] * np.asarray(signs, dtype=float)[:, None, :], axis=-1)
+    return num / np.maximum(np.sum(w, axis=1), 1e-12)[None, :]
 
 
 def _mix_err(seg, signs_of_members) -> float:
@@ -127,7 +141,7 @@ def assign_row(segs, signs) -> list:
     if not segs:
         return [None] * cols
     slots = [k for k, sg in enumerate(segs) for _ in range(sg["capacity"])]
-    agree = np.array([[_agree(segs[k], s) for k in slots] for s in signs])  # (cols, slots)
+    agree = agreement_matrix(segs, slots, signs)  # (cols, slots)
     score = np.array([segs[k]["level"] for k in slots])[None, :] * np.clip(agree, 0, None) ** 2
     r, c = linear_sum_assignment(-score)
     out: list = [None] * cols
@@ -158,6 +172,7 @@ def fsr_estimate(segs, found, signs, min_gap_nm: float) -> float:
     """Median spacing between a cleanly decoded ring and its other clean orders (nm; NaN if none seen)."""
     gaps = []
     for rs, row in zip(segs, found, strict=True):
+        agree = agreement_matrix(rs, range(len(rs)), signs)
         for j, k in enumerate(row):
             if k is None or rs[k]["shared"]:
                 continue
@@ -165,7 +180,7 @@ def fsr_estimate(segs, found, signs, min_gap_nm: float) -> float:
                 abs(sg["pos"] - rs[k]["pos"])
                 for m, sg in enumerate(rs)
                 if m != k
-                and _agree(sg, signs[j]) > 0.8
+                and agree[j, m] > 0.8
                 and sg["level"] > 0.5 * rs[k]["level"]
                 and abs(sg["pos"] - rs[k]["pos"]) > min_gap_nm
             ]
@@ -174,22 +189,24 @@ def fsr_estimate(segs, found, signs, min_gap_nm: float) -> float:
     return float(np.median(gaps)) if gaps else float("nan")
 
 
-def ring_entry(rs, k, sign, fsr, fwhm_nm, ell_max) -> dict:
+def ring_entry(rs, k, sign, fsr, fwhm_nm, ell_max, *, agreement=None) -> dict:
     """One identified ring: its orders -- the assigned region, and per other order (one or two FSR away)
-    the strongest region there that agrees with the ring's code."""
+    the strongest region there that agrees with the ring's code. ``agreement``: the code's agreement with every
+    region of the row (:func:`agreement_matrix`; found here when not given)."""
     sg = rs[k]
+    agreement = agreement_matrix(rs, range(len(rs)), [sign])[0] if agreement is None else agreement
     orders = [sg["pos"]]
     if np.isfinite(fsr):
         tol = 0.02 * fsr + 2 * fwhm_nm
         best: dict = {}
         for m, other in enumerate(rs):
             n = round((other["pos"] - sg["pos"]) / fsr)
-            agree = _agree(other, sign)
+            agree = agreement[m]
             if m != k and n != 0 and abs(other["pos"] - sg["pos"] - n * fsr) < tol and agree > 0.6:
                 if n not in best or other["level"] * agree > best[n][0]:
                     best[n] = (other["level"] * agree, other["pos"])
         orders += [pos for _, pos in best.values()]
-    agree = _agree(sg, sign)
+    agree = agreement[k]
     conf = np.clip(sg["level"] / (0.5 * ell_max), 0, 1) * np.clip(agree / 0.7, 0, 1) * (0.5 if sg["shared"] else 1.0)
     return {
         "orders": orders,
