@@ -70,26 +70,19 @@ def build_crosstalk(params: BankParams, positions_um: np.ndarray):
 
     if params.n_rings > DENSE_CROSSTALK_MAX_RINGS:
         return GridCrosstalk.from_params(params)
+    kernel = {  # the crosstalk kernel's parameters, as every builder takes them
+        "short_fraction": params.crosstalk_short_fraction,
+        "short_length_um": params.crosstalk_short_length_um,
+        "floor_fraction": params.crosstalk_floor_fraction,
+        "floor_length_um": params.crosstalk_floor_length_um,
+        "scale": params.crosstalk_scale,
+    }
     if params.n_rings > 64 and grid_differences_exact(positions_um, params):  # (small banks: pair by pair is quicker)
-        kernel = grid_kernel(
-            rows=params.rows,
-            cols=params.cols,
-            pitch_x_um=params.pitch_x_um,
-            pitch_y_um=params.pitch_y_um,
-            short_fraction=params.crosstalk_short_fraction,
-            short_length_um=params.crosstalk_short_length_um,
-            floor_fraction=params.crosstalk_floor_fraction,
-            floor_length_um=params.crosstalk_floor_length_um,
-            scale=params.crosstalk_scale,
-        )
-        return DenseCrosstalk(dense_from_kernel(kernel))
-    return DenseCrosstalk(
-        crosstalk_matrix(
-            positions_um=positions_um,
-            short_fraction=params.crosstalk_short_fraction,
-            short_length_um=params.crosstalk_short_length_um,
-            floor_fraction=params.crosstalk_floor_fraction,
-            floor_length_um=params.crosstalk_floor_length_um,
-            scale=params.crosstalk_scale,
-        )
-    )
+        layout = {
+            "rows": params.rows,
+            "cols": params.cols,
+            "pitch_x_um": params.pitch_x_um,
+            "pitch_y_um": params.pitch_y_um,
+        }
+        return DenseCrosstalk(dense_from_kernel(grid_kernel(**layout, **kernel)))
+    return DenseCrosstalk(crosstalk_matrix(positions_um=positions_um, **kernel))

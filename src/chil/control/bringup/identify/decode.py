@@ -266,7 +266,8 @@ def decode_rows(
         for i in range(len(t0))
     ]
     found = [assign_row(rs, signs) for rs in segs]
-    fsr = fsr_estimate(segs, found, signs, 10 * fwhm_nm)
+    agreements = [agreement_matrix(rs, range(len(rs)), signs) for rs in segs]  # (cols, regions) per row
+    fsr = fsr_estimate(segs, found, agreements, 10 * fwhm_nm)
     if not np.isfinite(fsr):  # no cleanly decoded ring showed two orders: the cold spectra's own period
         from chil.control.bringup.identify.decode_refine import fsr_from_autocorrelation
 
@@ -277,9 +278,7 @@ def decode_rows(
                 ring_entry(rs, f, signs[j], fsr, fwhm_nm, ell_max, agreement=agree[j]) if f is not None else None
                 for j, f in enumerate(row)
             ]
-            for rs, row, agree in zip(
-                segs, found, [agreement_matrix(rs, range(len(rs)), signs) for rs in segs], strict=True
-            )
+            for rs, row, agree in zip(segs, found, agreements, strict=True)
         ]
     }
     gain = refine_rings(grid, ell, heated, shifts, mu * step, rings, fwhm_nm=fwhm_nm, ell_max=ell_max, fsr=fsr)

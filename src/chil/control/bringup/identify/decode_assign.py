@@ -168,11 +168,11 @@ def assign_row(segs, signs) -> list:
     return out
 
 
-def fsr_estimate(segs, found, signs, min_gap_nm: float) -> float:
-    """Median spacing between a cleanly decoded ring and its other clean orders (nm; NaN if none seen)."""
+def fsr_estimate(segs, found, agreements, min_gap_nm: float) -> float:
+    """Median spacing between a cleanly decoded ring and its other clean orders (nm; NaN if none seen);
+    ``agreements``: per row, every column's code against every region (:func:`agreement_matrix`)."""
     gaps = []
-    for rs, row in zip(segs, found, strict=True):
-        agree = agreement_matrix(rs, range(len(rs)), signs)
+    for rs, row, agree in zip(segs, found, agreements, strict=True):
         for j, k in enumerate(row):
             if k is None or rs[k]["shared"]:
                 continue
