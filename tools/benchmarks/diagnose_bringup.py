@@ -30,15 +30,17 @@ def main() -> None:
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--trials", type=int, default=8)
     ap.add_argument("--patience", type=int, default=None, help="override the method's stop-rule patience")
+    ap.add_argument("--plan", default="auto", help="the sweep's --plan: auto (default), check or none")
     ap.add_argument("--trial", type=int, default=None)
     ap.add_argument("--ring", default=None, help="row,col")
     a = ap.parse_args()
     n = a.rows
     task = dict(name="fab_resonance_sigma_nm", value=a.sigma, seed=a.seed, rows=n, cols=n, trials=a.trials, fixed={})
     chip = make_twin(chip_params(task), seed=a.seed)
-    session = prepare(chip, bringup="auto")  # as `chil sweep --plan auto` prepares the chip
+    session = prepare(chip, bringup=a.plan)  # as `chil sweep --plan PLAN` prepares the chip
     model, init, plan, cal = session.model, session.init, session.plan, session.calibration
-    assert plan is not None  # a bring-up always makes a plan
+    if plan is None:
+        raise SystemExit(f"--plan {a.plan} did not bring this chip up (no channel plan to take apart)")
     truth = oracle_ring_map(make_twin(chip_params(task), seed=a.seed))
     err = plan.ring_map.lambda0_nm - truth.lambda0_nm
     err = (err + truth.fsr_nm / 2) % truth.fsr_nm - truth.fsr_nm / 2

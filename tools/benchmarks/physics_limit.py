@@ -7,7 +7,9 @@ limit and the yield are of the same chips. ``--effort full`` is the search of
 :data:`chil.experiments.physics_limit.EFFORTS`; ``quick`` a smaller one (a weaker certificate: fewer candidates
 tried, no branch enumeration) for large banks, where the full search takes minutes per chip. The record (schema
 ``chil.physics-limit/1``) is rewritten after every chip, so a stopped run keeps what it measured
-(``complete``: false; the chips are taken chip index by chip index, every value alike). docs/bring-up.md's
+(``complete``: false; the chips are taken chip index by chip index, every value alike). ``--reuse RECORD``
+takes the limit of every chip an earlier record (of the same effort) measured and searches only the others: the
+default's columns always come from ``--sweep`` (the limit depends on the fabricated chip only). docs/bring-up.md's
 table is written from it by ``python -m tools.pages.write_tables``.
 
     python -m tools.benchmarks.physics_limit --sweep docs/data/sweep-bringup-4x4-check --values 0.3,0.5,0.8 \\
@@ -48,8 +50,13 @@ def _fixed(text) -> dict:
     return {k: float(v) for k, v in (kv.split("=", 1) for kv in text.split(";"))}
 
 
-def one_chip(row: dict, effort: str) -> dict:
-    """The physics limit of the sweep row's chip, with what the sweep measured on it."""
+#: The fields of a chip's record that depend on the fabricated chip only (the limit and its search).
+LIMIT_FIELDS = ("limit", "upper", "in_band", "candidates", "cpu_s")
+
+
+def one_chip(row: dict, effort: str, known: dict | None = None) -> dict:
+    """The physics limit of the sweep row's chip (``known``: an earlier record's, reused), with what the sweep
+    measured on it."""
     task = {
         "name": row["name"],
         "value": float(row["value"]),
@@ -58,20 +65,24 @@ def one_chip(row: dict, effort: str) -> dict:
         "seed": int(row["seed"]),
         "fixed": _fixed(row.get("fixed")),
     }
-    chip = make_twin(chip_params(task), seed=task["seed"])
-    t0 = time.process_time()
-    res = physics_limit(true_chip(chip), TARGET_RANGE, efforts=SEARCHES[effort])
+    if known is None:
+        chip = make_twin(chip_params(task), seed=task["seed"])
+        t0 = time.process_time()
+        res = physics_limit(true_chip(chip), TARGET_RANGE, efforts=SEARCHES[effort])
+        known = {
+            "limit": bool(res.feasible),
+            "upper": bool(res.upper),
+            "in_band": bool(res.in_band),
+            "candidates": int(res.candidates),
+            "cpu_s": round(time.process_time() - t0, 2),
+        }
     true_bits = float(row["true_bits"]) if pd.notna(row["true_bits"]) else float("nan")
     return {
         "bank": f"{task['rows']}x{task['cols']}",
         "sigma_nm": task["value"],
         "chip": int(row["chip"]),
         "seed": task["seed"],
-        "limit": bool(res.feasible),
-        "upper": bool(res.upper),
-        "in_band": bool(res.in_band),
-        "candidates": int(res.candidates),
-        "cpu_s": round(time.process_time() - t0, 2),
+        **{k: known[k] for k in LIMIT_FIELDS},
         "default_true_bits": true_bits,
         "default_yields": bool(true_bits >= 9.0),
         "default_brought_up": bool(pd.notna(row.get("plan_feasible"))),
@@ -111,6 +122,7 @@ def main(argv=None) -> int:
     ap.add_argument("--chips", type=int, default=40, help="first chips of each value")
     ap.add_argument("--effort", choices=sorted(SEARCHES), default="full")
     ap.add_argument("--workers", type=int, default=1, help="processes")
+    ap.add_argument("--reuse", default=None, help="an earlier record of this effort: its chips' limits are kept")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
     if args.chips < 1 or args.workers < 1:
@@ -127,6 +139,8 @@ def main(argv=None) -> int:
         r for r in df.to_dict("records") if any(np.isclose(r["value"], v) for v in values) and r["chip"] < args.chips
     ]
     rows.sort(key=lambda r: (r["chip"], r["value"]))  # chip by chip: a stopped run has as many chips per value
+    known = _reused(args.reuse, args.effort, ap) if args.reuse else {}
+    keys = [(f"{int(r['rows'])}x{int(r['cols'])}", round(float(r["value"]), 9), int(r["seed"])) for r in rows]
     cmd = (
         f"python -m tools.benchmarks.physics_limit --sweep {args.sweep} --values {args.values} --chips {args.chips} "
         f"--effort {args.effort} --out {args.out}"
@@ -151,7 +165,8 @@ def main(argv=None) -> int:
         atomic_write_text(out, json.dumps(record, indent=1, allow_nan=True) + "\n")
 
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        for done, c in enumerate(pool.map(one_chip, rows, [args.effort] * len(rows)), start=1):
+        reused = [known.get(k) for k in keys]
+        for done, c in enumerate(pool.map(one_chip, rows, [args.effort] * len(rows), reused), start=1):
             chips.append(c)
             write(False)
             print(
@@ -159,6 +174,20 @@ def main(argv=None) -> int:
             )
     write(True)
     return 0
+
+
+def _reused(path: str, effort: str, ap) -> dict:
+    """(bank, spread, seed) -> the limit fields of the chips of an earlier record of the same effort."""
+    try:
+        old = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as e:
+        ap.error(f"--reuse {path}: cannot read it as a record ({e})")
+    if old.get("schema") != SCHEMA or old.get("effort") != effort:
+        ap.error(
+            f"--reuse {path}: a {SCHEMA} record of effort {effort!r} is needed, got {old.get('schema')!r} "
+            f"of effort {old.get('effort')!r}"
+        )
+    return {(c["bank"], round(float(c["sigma_nm"]), 9), int(c["seed"])): c for c in old.get("chips", [])}
 
 
 if __name__ == "__main__":

@@ -168,7 +168,7 @@ def test_a_ring_the_plan_ruled_out_that_reaches_its_targets_is_reported_so():
     """Issue 23, "Why" 5 (the report's side): the plan rules out a ring of this 0.8 nm chip that then reaches its
     targets. The run is not INFEASIBLE, reaches 9 bits, and its report says the ring was ruled out and reached
     them all the same."""
-    chip = make_twin(compare_params(4, 4).with_overrides(fab_resonance_sigma_nm=0.8), seed=22)
+    chip = make_twin(compare_params(4, 4).with_overrides(fab_resonance_sigma_nm=0.8), seed=24)
     session = prepare(chip)
     out = session.plan.unreachable_rings()
     assert out

@@ -60,8 +60,11 @@ def test_the_plan_uses_other_resonance_orders_where_the_heater_range_allows():
 
 def test_no_plan_exists_and_the_report_names_the_rings_and_what_they_can_still_reach():
     chip = catalogue.make("paper-weak-heaters")  # 0.6 nm of heater range for 0.5 nm of spread
-    plan = make_plan(chip, build_model(chip))
+    model = build_model(chip)
+    plan = make_plan(chip, model, joint_max_cols=0)  # the spacing rules' evaluation of every ring's reach
     assert not plan.feasible
+    joint = make_plan(chip, model, ring_map=plan.ring_map)  # searched again for the joint check: still no plan
+    assert not joint.feasible and all(r.reason for r in joint.feasibility().unreachable)
     bad = plan.feasibility().unreachable
     assert len(bad) == len(plan.unreachable_rings()) >= 2
     for r in bad:

@@ -46,3 +46,18 @@ def test_slope_peaks_at_the_lorentzian_maximum():
     row = RowShape(fwhm_nm=0.15, depth=np.ones(3))
     u_max = 1 / np.sqrt(3)
     assert row.slope_per_nm(np.array([0.075 * u_max]))[0] == pytest.approx(0.6495 * 2 / 0.15, rel=1e-3)
+
+
+def test_a_target_the_neighbours_block_now_is_aimed_with_them_at_their_targets():
+    """Ring 0's target 0.66 cannot pass with ring 1's dip 0.08 nm from its channel (tails 0.5): without ``aim``
+    the inverse clips to the far tail (a step of ~1 nm); with it, ring 1 at its own target decides the tails."""
+    shape = RowShape(fwhm_nm=0.16, depth=np.full((1, 2), 0.998), channels_nm=np.array([1550.0, 1550.5]))
+    d_now = np.array([[0.2, 0.42]])  # ring 1's dip at 1550.08 nm, near channel 0
+    target = np.array([[0.66, 0.9]])
+    assert target[0, 0] / shape.tails(d_now)[0, 0] > 0.995  # blocked where the row is now
+    far = shape.target_detuning_nm(target, d_now)
+    aimed = shape.target_detuning_nm(target, d_now, aim=np.ones((1, 2)))
+    assert far[0, 0] > 1.0 and aimed[0, 0] < 0.2  # a step within the dip, not to its far tail
+    np.testing.assert_allclose(aimed[0, 1], far[0, 1])  # a ring its row lets through is aimed as before
+    w = shape.weight(aimed)  # self-consistent: the row at those detunings reads close to both targets
+    np.testing.assert_allclose(w, target, atol=0.03)

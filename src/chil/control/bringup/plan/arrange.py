@@ -125,8 +125,9 @@ def beam(
         t_new = _column(r, j).transmission(-delta[:, :, None, :] + off_j)  # ring j of each row at the placed channels
         new_loss = loss[:, None] - np.log(np.clip(t_new, 1e-12, None))
         extra = _extra_detuning(_column(r, j), high, own_loss[..., None])[..., 0]
-        eff_j = np.minimum(lo_j.T[None], hi_j.T[None] - extra)
-        eff_p = np.minimum(m_lo[:, None], m_hi[:, None] - _extra_detuning(placed, high, new_loss))
+        with np.errstate(invalid="ignore"):  # absent rings: +inf margins less +inf tails, NaN, left out by fmin
+            eff_j = np.fmin(lo_j.T[None], hi_j.T[None] - extra)
+            eff_p = np.fmin(m_lo[:, None], m_hi[:, None] - _extra_detuning(placed, high, new_loss))
         score = np.sum(_soft(eff_j), axis=-1) + np.sum(_soft(eff_p), axis=(-2, -1))  # (B, M)
         flat = np.argsort(-score, axis=None, kind="stable")[:width]
         a, b = np.unravel_index(flat, score.shape)

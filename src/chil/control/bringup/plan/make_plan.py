@@ -15,7 +15,10 @@ such that
 The search scores every candidate wavelength of every column (usable rings first, then the
 smallest left-branch margin, then little heating and a small move from the nominal channel), then
 picks one per column by dynamic programming over the spacing constraint, re-evaluates the crosstalk
-heat at the chosen operating points and repeats. Where no plan makes every ring reachable the plan
+heat at the chosen operating points and repeats. On rows of up to four rings the chosen channels are then
+checked jointly -- every ring at every corner of the target range with its row's others at theirs -- and
+searched again over the FSR circle where some ring misses one (:mod:`.joint_plan`). Where no plan makes every
+ring reachable the plan
 says so before anything is programmed: ``plan.feasibility()`` names the rings, why, and the interval
 of weights each can still reach. With fixed lasers the plan is the present channels, evaluated.
 
@@ -26,12 +29,23 @@ Plans are frozen, saved as JSON (``PLAN_SCHEMA``, atomic writes) and loaded with
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import numpy as np
 
 from chil.chip import Chip, LimitError, check_wavelengths
 from chil.control.bringup.identify.identify import RingMap, identify
 from chil.control.bringup.plan.budget import fit_budget, reaches
 from chil.control.bringup.plan.channel_plan import PLAN_SCHEMA, TARGET_RANGE, ChannelPlan, PlanFeasibility, RingReach
+from chil.control.bringup.plan.joint_plan import (
+    JOINT_MAX_COLS,
+    JointCheck,
+    identified_rings,
+    joint_channels,
+    joint_check,
+)
+from chil.control.bringup.plan.reasons import ring_reasons
 from chil.control.bringup.plan.search import (
     RingPhysics,
     banded_path,
@@ -43,7 +57,16 @@ from chil.control.bringup.plan.search import (
 )
 from chil.control.model.one_ring import OneRingModel
 
-__all__ = ["PLAN_SCHEMA", "ChannelPlan", "RingReach", "PlanFeasibility", "make_plan", "apply_plan", "TARGET_RANGE"]
+__all__ = [
+    "PLAN_SCHEMA",
+    "ChannelPlan",
+    "RingReach",
+    "PlanFeasibility",
+    "make_plan",
+    "apply_plan",
+    "check_jointly",
+    "TARGET_RANGE",
+]
 
 #: Stand-in FSR (nm) for rings whose FSR the identification did not see: other orders out of every window.
 UNKNOWN_FSR_NM = 1e6
@@ -113,6 +136,7 @@ def make_plan(
     cap_nm: float = 0.3,
     step_nm: float | None = None,
     rounds: int = 5,
+    joint_max_cols: int = JOINT_MAX_COLS,
 ) -> ChannelPlan:
     """The channel plan of ``chip`` (see the module docstring); identifies the rings unless ``ring_map``.
 
@@ -120,6 +144,8 @@ def make_plan(
     the present channels and only evaluate them). guard_linewidths / min_spacing_linewidths : see the
     module docstring. margin_nm : safety margin on the heater range and P >= 0. cap_nm : left-branch
     margin beyond which a candidate is not preferred further. step_nm : search step (default line width / 8).
+    joint_max_cols : widest row on which the spacing rules' channels are checked jointly and searched again
+    where some ring misses a corner of the target range (:mod:`.joint_plan`; 0: never).
     """
     lo, hi = (float(v) for v in target_range)
     if not 0.0 <= lo < hi <= 1.0:
@@ -129,58 +155,98 @@ def make_plan(
         raise ValueError(f"ring map is {rmap.shape}; this chip is {chip.rows} x {chip.cols}")
     phys = _ring_physics(chip, model, rmap)
     nominal = np.asarray(chip.channel_wavelengths_nm, dtype=float)
-    d_lo, d_hi = phys.detuning_nm(lo), phys.detuning_nm(hi)
+    opts: dict[str, Any] = dict(
+        guard_linewidths=guard_linewidths,
+        min_spacing_linewidths=min_spacing_linewidths,
+        margin_nm=margin_nm,
+        cap_nm=cap_nm,
+        rounds=rounds,
+    )
     lams = _candidates(chip, phys, nominal, tune, step_nm)
+    spacing = min_spacing_linewidths * phys.fwhm_nm if len(lams[0]) > 1 else 0.0  # fixed lasers: as they are
+    plan = _plan_at(chip, phys, rmap, lams, nominal, (lo, hi), tune, spacing_nm=spacing, **opts)
+    if not (tune and chip.laser_tuning is not None and 0 < chip.cols <= joint_max_cols):
+        return plan
+    return _jointly(chip, phys, rmap, plan, nominal, (lo, hi), opts)
+
+
+def check_jointly(chip: Chip, model: OneRingModel, plan: ChannelPlan) -> JointCheck:
+    """The joint check (:func:`.joint_plan.joint_check`) of ``plan``'s identified rings at its channels: per ring
+    in how many corners of its target range it misses its target with its row's others at theirs."""
+    rings = identified_rings(chip, _ring_physics(chip, model, plan.ring_map))
+    return joint_check(rings, plan.wavelengths_nm, plan.target_range)
+
+
+def _jointly(chip: Chip, phys: RingPhysics, rmap: RingMap, plan: ChannelPlan, nominal, target_range, opts):
+    """``plan``, or the plan at the channels of the joint search where the joint check of the identified rings
+    fails fewer (ring, configuration) pairs there (:mod:`.joint_plan`)."""
+    rings = identified_rings(chip, phys)
+    before = joint_check(rings, plan.wavelengths_nm, target_range)
+    if before.pairs == 0:
+        return plan
+    kept = dataclasses.replace(
+        plan,
+        options={**plan.options, "joint_pairs_failing": before.pairs},
+        notes=(
+            *plan.notes,
+            f"the joint check finds {before.pairs} (ring, configuration) pairs of the identified rings that miss "
+            f"their targets at these channels (each ring at the lowest or the highest target, its row's others at "
+            f"theirs); the joint search found no channels with fewer",
+        ),
+    )
+    lam = joint_channels(rings, target_range, start_nm=plan.wavelengths_nm, step_nm=phys.fwhm_nm / 10)
+    try:
+        lam = None if lam is None else check_wavelengths(lam, cols=chip.cols, tuning=chip.laser_tuning)
+    except (ValueError, LimitError):  # outside the lasers' range: the search had nothing inside it
+        lam = None
+    after = None if lam is None else joint_check(rings, lam, target_range)
+    if lam is None or after is None or after.pairs >= before.pairs:
+        return kept
+    moved = _plan_at(
+        chip, phys, rmap, [np.array([v]) for v in lam], nominal, target_range, True, spacing_nm=0.0, joint=after, **opts
+    )
+    if any("budget" in n for n in moved.notes):  # the budget binds: the spacing rules' fit of it
+        return kept
+    note = (
+        f"channels from the joint search: {after.pairs} of {after.configurations * int(np.sum(phys.found))} "
+        f"(ring, configuration) pairs of the identified rings miss their targets there, {before.pairs} at the "
+        f"spacing rules' channels {np.round(plan.wavelengths_nm, 4).tolist()} nm"
+    )
+    return dataclasses.replace(
+        moved,
+        options={**plan.options, "joint_pairs_failing": after.pairs, "joint_search": True},
+        notes=(note, *moved.notes),
+    )
+
+
+def _plan_at(
+    chip: Chip,
+    phys: RingPhysics,
+    rmap: RingMap,
+    lams: list,
+    nominal,
+    target_range,
+    tune: bool,
+    *,
+    spacing_nm: float,
+    guard_linewidths: float,
+    min_spacing_linewidths: float,
+    margin_nm: float,
+    cap_nm: float,
+    rounds: int,
+    joint: JointCheck | None = None,
+) -> ChannelPlan:
+    """The plan with one channel per column chosen among the candidates ``lams`` (one candidate each: evaluated
+    there); ``joint``: the joint check at those channels decides which rings are reachable."""
+    lo, hi = target_range
+    d_lo, d_hi = phys.detuning_nm(lo), phys.detuning_nm(hi)
     w = phys.fwhm_nm
-    xt = phys.crosstalk_fraction * 0.5 * float(np.mean(phys.reach_nm)) * (phys.lambda0_nm.size - 1)
-    penalty = [np.zeros(len(v)) for v in lams]
-    spacing = min_spacing_linewidths * w if len(lams[0]) > 1 else 0.0  # fixed lasers: as they are
-    pairs = [
-        pair_penalty(
-            phys,
-            j - 1,
-            j,
-            lams[j - 1],
-            lams[j],
-            d_hi,
-            min_spacing_nm=spacing,
-            guard_nm=guard_linewidths * w,
-            nominal_spacing_nm=float(nominal[j] - nominal[j - 1]),
-            transposed=True,
-        )
-        for j in range(1, chip.cols)
-    ]
-    fsr_min = float(np.nanmin(phys.fsr_nm)) if np.any(np.isfinite(phys.fsr_nm)) else np.inf
-    band = fsr_min - 2 * guard_linewidths * w - float(np.max(d_hi))
-    lam = None
-    for _ in range(max(1, int(rounds))):
-        cols = [
-            column_candidates(phys, j, lams[j], xt, d_lo, d_hi, m0=margin_nm, cap_nm=cap_nm, nominal_nm=nominal[j])
-            for j in range(chip.cols)
-        ]
-        scores = [c[0] + p for c, p in zip(cols, penalty, strict=True)]
-        banded = band >= (chip.cols - 1) * spacing and len(lams[0]) > 1
-        idx, _ = banded_path(scores, pairs, lams, band, 0.1) if banded else best_path(scores, pairs)
-        new = np.array([lams[j][k] for j, k in enumerate(idx)])
-        order = np.stack([cols[j][1][:, k] for j, k in enumerate(idx)], axis=1)
-        ev = evaluate(phys, new, order, xt, (lo, hi), guard_nm=guard_linewidths * w, m0=margin_nm)
-        p = ev["p_mid_mA2"]
-        xt_new = phys.crosstalk_fraction * phys.shift_per_mA2_nm * (p.sum() - p)
-        collide = np.any(ev["collision"], axis=0)
-        # the next round scores every candidate against the other columns' present channels too (the
-        # dynamic programme sees only neighbouring columns)
-        penalty = [
-            np.minimum(penalty[j], distant_penalty(phys, j, lams[j], new, d_hi, guard_nm=guard_linewidths * w))
-            for j in range(chip.cols)
-        ]
-        settled = lam is not None and np.allclose(new, lam) and np.allclose(xt_new, xt, atol=0.01) and not collide.any()
-        lam, xt = new, xt_new
-        if settled:
-            break
-    assert lam is not None
-    ev = evaluate(phys, lam, order, xt, (lo, hi), guard_nm=guard_linewidths * w, m0=margin_nm)
+    guard = guard_linewidths * w
+    lam, order, xt = _choose(chip, phys, lams, nominal, (lo, hi), spacing_nm, guard, margin_nm, cap_nm, rounds)
+    ev = evaluate(phys, lam, order, xt, (lo, hi), guard_nm=guard, m0=margin_nm)
     reachable = reaches(phys, ev, (lo, hi))
-    notes = []
+    if joint is not None:  # what the rules doubt but the rings jointly reach at every corner is reachable
+        reachable = reachable | (joint.ring_ok & phys.found)
     fit = fit_budget(
         phys,
         lam,
@@ -189,14 +255,14 @@ def make_plan(
         ev,
         reachable,
         (lo, hi),
-        guard_nm=guard_linewidths * w,
+        guard_nm=guard,
         m0=margin_nm,
-        spacing_nm=spacing,
+        spacing_nm=spacing_nm,
         tuning=chip.laser_tuning if tune else None,
     )
     lam, xt, ev, reachable, parked = fit.lam, fit.xt, fit.ev, fit.reachable, fit.parked_mA2
-    notes += list(fit.notes)
-    reasons = _reasons(phys, lam, ev, reachable, (lo, hi), margin_nm, parked=parked, budget_text=fit.why)
+    notes = list(fit.notes)
+    reasons = ring_reasons(phys, lam, ev, reachable, (lo, hi), margin_nm, parked=parked, budget_text=fit.why)
     if chip.laser_tuning is not None and tune:
         lam = check_wavelengths(lam, cols=chip.cols, tuning=chip.laser_tuning)
     if not np.all(np.isfinite(rmap.ring_fsr_nm())):
@@ -231,46 +297,56 @@ def make_plan(
     )
 
 
-def _reasons(phys: RingPhysics, lam, ev, reachable, target_range, m0, *, parked=None, budget_text="") -> tuple:
-    lo, hi = target_range
-    out = []
-    for i in range(reachable.shape[0]):
-        row = []
-        for j in range(reachable.shape[1]):
-            if reachable[i, j]:
-                row.append("")
-                continue
-            heat, reach = float(ev["heat_lo"][i, j]), float(phys.reach_nm[i, j])
-            if parked is not None and np.isfinite(parked[i, j]):
-                own = float(phys.heater_ohm[i, j] * max(heat, 0.0) / phys.shift_per_mA2_nm * 1e-3)
-                text = (
-                    f"ruled out for the heater budget and parked at P = {parked[i, j]:.1f} mA^2 between the channels "
-                    f"({budget_text}; on its laser it alone needs {own:.0f} mW)"
-                )
-            elif not phys.found[i, j]:
-                text = (
-                    "not identified: no dip of its row moved with its heater (open heater, or no resonance in the scan)"
-                )
-            elif heat < m0:
-                text = (
-                    f"its nearest usable resonance sits {-heat:.3f} nm red of channel {lam[j]:.4f} nm and "
-                    f"heating only red-shifts it; the next order needs {heat + phys.fsr_nm[i, j]:.2f} nm, the "
-                    f"heater gives {reach:.2f} nm"
-                )
-            elif heat > reach - m0:
-                text = f"needs {heat:.2f} nm of red shift to reach its laser; the heater gives {reach:.2f} nm"
-            elif ev["collision"][i, j]:
-                text = "another resonance of its row sits on its channel at the operating point"
-            elif ev["weight_max"][i, j] < hi:
-                text = (
-                    f"highest weight it reaches is {ev['weight_max'][i, j]:.3f} < {hi:g} (tails of its row's other "
-                    f"dips at this channel: transmission {ev['tails'][i, j]:.3f})"
-                )
-            else:
-                text = f"lowest weight it reaches is {ev['weight_min'][i, j]:.3f} > {lo:g} (its dip is not deep enough)"
-            row.append(text)
-        out.append(tuple(row))
-    return tuple(out)
+def _choose(chip: Chip, phys: RingPhysics, lams, nominal, target_range, spacing, guard, margin_nm, cap_nm, rounds):
+    """One channel per column among ``lams`` (the module docstring's search): channels, every ring's resonance
+    order and the crosstalk heat at the chosen operating points."""
+    d_lo, d_hi = phys.detuning_nm(target_range[0]), phys.detuning_nm(target_range[1])
+    xt = phys.crosstalk_fraction * 0.5 * float(np.mean(phys.reach_nm)) * (phys.lambda0_nm.size - 1)
+    penalty = [np.zeros(len(v)) for v in lams]
+    pairs = [
+        pair_penalty(
+            phys,
+            j - 1,
+            j,
+            lams[j - 1],
+            lams[j],
+            d_hi,
+            min_spacing_nm=spacing,
+            guard_nm=guard,
+            nominal_spacing_nm=float(nominal[j] - nominal[j - 1]),
+            transposed=True,
+        )
+        for j in range(1, chip.cols)
+    ]
+    fsr_min = float(np.nanmin(phys.fsr_nm)) if np.any(np.isfinite(phys.fsr_nm)) else np.inf
+    band = fsr_min - 2 * guard - float(np.max(d_hi))
+    lam = None
+    for _ in range(max(1, int(rounds))):
+        cols = [
+            column_candidates(phys, j, lams[j], xt, d_lo, d_hi, m0=margin_nm, cap_nm=cap_nm, nominal_nm=nominal[j])
+            for j in range(chip.cols)
+        ]
+        scores = [c[0] + p for c, p in zip(cols, penalty, strict=True)]
+        banded = band >= (chip.cols - 1) * spacing and len(lams[0]) > 1
+        idx, _ = banded_path(scores, pairs, lams, band, 0.1) if banded else best_path(scores, pairs)
+        new = np.array([lams[j][k] for j, k in enumerate(idx)])
+        order = np.stack([cols[j][1][:, k] for j, k in enumerate(idx)], axis=1)
+        ev = evaluate(phys, new, order, xt, target_range, guard_nm=guard, m0=margin_nm)
+        p = ev["p_mid_mA2"]
+        xt_new = phys.crosstalk_fraction * phys.shift_per_mA2_nm * (p.sum() - p)
+        collide = np.any(ev["collision"], axis=0)
+        # the next round scores every candidate against the other columns' present channels too (the
+        # dynamic programme sees only neighbouring columns)
+        penalty = [
+            np.minimum(penalty[j], distant_penalty(phys, j, lams[j], new, d_hi, guard_nm=guard))
+            for j in range(chip.cols)
+        ]
+        settled = lam is not None and np.allclose(new, lam) and np.allclose(xt_new, xt, atol=0.01) and not collide.any()
+        lam, xt = new, xt_new
+        if settled:
+            break
+    assert lam is not None
+    return lam, order, xt
 
 
 def apply_plan(chip: Chip, plan: ChannelPlan) -> None:

@@ -210,7 +210,7 @@ class ChilFast(Hyperparameters):
         s, d = resolve_branches(s, p, d, usable, var, flip_min_nm=self.flip_min_nm)
         s = self._remember(s, p, d, np.where(usable, var, np.inf))
         s, coupling, gains = self._learn(problem, s)
-        d_target = s.rings.aim * shape.target_detuning_nm(target, d, tails=tails)
+        d_target = s.rings.aim * shape.target_detuning_nm(target, d, tails=tails, aim=s.rings.aim)
         aim, d_target = self._right_branch_switch(p, d, d_target, s.rings.aim)
         if not s.branch_known:
             d_target = self._first_margin(line, d, d_target, first & (aim == s.rings.aim))

@@ -23,7 +23,11 @@ import numpy as np
 
 from chil.control.model.lineshape import LineShape
 
-__all__ = ["RowShape"]
+__all__ = ["RowShape", "BLOCKED_WEIGHT"]
+
+#: Own-dip weight beyond which :meth:`chil.control.model.lineshape.LineShape.detuning_nm` clips (its far tail):
+#: a target that needs more with the others' tails is not reachable with them where they are.
+BLOCKED_WEIGHT = 0.995
 
 
 @dataclass(frozen=True)
@@ -89,11 +93,24 @@ class RowShape:
                 d = dip.detuning_nm(w / tails)
         return (d, tails) if with_tails else d
 
-    def target_detuning_nm(self, target, d_signed, *, tails=None) -> np.ndarray:
+    def target_detuning_nm(self, target, d_signed, *, tails=None, aim=None) -> np.ndarray:
         """|detuning| (nm) that gives every ring its ``target`` with the row's other rings at ``d_signed``
-        (or with the given ``tails``)."""
+        (or with the given ``tails``).
+
+        ``aim`` (branch signs, as ``d_signed``): a ring whose target the tails where the others are now do not
+        let through at all (target / tails beyond the dip's inverse, whose detuning would be the far tail's)
+        is given its detuning with the others at their own targets instead -- where the step sends them (a
+        neighbour that crosses this ring's channel on its way to its target)."""
+        dip = self._dip(self.depth)
+        target = np.asarray(target, dtype=float)
         tails = self.tails(d_signed) if tails is None else tails
-        return self._dip(self.depth).detuning_nm(np.asarray(target, dtype=float) / tails)
+        out = dip.detuning_nm(target / tails)
+        blocked = target / tails >= BLOCKED_WEIGHT
+        if aim is None or not np.any(blocked):
+            return out
+        for _ in range(2):  # the others at their targets; the blocked rings' own targets follow them
+            out = np.where(blocked, dip.detuning_nm(target / self.tails(aim * out)), out)
+        return out
 
     def slope_per_nm(self, d_signed) -> np.ndarray:
         """|dw/d delta| (1/nm) of each ring's own dip at ``d_signed``."""
