@@ -117,15 +117,22 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=8, help="random targets per chip")
     ap.add_argument("--values", default="0.05,0.1,0.2,0.3,0.4,0.5,0.6,0.8", help="spreads of the independent chips")
     ap.add_argument("--out", default="docs/data/default-bringup/default-bringup.json")
+    ap.add_argument(
+        "--reuse-independent",
+        action="store_true",
+        help="keep the independent chips of the record at --out (same --chips, --trials, --values) and read the "
+        "twin's records again",
+    )
     args = ap.parse_args(argv)
     if args.chips < 1 or args.trials < 1:
         ap.error(f"--chips and --trials must be >= 1, got {args.chips} and {args.trials}")
-    rows = twin_rows()
-    for sigma in (float(v) for v in args.values.split(",")):
+    rows: list = _kept(args, ap) if args.reuse_independent else []
+    for sigma in [] if args.reuse_independent else (float(v) for v in args.values.split(",")):
         for seed in range(args.chips):
             for mode in MODES:
                 rows.append(independent_chip(seed, sigma, mode, args.trials))
         print(f"independent, {sigma} nm: done", flush=True)
+    rows = twin_rows() + rows  # read last: the twin's records may be written while the independent chips run
     cmd = (
         f"python -m tools.benchmarks.default_bringup --chips {args.chips} --trials {args.trials} "
         f"--values {args.values} --out {args.out}"
@@ -139,6 +146,20 @@ def main(argv=None) -> int:
     }
     atomic_write_json(args.out, record)  # the folder is made where it is missing
     return 0
+
+
+def _kept(args, ap) -> list:
+    """The independent chips of the record at ``--out``, which must have been made with the same options."""
+    import json
+
+    try:
+        old = json.loads(Path(args.out).read_text())
+    except (OSError, ValueError) as e:
+        ap.error(f"--reuse-independent: cannot read the record {args.out} ({e})")
+    want = f"--chips {args.chips} --trials {args.trials} --values {args.values} "
+    if old.get("schema") != SCHEMA or want not in old.get("command", ""):
+        ap.error(f"--reuse-independent: {args.out} was not made with {want.strip()}")
+    return [r for r in old.get("chips", []) if r.get("bank") == "independent 4x4"]
 
 
 if __name__ == "__main__":
