@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from chil.control.bringup.plan.joint_plan import laser_range_nm
 from chil.control.bringup.plan.joint_search import Effort, RingModel, evaluate, search
 from chil.control.bringup.plan.reach import AiryRings, MatrixHeater, target_corners
 
@@ -75,8 +76,6 @@ def true_chip(chip) -> TrueChip:
 def model_of(chip, rings: AiryRings, heater: MatrixHeater) -> RingModel:
     """The :class:`~chil.control.bringup.plan.joint_search.RingModel` of true ``rings`` with a crosstalk-matrix
     ``heater`` on ``chip``'s limits and lasers (any chip model)."""
-    tuning = chip.laser_tuning
-    lasers = (-np.inf, np.inf) if tuning is None else (float(np.min(tuning.min_nm)), float(np.max(tuning.max_nm)))
     p = heater.p_max.ravel()
     bound = heater.g * (heater.matrix @ p - p).reshape(heater.g.shape)  # every other heater at P_max
     return RingModel(
@@ -84,7 +83,7 @@ def model_of(chip, rings: AiryRings, heater: MatrixHeater) -> RingModel:
         heater=heater,
         heater_ohm=np.asarray(chip.limits.heater_resistance_ohm, dtype=float),
         budget_mW=float(chip.limits.total_power_mW),
-        laser_range_nm=lasers,
+        laser_range_nm=laser_range_nm(chip),
         crosstalk_bound_nm=bound,
     )
 

@@ -34,7 +34,15 @@ from chil.control.bringup.plan.joint_search import Effort, evaluate, search
 from chil.control.bringup.plan.reach import AiryRings, FractionHeater, target_corners
 from chil.control.bringup.plan.search import RingPhysics
 
-__all__ = ["JOINT_MAX_COLS", "PLAN_EFFORT", "JointCheck", "identified_rings", "joint_check", "joint_channels"]
+__all__ = [
+    "JOINT_MAX_COLS",
+    "PLAN_EFFORT",
+    "JointCheck",
+    "identified_rings",
+    "laser_range_nm",
+    "joint_check",
+    "joint_channels",
+]
 
 #: Widest row the joint check and its search run on (the corners are every configuration up to this).
 JOINT_MAX_COLS = 4
@@ -75,16 +83,20 @@ def identified_rings(chip, phys: RingPhysics) -> RingModel:
         fwhm_nm=phys.fwhm_nm,
     )
     heater = FractionHeater(shift_per_mA2_nm=shift, crosstalk=phys.crosstalk_fraction, p_max_mA2=p_max)
-    tuning = chip.laser_tuning
-    lasers = (-np.inf, np.inf) if tuning is None else (float(np.min(tuning.min_nm)), float(np.max(tuning.max_nm)))
     return RingModel(
         rings=rings,
         heater=heater,
         heater_ohm=np.broadcast_to(np.asarray(phys.heater_ohm, dtype=float), p_max.shape),
         budget_mW=phys.budget_mW,
-        laser_range_nm=lasers,
+        laser_range_nm=laser_range_nm(chip),
         crosstalk_bound_nm=shift * phys.crosstalk_fraction * (np.sum(p_max) - p_max),
     )
+
+
+def laser_range_nm(chip) -> tuple:
+    """(lowest, highest) wavelength (nm) any of ``chip``'s lasers tunes to; unbounded for fixed lasers."""
+    tuning = chip.laser_tuning
+    return (-np.inf, np.inf) if tuning is None else (float(np.min(tuning.min_nm)), float(np.max(tuning.max_nm)))
 
 
 def joint_check(model: RingModel, channels_nm, target_range) -> JointCheck:
