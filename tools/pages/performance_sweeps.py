@@ -36,4 +36,16 @@ command and its workers, counted when they end); yield = chips at >= 9 true bits
 
 {commands}
 
-{table(("bank", "chips", "wall s", "CPU s", "goal s", "yield per spread"), rows)}"""
+{table(("bank", "chips", "wall s", "CPU s", "goal s", "yield per spread"), rows)}
+
+{COST_OF_THE_JOINT_CHECK}"""
+
+
+#: What the 4 x 4 sweep's time pays for (the numbers: docs/bring-up.md's records and the issue-23 notes).
+COST_OF_THE_JOINT_CHECK = """The 4 x 4 sweep's goal was met (92 s) before the channel plan's joint check (docs/bring-up.md section 2): on
+chips of 0.4 nm spread and more, where the spacing rules' channels miss a corner of the target range, the plan now
+searches the channels over the FSR circle on the identified rings -- 5-13 CPU s per chip at 0.5-0.8 nm against
+under 1 s (`bring_up(chip, joint_max_cols=4)` against `joint_max_cols=0`) -- in exchange for 6-26 points of yield
+at 0.4-0.8 nm (the yields above against docs/bring-up.md's records before it). The search's effort
+(`chil.control.bringup.plan.joint_plan.PLAN_EFFORT`, the physics limit's first search) has not been tuned down.
+The 8 x 8 sweep takes no joint search (rows of eight); its wall time moved with the host's load."""
